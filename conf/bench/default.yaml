@@ -1,0 +1,11 @@
+# pebs-bench settings (schema: pebs.config.BenchConfig).
+defaults:
+  - bench_schema
+  - _self_
+
+target: env                 # what to measure: env
+steps: 200                  # batched env steps timed per repeat (after warm-up)
+warmup: 10                  # batched steps before timing (compilation, caches)
+repeats: 3                  # timed repeats; the median is reported
+naive_env_steps: 256        # env-steps of the naive shapely/skimage/scipy loop (0 skips it)
+out: null                   # also write the JSON result to this file

@@ -1,0 +1,1 @@
+"""Scripted players (RLS, greedy, rash, static, random) and baseline methods."""

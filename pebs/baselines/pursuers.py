@@ -1,0 +1,204 @@
+"""Scripted pursuers (SPEC §5): randomized lion's strategy, greedy, random.
+
+All positions are unit-square coordinates; ``v`` is the env's ``step_length``. See
+:mod:`pebs.baselines.scripted` for the calling convention.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pebs.baselines.scripted import (
+    CachedPolygon,
+    EpisodeMemory,
+    RootedTree,
+    ScriptedPlayer,
+    farthest_point_within,
+    geodesic_step,
+    reach_point,
+    register_player,
+)
+from pebs.envs.geodesic import PolygonPaths
+
+__all__ = ["RLSPursuer", "GreedyPursuer", "RandomPursuer", "choose_target_leaf"]
+
+
+def choose_target_leaf(tree: RootedTree, rng: np.random.Generator) -> int:
+    """RLS's random target: descend from ``tree.root``, taking each child with probability
+    proportional to the number of leaves under it, until a childless triangle.
+
+    This is a uniform draw among the leaves of the rooted tree, i.e. (the root being a leaf
+    of the dual tree) among the other leaves. A one-triangle tree returns the root.
+    """
+    node = tree.root
+    while tree.children[node]:
+        kids = tree.children[node]
+        weights = tree.leaf_counts[kids].astype(np.float64)
+        node = kids[int(rng.choice(len(kids), p=weights / weights.sum()))]
+    return int(node)
+
+
+def _sees(polygon: CachedPolygon, a: np.ndarray, b: np.ndarray) -> bool:
+    return bool(polygon.paths.sees(a, b[None])[0])
+
+
+@dataclass
+class _RLSMemory(EpisodeMemory):
+    mode: str = "search"  # "search" | "chase" | "lost"
+    root_leaf: int = -1  # leaf the current search round is rooted at (-1: not at a leaf yet)
+    target_leaf: int = -1  # leaf the round walks to (-1: none chosen)
+    chase_root: np.ndarray | None = None  # the lion's root r, fixed at the first sighting
+    last_seen: np.ndarray | None = None  # the evader's last observed position
+    deadline: int = 0  # step by which the walk to last_seen gives up
+    stuck_steps: int = 0  # consecutive observations without moving while searching
+
+
+@register_player("pursuer", "rls")
+class RLSPursuer(ScriptedPlayer):
+    """Randomized lion's strategy (Isler, Kannan, Khanna, IEEE T-RO 21(5), 2005).
+
+    - Search: go to the geodesically nearest leaf of the triangulation's dual tree (at once
+      if the own triangle is one), root the tree there, draw a target leaf
+      (:func:`choose_target_leaf`, uniform among the other leaves) and walk the geodesic to
+      its centroid at full speed. Arrival is *entering* the leaf triangle: it is convex, so
+      from any point of it the pursuer sees all of it. A new round is rooted there.
+    - Chase (evader visible): the lion's strategy. At the first sighting the root ``r`` is
+      fixed at the pursuer's position; each step the pursuer moves to the point of the
+      shortest path ``r -> evader`` farthest from ``r`` (along the path) within one step,
+      so it stays on that path and its geodesic distance from ``r`` never decreases. When
+      the evader is within one step and in sight it steps straight at it.
+    - Sight lost: walk to the last seen position; if the evader is not seen on arrival (or
+      the walk is overdue by ``lost_patience`` steps) go back to search.
+    """
+
+    @dataclass
+    class Params:
+        n_headings: int = 32  # headings simulated when a straight step cannot follow the path (count)
+        lost_patience: int = 10  # extra steps allowed for the walk to the last seen position (steps)
+        stuck_steps: int = 3  # observations without moving before a search round is redrawn (steps)
+
+        def __post_init__(self):
+            if self.n_headings < 4 or self.lost_patience < 0 or self.stuck_steps < 1:
+                raise ValueError("rls needs n_headings >= 4, lost_patience >= 0 and stuck_steps >= 1")
+
+    Memory = _RLSMemory
+
+    def choose_target_leaf(self, paths: PolygonPaths, root: int, rng: np.random.Generator | None = None) -> int:
+        """A target leaf for a search round rooted at triangle ``root`` (see the module
+        function :func:`choose_target_leaf`)."""
+        return choose_target_leaf(RootedTree.build(paths, root), self.rng if rng is None else rng)
+
+    def act(self, observation: np.ndarray, memory: _RLSMemory) -> np.ndarray:
+        polygon = self.polygon(memory)
+        own = observation[0:2]
+        if observation[2] > 0.5:
+            evader = observation[3:5]
+            if memory.mode != "chase":
+                memory.mode = "chase"
+                memory.chase_root = own.copy()
+            memory.last_seen = evader.copy()
+            return self._chase(polygon, memory, own, evader)
+        if memory.mode == "chase":
+            memory.mode = "lost"
+            remaining = polygon.paths.geodesic_distance(own, memory.last_seen)
+            memory.deadline = memory.step + math.ceil(remaining / self.step_length) + self.params.lost_patience
+        if memory.mode == "lost":
+            arrived = np.hypot(*(own - memory.last_seen)) <= 1e-6
+            if not arrived and memory.step < memory.deadline:
+                return geodesic_step(polygon, own, memory.last_seen, self.step_length,
+                                     self.params.n_headings, stuck=memory.stuck)
+            memory.mode = "search"
+            memory.root_leaf = memory.target_leaf = -1
+        return self._search(polygon, memory, own)
+
+    def _search(self, polygon: CachedPolygon, memory: _RLSMemory, own: np.ndarray) -> np.ndarray:
+        memory.stuck_steps = memory.stuck_steps + 1 if memory.stuck else 0
+        here = polygon.locate(own)
+        if memory.target_leaf < 0:
+            if here in polygon.leaves:
+                self._start_round(polygon, memory, here)
+            else:  # phase one: the geodesically nearest leaf
+                centroids = polygon.paths.centroids[polygon.leaf_array]
+                distance = polygon.paths.geodesic_distances(own, centroids)
+                memory.target_leaf = int(polygon.leaf_array[int(np.argmin(distance))])
+        elif here == memory.target_leaf:
+            self._start_round(polygon, memory, here)
+        elif memory.stuck_steps >= self.params.stuck_steps:
+            # cannot make progress towards this leaf (should not happen): redraw it
+            self._start_round(polygon, memory, memory.root_leaf if memory.root_leaf >= 0 else here)
+        goal = polygon.paths.centroids[memory.target_leaf]
+        return geodesic_step(polygon, own, goal, self.step_length, self.params.n_headings, stuck=memory.stuck)
+
+    def _start_round(self, polygon: CachedPolygon, memory: _RLSMemory, root: int) -> None:
+        memory.root_leaf = int(root)
+        memory.target_leaf = choose_target_leaf(polygon.rooted(root), self.rng)
+        memory.stuck_steps = 0
+
+    def _chase(self, polygon: CachedPolygon, memory: _RLSMemory, own: np.ndarray,
+               evader: np.ndarray) -> np.ndarray:
+        v = self.step_length
+        if np.hypot(*(evader - own)) <= v and _sees(polygon, own, evader):
+            return evader.copy()
+        if memory.stuck:
+            return geodesic_step(polygon, own, evader, v, self.params.n_headings, stuck=True)
+        path = polygon.inset_path(polygon.paths.shortest_path(memory.chase_root, evader))
+        lion, _ = farthest_point_within(path, own, v)
+        if lion is None:  # off the root's path by more than a step (cannot happen in a chase): re-root here
+            memory.chase_root = own.copy()
+            return geodesic_step(polygon, own, evader, v, self.params.n_headings)
+        corners = path[1:-1]
+        near = corners[np.hypot(*(corners - own).T) <= v]
+        return reach_point(polygon, own, lion, v, self.params.n_headings, via=near)
+
+
+@register_player("pursuer", "greedy")
+class GreedyPursuer(ScriptedPlayer):
+    """Steps along the geodesic towards the evader (needs ``env.full_visibility=true``);
+    straight at it when it is within one step and in sight."""
+
+    needs_full_visibility = True
+
+    @dataclass
+    class Params:
+        n_headings: int = 32  # headings simulated when a straight step cannot follow the path (count)
+
+    def act(self, observation: np.ndarray, memory: EpisodeMemory) -> np.ndarray:
+        own, evader = observation[0:2], observation[3:5]
+        if observation[2] < 0.5:  # not observed (cannot happen with full visibility): stay
+            return own.copy()
+        polygon = self.polygon(memory)
+        if np.hypot(*(evader - own)) <= self.step_length and _sees(polygon, own, evader):
+            return evader.copy()
+        return geodesic_step(polygon, own, evader, self.step_length, self.params.n_headings, stuck=memory.stuck)
+
+
+@dataclass
+class _RandomMemory(EpisodeMemory):
+    target: np.ndarray | None = None
+    hold: int = 0  # steps the current target is still kept
+
+
+@register_player("pursuer", "random")
+class RandomPursuer(ScriptedPlayer):
+    """Random target points, uniform in the unit square, each kept for ``hold_steps`` steps
+    (or until reached) so the pursuer travels instead of jittering in place."""
+
+    @dataclass
+    class Params:
+        hold_steps: int = 10  # steps each random target is kept (steps)
+
+        def __post_init__(self):
+            if self.hold_steps < 1:
+                raise ValueError(f"random pursuer: hold_steps={self.hold_steps} must be >= 1")
+
+    Memory = _RandomMemory
+
+    def act(self, observation: np.ndarray, memory: _RandomMemory) -> np.ndarray:
+        own = observation[0:2]
+        if memory.hold <= 0 or np.hypot(*(memory.target - own)) <= 1e-6:
+            memory.target = self.rng.random(2)
+            memory.hold = self.params.hold_steps
+        memory.hold -= 1
+        return memory.target

@@ -1,0 +1,82 @@
+"""``pebs-bench``: throughput of the env against the naive loop, measured in one run.
+
+    pebs-bench env.batch_size=256 env.n_vertices=40 bench.steps=200
+
+One env-step = both players moved, sight, capture, both contaminated regions and both
+3 x R x R images. The last stdout line is one JSON object.
+"""
+from __future__ import annotations
+
+import json
+import statistics
+import time
+
+import hydra
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+import pebs.config  # noqa: F401  (registers the schemas)
+from pebs.cli.common import CONFIG_PATH, user_errors_are_one_line
+from pebs.envs.naive_loop import NaiveLoop
+from pebs.io import atomic_write_text
+from pebs.envs.pursuit_evasion import AGENTS, make_env
+
+
+def bench_env(cfg: DictConfig) -> dict:
+    env = make_env(cfg.env)
+    b = env.batch_size[0]
+    torch.manual_seed(cfg.env.seed)
+    td = env.reset()
+    n_actions = 64  # cycled; drawing actions is not part of an env-step
+    actions = [torch.rand(2, b, 2) * 2 - 1 for _ in range(n_actions)]
+
+    def run(n_steps: int, desc: str) -> float:
+        nonlocal td
+        start = time.perf_counter()
+        for t in tqdm(range(n_steps), desc=desc, leave=False):
+            for k, agent in enumerate(AGENTS):
+                td[agent, "action"] = actions[t % n_actions][k]
+            td = env.step_and_maybe_reset(td)[1]
+        return time.perf_counter() - start
+
+    run(cfg.bench.warmup, "warm-up")
+    rates = [cfg.bench.steps * b / run(cfg.bench.steps, f"timing {r + 1}/{cfg.bench.repeats}")
+             for r in range(cfg.bench.repeats)]
+    result = {"env_steps_per_s": statistics.median(rates), "env_steps_per_s_repeats": rates}
+
+    if cfg.bench.naive_env_steps > 0:
+        base = env.base_env
+        n_naive = min(b, 16)
+        polygons = [base.polygon(i) for i in range(n_naive)]
+        naive = NaiveLoop(polygons, cfg.env.resolution, cfg.env.step_length, cfg.env.capture_radius)
+        steps = max(1, cfg.bench.naive_env_steps // n_naive)
+        rng = np.random.default_rng(0)
+        start = time.perf_counter()
+        for _ in tqdm(range(steps), desc="naive loop", leave=False):
+            naive.step(rng.uniform(-1, 1, size=(n_naive, 2, 2)))
+        naive_rate = steps * n_naive / (time.perf_counter() - start)
+        result["naive_env_steps_per_s"] = naive_rate
+        result["speedup_vs_naive"] = result["env_steps_per_s"] / naive_rate
+    result.update(batch_size=b, n_vertices=cfg.env.n_vertices, resolution=cfg.env.resolution,
+                  torch_threads=torch.get_num_threads())
+    return result
+
+
+@hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="bench")
+@user_errors_are_one_line
+def main(cfg: DictConfig) -> None:
+    if cfg.bench.target == "env":
+        result = bench_env(cfg)
+    else:
+        raise ValueError(f"bench.target={cfg.bench.target!r} is unknown; valid targets: env")
+    result["config"] = OmegaConf.to_container(cfg, resolve=True)
+    line = json.dumps(result)
+    if cfg.bench.out:
+        atomic_write_text(cfg.bench.out, line + "\n")
+    print(line)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""The game: polygons, exact geometry, rasters, the batched TorchRL env and its transforms."""

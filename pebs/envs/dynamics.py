@@ -1,0 +1,202 @@
+"""Batched game dynamics (SPEC §2-3), compiled with numba and parallel over sub-envs.
+
+Arrays (B sub-envs, P polygons in the bank, players indexed 0 = pursuer, 1 = evader):
+- ``positions``: ``(B, 2, 2)`` float64, unit-square coordinates ``[player, (x, y)]``.
+- ``actions``: ``(B, 2, 2)`` float, target points in ``[-1, 1]^2`` (mapped to ``[0, 1]^2``).
+- ``contaminated``: ``(B, 2, R, W)`` uint64 bit-packed regions (see :mod:`pebs.envs.raster`);
+  ``contaminated[b, k]`` is where player k believes its opponent may be.
+- Bank arrays: ``vertices (P, Vmax, 2)``, ``n_vertices (P,)``, ``free (P, R, W)``,
+  ``passable (P, 4, R, W)``, ``y_range (P, 2)``; ``polygon_index (B,)`` selects one per env.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pebs.envs.geometry import first_wall_hit, line_of_sight, point_in_polygon
+from pebs.envs.raster import disk_bits, grow_bits, hidden_bits
+
+# How far before a wall a blocked step stops, in unit-square units (SPEC: "just inside").
+WALL_CLEARANCE = 1e-6
+
+
+@numba.njit(cache=True)
+def move_point(vertices, x, y, tx, ty, step_length):
+    """One holonomic step from (x, y) towards target (tx, ty) of length min(v, distance).
+
+    A step that would touch the boundary stops ``WALL_CLEARANCE`` before it; the result is
+    always inside W (if the stop point fails the inside test the player stays put).
+    """
+    dx = tx - x
+    dy = ty - y
+    dist = np.sqrt(dx * dx + dy * dy)
+    if dist < 1e-12:
+        return x, y
+    length = min(step_length, dist)
+    nx = x + dx / dist * length
+    ny = y + dy / dist * length
+    t = first_wall_hit(vertices, x, y, nx, ny)
+    if t <= 1.0:
+        travel = max(t * length - WALL_CLEARANCE, 0.0)
+        nx = x + dx / dist * travel
+        ny = y + dy / dist * travel
+    if not point_in_polygon(vertices, nx, ny):
+        return x, y
+    return nx, ny
+
+
+@numba.njit(cache=True)
+def _update_region(region, work, vertices, free, passable, y_lo, y_hi,
+                   own_x, own_y, opp_x, opp_y, sees_opponent, n_grow, reveal_radius_px, halo_px):
+    """C <- disk(opponent) if seen, else grow(C) minus what the player surely sees."""
+    resolution = region.shape[0]
+    if sees_opponent:
+        disk_bits(region, opp_x, opp_y, reveal_radius_px, free)
+        return
+    grow_bits(region, passable, n_grow, work, resolution)
+    hidden = work  # grow_bits is done with it
+    hidden_bits(vertices, own_x, own_y, free, y_lo, y_hi, halo_px, hidden)
+    for i in range(resolution):
+        for w in range(region.shape[1]):
+            region[i, w] &= hidden[i, w]
+
+
+@numba.njit(cache=True, parallel=True)
+def step_kernel(bank_vertices, bank_n_vertices, bank_free, bank_passable, bank_y_range,
+                polygon_index, positions, actions, contaminated,
+                step_length, capture_radius, full_visibility, n_grow, reveal_radius_px, halo_px,
+                sight_out, captured_out):
+    """Advance every sub-env by one simultaneous step, in place.
+
+    Writes ``positions``, ``contaminated``, ``sight_out (B,)`` (players see each other after
+    the move) and ``captured_out (B,)`` (distance <= capture radius and in sight).
+    """
+    n_envs = positions.shape[0]
+    n_w = contaminated.shape[3]
+    for b in numba.prange(n_envs):
+        p = polygon_index[b]
+        vertices = bank_vertices[p, : bank_n_vertices[p]]
+        for k in range(2):
+            tx = (actions[b, k, 0] + 1.0) * 0.5
+            ty = (actions[b, k, 1] + 1.0) * 0.5
+            nx, ny = move_point(vertices, positions[b, k, 0], positions[b, k, 1], tx, ty,
+                                step_length)
+            positions[b, k, 0] = nx
+            positions[b, k, 1] = ny
+        px, py = positions[b, 0, 0], positions[b, 0, 1]
+        ex, ey = positions[b, 1, 0], positions[b, 1, 1]
+        sight = line_of_sight(vertices, px, py, ex, ey)
+        sight_out[b] = sight
+        dist = np.sqrt((px - ex) ** 2 + (py - ey) ** 2)
+        captured_out[b] = sight and dist <= capture_radius
+        work = np.empty((contaminated.shape[2], n_w), dtype=np.uint64)
+        for k in range(2):
+            own = positions[b, k]
+            opp = positions[b, 1 - k]
+            _update_region(contaminated[b, k], work, vertices, bank_free[p], bank_passable[p],
+                           bank_y_range[p, 0], bank_y_range[p, 1], own[0], own[1], opp[0], opp[1],
+                           sight or full_visibility, n_grow, reveal_radius_px, halo_px)
+
+
+@numba.njit(cache=True, parallel=True)
+def reset_kernel(bank_vertices, bank_n_vertices, bank_free, bank_y_range, polygon_index,
+                 reset_mask, candidates, hidden_start, min_distance, full_visibility,
+                 reveal_radius_px, halo_px, positions, contaminated, sight_out):
+    """Place both players of every sub-env with ``reset_mask[b]`` and set their regions.
+
+    ``candidates``: ``(B, K, 2)`` uniform points in the unit square, consumed in order: the
+    first inside W is the pursuer; the evader is the first later candidate inside W at
+    Euclidean distance >= ``min_distance`` (so the geodesic distance is too) and, when
+    ``hidden_start``, out of sight. If none qualifies, the constraints are dropped in that
+    order (hidden first) so a reset always succeeds.
+    """
+    n_envs = positions.shape[0]
+    n_cand = candidates.shape[1]
+    for b in numba.prange(n_envs):
+        if not reset_mask[b]:
+            continue
+        p = polygon_index[b]
+        vertices = bank_vertices[p, : bank_n_vertices[p]]
+        first = -1
+        for c in range(n_cand):
+            if point_in_polygon(vertices, candidates[b, c, 0], candidates[b, c, 1]):
+                first = c
+                break
+        if first < 0:  # practically impossible for polygons filling the square
+            first = 0
+            candidates[b, 0, 0] = vertices[:, 0].mean()
+            candidates[b, 0, 1] = vertices[:, 1].mean()
+        px, py = candidates[b, first, 0], candidates[b, first, 1]
+        best = -1
+        for relax in range(3):
+            for c in range(first + 1, n_cand):
+                ex, ey = candidates[b, c, 0], candidates[b, c, 1]
+                if not point_in_polygon(vertices, ex, ey):
+                    continue
+                if relax < 2 and (px - ex) ** 2 + (py - ey) ** 2 < min_distance ** 2:
+                    continue
+                if relax < 1 and hidden_start and line_of_sight(vertices, px, py, ex, ey):
+                    continue
+                best = c
+                break
+            if best >= 0:
+                break
+        if best < 0:
+            ex, ey = px, py
+        else:
+            ex, ey = candidates[b, best, 0], candidates[b, best, 1]
+        positions[b, 0, 0] = px
+        positions[b, 0, 1] = py
+        positions[b, 1, 0] = ex
+        positions[b, 1, 1] = ey
+        sight = line_of_sight(vertices, px, py, ex, ey)
+        sight_out[b] = sight
+        for k in range(2):
+            own = positions[b, k]
+            opp = positions[b, 1 - k]
+            region = contaminated[b, k]
+            if sight or full_visibility:
+                disk_bits(region, opp[0], opp[1], reveal_radius_px, bank_free[p])
+            else:
+                hidden_bits(vertices, own[0], own[1], bank_free[p], bank_y_range[p, 0],
+                            bank_y_range[p, 1], halo_px, region)
+
+
+# BYTE_TO_PIXELS[v] holds the 8 pixels of byte v as 8 bytes in {0, 1}, little-endian, so
+# one uint64 store writes 8 pixels of an image row.
+BYTE_TO_PIXELS = np.array(
+    [sum(((v >> k) & 1) << (8 * k) for k in range(8)) for v in range(256)], dtype=np.uint64
+)
+
+
+@numba.njit(cache=True, inline="always")
+def _unpack_row(words, out_row64, n_pixel_words):
+    """Write one bit-packed row as bytes {0, 1}: ``out_row64`` is the row viewed as uint64."""
+    for q in range(n_pixel_words):
+        byte = (words[q >> 3] >> np.uint64((q & 7) * 8)) & np.uint64(0xFF)
+        out_row64[q] = BYTE_TO_PIXELS[byte]
+
+
+@numba.njit(cache=True, parallel=True)
+def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_radius_px, out64):
+    """Images of one player, viewed as ``out64 (B, 3, R, R // 8)`` uint64 (R a multiple of 8).
+
+    As uint8 ``(B, 3, R, R)`` in {0, 1}: [free space, own disk, contaminated].
+    ``contaminated``: ``(B, R, W)`` bits; ``own_positions``: ``(B, 2)``.
+    """
+    n_envs = out64.shape[0]
+    resolution = out64.shape[2]
+    n_pixel_words = out64.shape[3]
+    everywhere = np.full(bank_free.shape[2], np.uint64(0xFFFFFFFFFFFFFFFF))
+    for b in numba.prange(n_envs):
+        free = bank_free[polygon_index[b]]
+        own = np.zeros_like(free)
+        full = np.empty_like(free)
+        for i in range(resolution):
+            full[i] = everywhere
+        # the own-position disk is drawn even where it overlaps a wall pixel
+        disk_bits(own, own_positions[b, 0], own_positions[b, 1], self_radius_px, full)
+        for i in range(resolution):
+            _unpack_row(free[i], out64[b, 0, i], n_pixel_words)
+            _unpack_row(own[i], out64[b, 1, i], n_pixel_words)
+            _unpack_row(contaminated[b, i], out64[b, 2, i], n_pixel_words)

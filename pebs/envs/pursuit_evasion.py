@@ -1,0 +1,296 @@
+"""The batched pursuit-evasion env (TorchRL ``EnvBase``), SPEC §2-4.
+
+Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer"`` or
+``"evader"``:
+
+- ``(agent, "observation")`` float32 ``[B, 5]``: [own x, own y, visible flag, opponent x,
+  opponent y], the opponent's coordinates zero when not visible (unit-square units).
+- ``(agent, "contaminated")`` int64 ``[B, R, W]``: the bit-packed region where the opponent
+  may be (bits as in :mod:`pebs.envs.raster`). Compact on purpose: the
+  :class:`~pebs.envs.transforms.BeliefImages` transform turns it into ``(agent, "pixels")``.
+- ``(agent, "action")`` float32 ``[B, 2]`` in ``[-1, 1]``: a target point, mapped to
+  ``[0, 1]^2``; the player steps ``min(v, distance)`` towards it.
+- ``(agent, "reward")`` float32 ``[B, 1]``: zero-sum. The pursuer gets ``capture_reward``
+  on the capture step and ``-time_penalty`` on every other step; the evader the negative.
+  With the defaults a pursuer's return lies in [-1, 1]: -1 for a timeout.
+- ``(agent, "done" | "terminated" | "truncated")`` bool ``[B, 1]``, equal for both agents and
+  the root: terminated on capture, truncated at ``max_steps``.
+- ``"polygon_index"`` int64 ``[B]``: the sub-env's polygon in :attr:`PursuitEvasionEnv.bank`.
+- ``"is_init"`` bool ``[B, 1]``: True on the first observation of an episode (players with
+  memory, scripted or recurrent, reset there).
+- ``"state"`` float32 ``[B, 5]``: [pursuer x, y, evader x, y, t / T], the true state, for
+  centralised critics and analysis only; players must not read it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import fields, replace
+
+import numpy as np
+import shapely
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from pebs.config import EnvConfig
+from pebs.envs.dynamics import reset_kernel, step_kernel
+from pebs.envs.polygon_bank import PolygonBank
+from pebs.envs.raster import n_words
+
+AGENTS = ("pursuer", "evader")
+# Candidate start points drawn per reset; acceptance is area(W) * P(hidden) ~ 0.2 at worst.
+_START_CANDIDATES = 256
+# Seed offsets keep the train and test polygon streams disjoint (index < 2**32).
+_SPLIT_SEED_OFFSET = {"train": 0, "test": 1 << 40}
+
+
+def polygon_seed(split: str, seed: int, index: int) -> int:
+    """Seed of the ``index``-th polygon of a split's stream (disjoint across splits)."""
+    if split not in _SPLIT_SEED_OFFSET:
+        raise ValueError(f"env.split={split!r} is not a polygon stream; use 'train' or 'test'.")
+    return _SPLIT_SEED_OFFSET[split] + (seed << 32) + index
+
+
+class PursuitEvasionEnv(EnvBase):
+    """B sub-envs, each with its own polygon, stepped together by compiled kernels.
+
+    Args:
+        config: the env's :class:`~pebs.config.EnvConfig`.
+        bank: a shared :class:`PolygonBank` (one is made if omitted).
+    """
+
+    batch_locked = True
+
+    def __init__(self, config: EnvConfig, bank: PolygonBank | None = None):
+        self.config = config
+        super().__init__(device=config.device, batch_size=torch.Size([config.batch_size]))
+        self.bank = bank if bank is not None else PolygonBank(config.resolution)
+        if self.bank.resolution != config.resolution:
+            raise ValueError("the polygon bank's resolution differs from env.resolution")
+        self.resolution = config.resolution
+        b = config.batch_size
+        self._rng = np.random.default_rng(config.seed)
+        self._positions = np.zeros((b, 2, 2), dtype=np.float64)
+        self._contaminated = np.zeros((b, 2, self.resolution, n_words(self.resolution)), dtype=np.uint64)
+        self._sight = np.zeros(b, dtype=np.bool_)
+        self._steps = np.zeros(b, dtype=np.int64)
+        self._polygon_index = np.zeros(b, dtype=np.int64)
+        self._next_sequential = 0
+        # growth per step: the opponent moves at most v, i.e. v*R pixels, plus a safety margin
+        self.growth_steps = int(math.ceil(config.step_length * self.resolution + config.growth_margin_px))
+        self.pool: np.ndarray = np.zeros(0, dtype=np.int64)
+        self._pool_reflex: int | None = None
+        self._make_specs()
+        self._build_pool()
+
+    # ------------------------------------------------------------------ polygons
+    def _build_pool(self) -> None:
+        cfg = self.config
+        if cfg.polygon_file and cfg.map_set:
+            raise ValueError("set env.polygon_file or env.map_set, not both")
+        if cfg.polygon_file:
+            from pebs.envs.polygons import load_polygon
+
+            self.pool = np.array([self.bank.add(load_polygon(cfg.polygon_file), name=str(cfg.polygon_file))])
+        elif cfg.map_set:
+            from pebs.envs.floorplans import load_map_set
+
+            self.pool = np.array([self.bank.add(p, name=n) for n, p in load_map_set(cfg.map_set)])
+        else:
+            self.set_n_reflex(cfg.n_reflex, cfg.n_reflex_max)
+
+    def set_n_reflex(self, n_reflex: int, n_reflex_max: int | None = None) -> None:
+        """Switch the random-polygon pool to another reflex count (the curriculum's knob).
+
+        Sub-envs keep their polygon until their next reset.
+        """
+        from pebs.envs.polygons import random_polygon
+
+        cfg = self.config
+        if cfg.polygon_file or cfg.map_set:
+            raise ValueError("the curriculum needs random polygons, but env.polygon_file/map_set is set")
+        hi = n_reflex if n_reflex_max is None else n_reflex_max
+        if hi < n_reflex:
+            raise ValueError(f"env.n_reflex_max={hi} is below env.n_reflex={n_reflex}")
+        indices = []
+        for k in range(cfg.pool_size):
+            seed = polygon_seed(cfg.split, cfg.seed, k)
+            reflex = n_reflex if hi == n_reflex else int(np.random.default_rng(seed).integers(n_reflex, hi + 1))
+            polygon = random_polygon(cfg.n_vertices, reflex, seed=seed, resolution=cfg.resolution)
+            indices.append(self.bank.add(polygon, name=f"{cfg.split}_{cfg.n_vertices}v_{reflex}r_{k}"))
+        self.pool = np.array(indices, dtype=np.int64)
+        self._pool_reflex = n_reflex
+        self._next_sequential = 0
+
+    def polygon(self, env_index: int) -> shapely.Polygon:
+        """The polygon sub-env ``env_index`` plays in now."""
+        return self.bank.polygons[int(self._polygon_index[env_index])]
+
+    # ------------------------------------------------------------------ specs
+    def _make_specs(self) -> None:
+        b = self.batch_size
+        r, w = self.resolution, n_words(self.resolution)
+        dev = self.device
+        obs, act, rew, done = {}, {}, {}, {}
+        for agent in AGENTS:
+            obs[agent] = Composite(
+                observation=Unbounded(shape=(*b, 5), dtype=torch.float32, device=dev),
+                contaminated=Unbounded(shape=(*b, r, w), dtype=torch.int64, device=dev),
+                shape=b,
+            )
+            act[agent] = Composite(
+                action=Bounded(low=-1.0, high=1.0, shape=(*b, 2), dtype=torch.float32, device=dev), shape=b
+            )
+            rew[agent] = Composite(reward=Unbounded(shape=(*b, 1), dtype=torch.float32, device=dev), shape=b)
+            done[agent] = Composite(
+                {key: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)
+                 for key in ("done", "terminated", "truncated")},
+                shape=b,
+            )
+        self.observation_spec = Composite(
+            **obs,
+            polygon_index=Unbounded(shape=b, dtype=torch.int64, device=dev),
+            state=Unbounded(shape=(*b, 5), dtype=torch.float32, device=dev),
+            is_init=Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev),
+            shape=b,
+        )
+        self.action_spec = Composite(**act, shape=b)
+        self.reward_spec = Composite(**rew, shape=b)
+        self.done_spec = Composite(
+            **done,
+            **{key: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)
+               for key in ("done", "terminated", "truncated")},
+            shape=b,
+        )
+
+    # ------------------------------------------------------------------ TorchRL API
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = self._reset_mask(tensordict)
+        n = int(mask.sum())
+        if n:
+            if self.config.polygon_order == "sequential":
+                picks = self.pool[(self._next_sequential + np.arange(n)) % len(self.pool)]
+                self._next_sequential += n
+            elif self.config.polygon_order == "random":
+                picks = self.pool[self._rng.integers(0, len(self.pool), size=n)]
+            else:
+                raise ValueError(
+                    f"env.polygon_order={self.config.polygon_order!r} is unknown; use 'random' or 'sequential'."
+                )
+            self._polygon_index[mask] = picks
+            candidates = self._rng.random((self.batch_size[0], _START_CANDIDATES, 2))
+            bank = self.bank
+            reset_kernel(bank.vertices, bank.n_vertices, bank.free, bank.y_range, self._polygon_index,
+                         mask, candidates, self.config.hidden_start, self.config.min_start_distance,
+                         self.config.full_visibility, self.config.reveal_radius_px,
+                         self.config.window_halo_px, self._positions, self._contaminated, self._sight)
+            self._steps[mask] = 0
+        done = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
+        return self._observation_td(done, done, done, rewards=None, is_init=torch.from_numpy(mask).unsqueeze(-1))
+
+    def _reset_mask(self, tensordict: TensorDictBase | None) -> np.ndarray:
+        b = self.batch_size[0]
+        if tensordict is None:
+            return np.ones(b, dtype=np.bool_)
+        for key in ("_reset", ("pursuer", "_reset"), ("evader", "_reset")):
+            value = tensordict.get(key, None)
+            if value is not None:
+                return value.reshape(b).cpu().numpy().astype(np.bool_)
+        return np.ones(b, dtype=np.bool_)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = np.stack(
+            [tensordict.get((agent, "action")).detach().cpu().numpy().astype(np.float64) for agent in AGENTS],
+            axis=1,
+        )
+        if not np.isfinite(actions).all():
+            raise ValueError("an action contains NaN or inf; the policy must output finite target points")
+        captured = np.zeros(self.batch_size[0], dtype=np.bool_)
+        bank = self.bank
+        cfg = self.config
+        step_kernel(bank.vertices, bank.n_vertices, bank.free, bank.passable, bank.y_range,
+                    self._polygon_index, self._positions, np.clip(actions, -1.0, 1.0), self._contaminated,
+                    cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
+                    cfg.reveal_radius_px, cfg.window_halo_px, self._sight, captured)
+        self._steps += 1
+        terminated = torch.from_numpy(captured).unsqueeze(-1)
+        truncated = torch.from_numpy(self._steps >= cfg.max_steps).unsqueeze(-1) & ~terminated
+        pursuer_reward = np.where(captured, cfg.capture_reward, -cfg.time_penalty).astype(np.float32)
+        is_init = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
+        return self._observation_td(terminated | truncated, terminated, truncated, pursuer_reward, is_init)
+
+    def _observation_td(self, done, terminated, truncated, rewards, is_init) -> TensorDictBase:
+        b = self.batch_size[0]
+        pos = self._positions
+        seen = self._sight | self.config.full_visibility
+        out = {}
+        for k, agent in enumerate(AGENTS):
+            obs = np.zeros((b, 5), dtype=np.float32)
+            obs[:, 0:2] = pos[:, k]
+            obs[:, 2] = seen
+            obs[:, 3:5] = np.where(seen[:, None], pos[:, 1 - k], 0.0)
+            entry = {
+                "observation": torch.from_numpy(obs),
+                "contaminated": torch.from_numpy(self._contaminated[:, k].view(np.int64).copy()),
+                "done": done.clone(),
+                "terminated": terminated.clone(),
+                "truncated": truncated.clone(),
+            }
+            if rewards is not None:
+                sign = 1.0 if agent == "pursuer" else -1.0
+                entry["reward"] = torch.from_numpy(sign * rewards).unsqueeze(-1)
+            out[agent] = TensorDict(entry, batch_size=[b])
+        state = np.concatenate(
+            [pos.reshape(b, 4), (self._steps / self.config.max_steps)[:, None]], axis=1
+        ).astype(np.float32)
+        td = TensorDict(
+            {**out, "polygon_index": torch.from_numpy(self._polygon_index.copy()),
+             "state": torch.from_numpy(state), "is_init": is_init, "done": done, "terminated": terminated, "truncated": truncated},
+            batch_size=[b],
+        )
+        return td.to(self.device) if self.device is not None and self.device.type != "cpu" else td
+
+
+def make_env(config: EnvConfig | None = None, bank: PolygonBank | None = None, transform: bool = True,
+             **overrides) -> EnvBase:
+    """The env with its :class:`~pebs.envs.transforms.BeliefImages` transform.
+
+    ``overrides`` are :class:`~pebs.config.EnvConfig` fields (``batch_size``, ``n_vertices``,
+    ``n_reflex``, ``resolution``, ``seed``, ``full_visibility``, ``polygon_file``, ...). A
+    Hydra ``DictConfig`` for the ``env`` group is accepted as ``config``.
+    """
+    config = as_env_config(config, **overrides)
+    env = PursuitEvasionEnv(config, bank=bank)
+    if not transform:
+        return env
+    from torchrl.envs import TransformedEnv
+
+    from pebs.envs.transforms import BeliefImages
+
+    return TransformedEnv(env, BeliefImages(env.bank, self_radius_px=config.self_radius_px))
+
+
+def as_env_config(config=None, **overrides) -> EnvConfig:
+    """An :class:`EnvConfig` from a dataclass, a dict-like (Hydra node) and/or overrides."""
+    names = {f.name for f in fields(EnvConfig)}
+    if config is None:
+        base = EnvConfig()
+    elif isinstance(config, EnvConfig):
+        base = config
+    else:
+        items = dict(config.items())
+        unknown = set(items) - names
+        if unknown:
+            raise ValueError(f"unknown env config keys {sorted(unknown)}; valid keys: {sorted(names)}")
+        base = EnvConfig(**items)
+    unknown = set(overrides) - names
+    if unknown:
+        raise ValueError(f"unknown env config keys {sorted(unknown)}; valid keys: {sorted(names)}")
+    return replace(base, **overrides)
+
+
+__all__ = ["AGENTS", "PursuitEvasionEnv", "make_env", "as_env_config", "polygon_seed"]

@@ -1,0 +1,422 @@
+"""Compiled raster kernels: bit-packed visibility, passable masks, geodesic growth, images.
+
+Bit layout: an ``R x R`` mask is stored as ``(R, W)`` ``uint64`` words, ``W = ceil(R / 64)``;
+column ``j`` of row ``i`` is bit ``j % 64`` of word ``j // 64``. Rows follow y and columns
+follow x (SPEC §1). Bits beyond column ``R - 1`` are always zero. 2 KB a mask at R = 128.
+
+The visibility kernel uses the shadow-interval idea (SPEC §8): every boundary edge that
+faces the viewer casts a convex shadow (three open half-planes); a pixel row meets a
+shadow in one open interval of x, which is OR-ed into the row's words. Only front-facing
+edges matter: a segment leaving W first crosses a front-facing edge. The tests pin this
+kernel to :func:`pebs.envs.geometry.visibility_mask_reference`.
+
+Growth of the contaminated region follows paths inside W: a pixel may pass to a
+neighbour only when the segment between the two pixel centres lies in W ("passable"
+masks, one per direction), which stops leaks through thin walls and across corners.
+Square (8-neighbour) and cross (4-neighbour) steps alternate, starting with a square, to
+approximate a Euclidean step length.
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from pebs.envs.geometry import point_in_polygon, segment_in_polygon
+
+# Forward directions (d_row, d_col) of the passable masks; the backward four are their
+# negations, read from the same masks shifted by one step.
+PASS_DIRECTIONS = np.array([[0, 1], [1, 0], [1, 1], [1, -1]], dtype=np.int64)  # E, N, NE, NW
+
+
+def n_words(resolution: int) -> int:
+    return (resolution + 63) // 64
+
+
+def pack_bits(mask: np.ndarray) -> np.ndarray:
+    """``(..., R, R)`` bool -> ``(..., R, W)`` uint64 (bit j%64 of word j//64 = column j)."""
+    mask = np.asarray(mask, dtype=bool)
+    r = mask.shape[-1]
+    w = n_words(r)
+    padded = np.zeros(mask.shape[:-1] + (w * 64,), dtype=bool)
+    padded[..., :r] = mask
+    # little-endian bit order inside each byte, bytes little-endian inside each word
+    packed = np.packbits(padded, axis=-1, bitorder="little")
+    return np.ascontiguousarray(packed).view(np.uint64).reshape(mask.shape[:-1] + (w,))
+
+
+def unpack_bits(bits: np.ndarray, resolution: int) -> np.ndarray:
+    """Inverse of :func:`pack_bits`: ``(..., R, W)`` uint64 (or int64) -> ``(..., R, R)`` bool."""
+    bits = np.ascontiguousarray(bits).view(np.uint8)
+    unpacked = np.unpackbits(bits, axis=-1, bitorder="little").astype(bool)
+    return unpacked[..., :resolution]
+
+
+# --------------------------------------------------------------------------------------
+# Word helpers
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True, inline="always")
+def _fill_columns(row_words, j0, j1):
+    """OR the bits of columns j0..j1 (inclusive) into one row of words."""
+    w0 = j0 >> 6
+    w1 = j1 >> 6
+    for w in range(w0, w1 + 1):
+        lo = j0 - (w << 6) if w == w0 else 0
+        hi = j1 - (w << 6) if w == w1 else 63
+        width = hi - lo + 1
+        if width == 64:
+            row_words[w] = np.uint64(0xFFFFFFFFFFFFFFFF)
+        else:
+            row_words[w] |= ((np.uint64(1) << np.uint64(width)) - np.uint64(1)) << np.uint64(lo)
+
+
+@numba.njit(cache=True)
+def _last_word_mask(resolution):
+    rem = resolution - ((resolution - 1) >> 6 << 6)
+    if rem == 64:
+        return np.uint64(0xFFFFFFFFFFFFFFFF)
+    return (np.uint64(1) << np.uint64(rem)) - np.uint64(1)
+
+
+# --------------------------------------------------------------------------------------
+# Free space, passable masks (once per polygon)
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def free_bits_kernel(vertices, resolution):
+    """Bit-packed free mask: pixel centre inside W. ``(R, W)`` uint64."""
+    n_w = (resolution + 63) // 64
+    out = np.zeros((resolution, n_w), dtype=np.uint64)
+    inv = 1.0 / resolution
+    for i in range(resolution):
+        y = (i + 0.5) * inv
+        for j in range(resolution):
+            if point_in_polygon(vertices, (j + 0.5) * inv, y):
+                out[i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+    return out
+
+
+@numba.njit(cache=True)
+def passable_bits_kernel(vertices, free_bits, resolution):
+    """``(4, R, W)`` uint64: bit (d, i, j) set when pixel (i, j) and its neighbour in
+    direction ``PASS_DIRECTIONS[d]`` are both free and the segment between their centres
+    lies in W."""
+    n_w = free_bits.shape[1]
+    out = np.zeros((4, resolution, n_w), dtype=np.uint64)
+    inv = 1.0 / resolution
+    for d in range(4):
+        di = 1 if d >= 1 else 0
+        dj = 1 if (d == 0 or d == 2) else (-1 if d == 3 else 0)
+        for i in range(resolution):
+            i2 = i + di
+            if i2 >= resolution:
+                continue
+            for j in range(resolution):
+                j2 = j + dj
+                if j2 < 0 or j2 >= resolution:
+                    continue
+                if (free_bits[i, j >> 6] >> np.uint64(j & 63)) & np.uint64(1) == 0:
+                    continue
+                if (free_bits[i2, j2 >> 6] >> np.uint64(j2 & 63)) & np.uint64(1) == 0:
+                    continue
+                if segment_in_polygon(
+                    vertices, (j + 0.5) * inv, (i + 0.5) * inv, (j2 + 0.5) * inv, (i2 + 0.5) * inv
+                ):
+                    out[d, i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
+    return out
+
+
+# --------------------------------------------------------------------------------------
+# Visibility
+# --------------------------------------------------------------------------------------
+
+
+# A convex region is OR-ed into the rows as up to four linear constraints on x per row:
+# kind 0: x > alpha + beta * y; kind 1: x < alpha + beta * y; kind 2: alpha + beta * y > 0
+# (a condition on the row alone, for constraints that do not involve x).
+_LOWER, _UPPER, _ROW_ONLY = 0, 1, 2
+
+
+@numba.njit(cache=True, inline="always")
+def _set_constraint(kinds, alphas, betas, c, a0, a1, b, sign):
+    """Store ``sign * (a0 + a1 * y + b * x) > 0`` as constraint ``c``."""
+    if b != 0.0:
+        alphas[c] = -a0 / b
+        betas[c] = -a1 / b
+        kinds[c] = _LOWER if sign * b > 0.0 else _UPPER
+    else:
+        alphas[c] = sign * a0
+        betas[c] = sign * a1
+        kinds[c] = _ROW_ONLY
+
+
+@numba.njit(cache=True, inline="always")
+def _orient_constraint(kinds, alphas, betas, c, ux, uy, vx, vy, sign):
+    """Constraint ``sign * orient(u, v, q) > 0`` for q = (x, y)."""
+    # orient(u, v, q) = (vx-ux)(y-uy) - (vy-uy)(x-ux) = a0 + a1 y + b x
+    _set_constraint(kinds, alphas, betas, c, (vy - uy) * ux - (vx - ux) * uy, vx - ux, -(vy - uy), sign)
+
+
+@numba.njit(cache=True)
+def _fill_convex(out, kinds, alphas, betas, n_constraints, i0, i1, resolution, closed):
+    """OR the pixel centres of rows i0..i1 satisfying every constraint into ``out``.
+
+    ``closed`` takes the interval ends as inside (halos) rather than outside (shadows).
+    """
+    inv = 1.0 / resolution
+    for i in range(i0, i1 + 1):
+        y = (i + 0.5) * inv
+        lo = -1e30
+        hi = 1e30
+        for c in range(n_constraints):
+            v = alphas[c] + betas[c] * y
+            kind = kinds[c]
+            if kind == _LOWER:
+                lo = max(lo, v)
+            elif kind == _UPPER:
+                hi = min(hi, v)
+            elif v <= 0.0:
+                hi = -1e30
+        if hi <= lo:
+            continue
+        if closed:
+            j0f = np.ceil(lo * resolution - 0.5)
+            j1f = np.floor(hi * resolution - 0.5)
+        else:  # open interval: lo < (j + 0.5) / R < hi
+            j0f = np.floor(lo * resolution - 0.5) + 1.0
+            j1f = np.ceil(hi * resolution - 0.5) - 1.0
+        j0f = max(j0f, 0.0)
+        j1f = min(j1f, resolution - 1.0)
+        if j1f >= j0f:
+            _fill_columns(out[i], int(j0f), int(j1f))
+
+
+@numba.njit(cache=True, inline="always")
+def _ray_exit_y(vx, vy, dx, dy, y_lo, y_hi):
+    """y where the ray v + t d (t >= 0) leaves the box [0, 1] x [y_lo, y_hi] (vy if d = 0)."""
+    t_exit = 1e30
+    if dx > 0.0:
+        t_exit = min(t_exit, (1.0 - vx) / dx)
+    elif dx < 0.0:
+        t_exit = min(t_exit, -vx / dx)
+    if dy > 0.0:
+        t_exit = min(t_exit, (y_hi - vy) / dy)
+    elif dy < 0.0:
+        t_exit = min(t_exit, (y_lo - vy) / dy)
+    if t_exit >= 1e29:
+        return vy
+    return vy + max(t_exit, 0.0) * dy
+
+
+@numba.njit(cache=True)
+def _or_shadows(vertices, px, py, out, resolution, y_lo, y_hi, kinds, alphas, betas):
+    """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py).
+
+    The shadow of edge ab is the open convex region beyond ab between the rays p->a and
+    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4.
+    """
+    n = vertices.shape[0]
+    for k in range(n):
+        k2 = k + 1 if k + 1 < n else 0
+        ax, ay = vertices[k, 0], vertices[k, 1]
+        bx, by = vertices[k2, 0], vertices[k2, 1]
+        # front-facing: viewer strictly on the interior (left) side of a->b
+        if (bx - ax) * (py - ay) - (by - ay) * (px - ax) <= 0.0:
+            continue
+        # rows: bounded by a, b, where the rays leave the bounding box, and the box
+        # corners inside the wedge beyond ab
+        s_lo = min(ay, by)
+        s_hi = max(ay, by)
+        ey = _ray_exit_y(ax, ay, ax - px, ay - py, y_lo, y_hi)
+        s_lo = min(s_lo, ey)
+        s_hi = max(s_hi, ey)
+        ey = _ray_exit_y(bx, by, bx - px, by - py, y_lo, y_hi)
+        s_lo = min(s_lo, ey)
+        s_hi = max(s_hi, ey)
+        for corner in range(4):
+            cx = 0.0 if (corner & 1) == 0 else 1.0
+            cy = y_lo if (corner & 2) == 0 else y_hi
+            if ((ax - px) * (cy - py) - (ay - py) * (cx - px) > 0.0
+                    and (bx - px) * (cy - py) - (by - py) * (cx - px) < 0.0
+                    and (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) < 0.0):
+                s_lo = min(s_lo, cy)
+                s_hi = max(s_hi, cy)
+        i0 = max(int(np.floor(max(s_lo, y_lo) * resolution - 0.5)), 0)
+        i1 = min(int(np.ceil(min(s_hi, y_hi) * resolution - 0.5)), resolution - 1)
+        _orient_constraint(kinds, alphas, betas, 0, ax, ay, bx, by, -1.0)  # beyond ab
+        _orient_constraint(kinds, alphas, betas, 1, px, py, ax, ay, 1.0)  # left of p->a
+        _orient_constraint(kinds, alphas, betas, 2, px, py, bx, by, -1.0)  # right of p->b
+        _fill_convex(out, kinds, alphas, betas, 3, i0, i1, resolution, False)
+
+
+@numba.njit(cache=True)
+def _or_window_halos(vertices, px, py, out, resolution, y_lo, y_hi, halo_px, kinds, alphas, betas):
+    """OR into ``out`` the pixel centres within ``halo_px`` of a window seen from (px, py).
+
+    A window is where sight past a reflex vertex a continues into W, along the ray from a
+    away from the viewer. Hidden points of W can lie a fraction of a pixel beyond a window
+    where no pixel centre is hidden; keeping the pixels along windows contaminated keeps the
+    region conservative (the hidden opponent is then always within a pixel of it). The halo
+    follows the whole ray: a hidden vertex's ray, and a ray past the wall it hits, run
+    through hidden points only, so the halo never keeps more than a pixel beside hidden
+    points.
+    """
+    n = vertices.shape[0]
+    half = halo_px / resolution
+    for k in range(n):
+        ax, ay = vertices[k, 0], vertices[k, 1]
+        km = k - 1 if k > 0 else n - 1
+        kp = k + 1 if k + 1 < n else 0
+        ux, uy = vertices[km, 0], vertices[km, 1]
+        wx, wy = vertices[kp, 0], vertices[kp, 1]
+        # reflex on a CCW ring: a right turn u -> a -> w
+        if (ax - ux) * (wy - ay) - (ay - uy) * (wx - ax) >= 0.0:
+            continue
+        dx = ax - px
+        dy = ay - py
+        dist = np.sqrt(dx * dx + dy * dy)
+        if dist < 1e-12:
+            continue
+        if (dx * (uy - py) - dy * (ux - px)) * (dx * (wy - py) - dy * (wx - px)) <= 0.0:
+            continue  # the line p-a separates the two edges at a: sight stops there
+        tx = dx / dist
+        ty = dy / dist
+        ey = _ray_exit_y(ax, ay, tx, ty, y_lo, y_hi)
+        i0 = max(int(np.floor((min(ay, ey) - half) * resolution - 0.5)), 0)
+        i1 = min(int(np.ceil((max(ay, ey) + half) * resolution - 0.5)), resolution - 1)
+        # along the ray: t . (q - a) > -half
+        _set_constraint(kinds, alphas, betas, 0, half - tx * ax - ty * ay, ty, tx, 1.0)
+        # across: |n . (q - a)| < half with n = (-ty, tx)
+        k0 = ty * ax - tx * ay
+        _set_constraint(kinds, alphas, betas, 1, half - k0, -tx, ty, 1.0)
+        _set_constraint(kinds, alphas, betas, 2, half + k0, tx, -ty, 1.0)
+        _fill_convex(out, kinds, alphas, betas, 3, i0, i1, resolution, True)
+
+
+@numba.njit(cache=True)
+def hidden_bits(vertices, px, py, free_bits, y_lo, y_hi, halo_px, out):
+    """``out`` (R, W) <- free pixels the viewer may not see: shadows plus window halos."""
+    resolution = free_bits.shape[0]
+    out[:, :] = 0
+    kinds = np.empty(4, dtype=np.int64)
+    alphas = np.empty(4)
+    betas = np.empty(4)
+    _or_shadows(vertices, px, py, out, resolution, y_lo, y_hi, kinds, alphas, betas)
+    if halo_px > 0.0:
+        _or_window_halos(vertices, px, py, out, resolution, y_lo, y_hi, halo_px, kinds, alphas, betas)
+    for i in range(resolution):
+        for w in range(out.shape[1]):
+            out[i, w] &= free_bits[i, w]
+
+
+@numba.njit(cache=True)
+def visibility_bits(vertices, px, py, free_bits):
+    """Bit-packed visibility mask ``(R, W)`` of the viewer at (px, py) inside W."""
+    resolution = free_bits.shape[0]
+    shadow = np.zeros_like(free_bits)
+    kinds = np.empty(4, dtype=np.int64)
+    alphas = np.empty(4)
+    betas = np.empty(4)
+    _or_shadows(vertices, px, py, shadow, resolution, vertices[:, 1].min(), vertices[:, 1].max(),
+                kinds, alphas, betas)
+    return free_bits & ~shadow
+
+
+# --------------------------------------------------------------------------------------
+# Growth of the contaminated region
+# --------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def grow_bits(region, passable, n_steps, work, resolution):
+    """Grow ``region`` (R, W) in place by ``n_steps`` pixel steps along passable links.
+
+    Steps alternate square (8-neighbour) and cross (4-neighbour), starting with a square.
+    ``passable`` is ``(4, R, W)`` from :func:`passable_bits_kernel`; ``work`` is an
+    ``(R, W)`` uint64 buffer. The result stays inside the free space. Only the rows between
+    the first and last non-empty row (plus one) are touched; each direction is one flat
+    loop over those words (so LLVM vectorises it), plus a carry loop across words.
+    """
+    n_w = region.shape[1]
+    last_mask = _last_word_mask(resolution)
+    one = np.uint64(1)
+    top = np.uint64(63)
+    reg = region.reshape(-1)
+    new = work.reshape(-1)
+    p_e = passable[0].reshape(-1)
+    p_n = passable[1].reshape(-1)
+    p_ne = passable[2].reshape(-1)
+    p_nw = passable[3].reshape(-1)
+    for step in range(n_steps):
+        lo = -1
+        hi = -1
+        for k in range(resolution * n_w):
+            if reg[k] != 0:
+                if lo < 0:
+                    lo = k // n_w
+                hi = k // n_w
+        if lo < 0:
+            return
+        r0 = max(lo - 1, 0)
+        r1 = min(hi + 1, resolution - 1)
+        k0 = r0 * n_w  # words of rows r0..r1
+        k1 = (r1 + 1) * n_w
+        kv = min(k1, (resolution - 1) * n_w)  # rows with a row above: r0..min(r1, R-2)
+        for k in range(k0, k1):
+            new[k] = reg[k] | ((reg[k] & p_e[k]) << one) | ((reg[k] >> one) & p_e[k])  # E, W
+        for k in range(k0, kv):
+            new[k + n_w] |= reg[k] & p_n[k]  # N
+            new[k] |= reg[k + n_w] & p_n[k]  # S
+        square = step % 2 == 0
+        if square:
+            for k in range(k0, kv):
+                new[k + n_w] |= ((reg[k] & p_ne[k]) << one) | ((reg[k] & p_nw[k]) >> one)  # NE, NW
+                new[k] |= (((reg[k + n_w] >> one) & p_ne[k])  # SW
+                           | ((reg[k + n_w] << one) & p_nw[k]))  # SE
+        if n_w > 1:  # bits crossing word boundaries, towards +x (from word w-1) and -x
+            for i in range(r0, r1 + 1):
+                for w in range(1, n_w):
+                    k = i * n_w + w
+                    new[k] |= ((reg[k - 1] & p_e[k - 1]) >> top)  # E
+                    new[k - 1] |= (reg[k] << top) & p_e[k - 1]  # W
+                    if square and i < resolution - 1:
+                        new[k + n_w] |= (reg[k - 1] & p_ne[k - 1]) >> top  # NE
+                        new[k - 1] |= (reg[k + n_w] << top) & p_ne[k - 1]  # SW
+                        new[k - 1 + n_w] |= (reg[k] & p_nw[k]) << top  # NW
+                        new[k] |= (reg[k - 1 + n_w] >> top) & p_nw[k]  # SE
+        if last_mask != np.uint64(0xFFFFFFFFFFFFFFFF):
+            for i in range(r0, r1 + 1):
+                new[i * n_w + n_w - 1] &= last_mask
+        for k in range(k0, k1):
+            reg[k] = new[k]
+
+
+@numba.njit(cache=True)
+def disk_bits(out, cx, cy, radius_px, free_bits):
+    """Overwrite ``out`` (R, W) with the free pixels whose centres lie within ``radius_px``
+    pixels of (cx, cy); the pixel holding (cx, cy) is always included if free."""
+    resolution = out.shape[0]
+    out[:, :] = 0
+    ci = cy * resolution - 0.5
+    cj = cx * resolution - 0.5
+    r2 = radius_px * radius_px
+    i0 = max(int(np.floor(ci - radius_px)), 0)
+    i1 = min(int(np.ceil(ci + radius_px)), resolution - 1)
+    for i in range(i0, i1 + 1):
+        di = i - ci
+        rem = r2 - di * di
+        if rem < 0.0:
+            continue
+        half = np.sqrt(rem)
+        j0 = max(int(np.ceil(cj - half)), 0)
+        j1 = min(int(np.floor(cj + half)), resolution - 1)
+        if j1 >= j0:
+            _fill_columns(out[i], j0, j1)
+    own_i = min(max(int(cy * resolution), 0), resolution - 1)
+    own_j = min(max(int(cx * resolution), 0), resolution - 1)
+    out[own_i, own_j >> 6] |= np.uint64(1) << np.uint64(own_j & 63)
+    for i in range(resolution):
+        for w in range(out.shape[1]):
+            out[i, w] &= free_bits[i, w]

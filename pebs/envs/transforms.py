@@ -1,0 +1,125 @@
+"""Transforms that turn the env's compact state into the players' images (SPEC §3).
+
+:class:`BeliefImages` writes ``(agent, "pixels")`` uint8 ``[B, 3, R, R]`` with values in
+{0, 1}, channels ``[free space I(W), own position I(self), contaminated region I(C)]``,
+pixel (row i, column j) centred at ``x = (j + .5) / R``, ``y = (i + .5) / R``.
+
+It reads ``"polygon_index"``, ``(agent, "observation")`` (own position in columns 0-1)
+and ``(agent, "contaminated")``, so it can run inside the env *or* on a replay-buffer
+sample (``forward`` renders the root and ``"next"``) -- the buffer keeps kilobytes per
+transition, not two 3 x R x R images.
+
+Two backends of the same computation: a numba kernel for CPU tensors (the hot path, R a
+multiple of 8) and a torch one for other devices and resolutions; a test pins them to each
+other.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite
+from torchrl.envs.transforms import Transform
+
+from pebs.envs.dynamics import render_kernel
+from pebs.envs.polygon_bank import PolygonBank
+
+AGENTS = ("pursuer", "evader")
+_BIT_INDEX_CACHE: dict[str, torch.Tensor] = {}
+
+
+def unpack_bits_torch(bits: torch.Tensor, resolution: int) -> torch.Tensor:
+    """``[..., R, W]`` int64 bit words -> ``[..., R, R]`` bool (column j = bit j%64 of word j//64)."""
+    key = str(bits.device)
+    if key not in _BIT_INDEX_CACHE:
+        _BIT_INDEX_CACHE[key] = torch.arange(64, device=bits.device, dtype=torch.int64)
+    shifts = _BIT_INDEX_CACHE[key]
+    unpacked = (bits.unsqueeze(-1) >> shifts) & 1  # arithmetic shift; "& 1" keeps the bit
+    return unpacked.flatten(-2)[..., :resolution].bool()
+
+
+def disk_mask_torch(centres: torch.Tensor, radius_px: float, resolution: int) -> torch.Tensor:
+    """``[..., 2]`` (x, y) points -> ``[..., R, R]`` bool disks, own pixel always set."""
+    coords = (torch.arange(resolution, device=centres.device, dtype=torch.float64) + 0.5)
+    cj = centres[..., 0:1].double() * resolution - 0.5  # column coordinate of the centre
+    ci = centres[..., 1:2].double() * resolution - 0.5  # row coordinate
+    dj = (coords - 0.5 - cj).unsqueeze(-2)  # [..., 1, R]
+    di = (coords - 0.5 - ci).unsqueeze(-1)  # [..., R, 1]
+    disk = di.square() + dj.square() <= radius_px * radius_px
+    own_i = (centres[..., 1].double() * resolution).long().clamp(0, resolution - 1)
+    own_j = (centres[..., 0].double() * resolution).long().clamp(0, resolution - 1)
+    flat = disk.flatten(-2)
+    flat.scatter_(-1, (own_i * resolution + own_j).unsqueeze(-1), True)
+    return flat.view(disk.shape)
+
+
+def render_images_torch(free_bits, contaminated, own_positions, self_radius_px, resolution):
+    """Torch backend of the images: inputs ``[B, R, W]``, ``[B, R, W]``, ``[B, 2]`` -> uint8 ``[B, 3, R, R]``."""
+    free = unpack_bits_torch(free_bits, resolution)
+    own = disk_mask_torch(own_positions, self_radius_px, resolution)
+    region = unpack_bits_torch(contaminated, resolution)
+    return torch.stack([free, own, region], dim=-3).to(torch.uint8)
+
+
+def render_images(bank: PolygonBank, polygon_index, contaminated, own_positions, self_radius_px):
+    """Images of one player for a batch: ``[B]``, ``[B, R, W]``, ``[B, 2]`` -> uint8 ``[B, 3, R, R]``.
+
+    Any leading batch shape is accepted; CPU tensors use the numba kernel.
+    """
+    resolution = bank.resolution
+    batch_shape = polygon_index.shape
+    flat_index = polygon_index.reshape(-1)
+    flat_region = contaminated.reshape(-1, *contaminated.shape[-2:])
+    flat_pos = own_positions.reshape(-1, 2)
+    if flat_region.device.type == "cpu" and resolution % 8 == 0:
+        out = np.empty((flat_index.shape[0], 3, resolution, resolution), dtype=np.uint8)
+        render_kernel(bank.free, flat_index.cpu().numpy(), flat_region.contiguous().numpy().view(np.uint64),
+                      flat_pos.double().numpy(), float(self_radius_px), out.view(np.uint64))
+        images = torch.from_numpy(out)
+    else:
+        free = bank.free_bits_torch(flat_region.device)[flat_index.to(flat_region.device)]
+        images = render_images_torch(free, flat_region, flat_pos, self_radius_px, resolution)
+    return images.reshape(*batch_shape, 3, resolution, resolution)
+
+
+class BeliefImages(Transform):
+    """Render ``(agent, "pixels")`` for both players from the compact env state."""
+
+    def __init__(self, bank: PolygonBank, self_radius_px: float = 2.0, agents=AGENTS):
+        in_keys = ["polygon_index"] + [(a, k) for a in agents for k in ("observation", "contaminated")]
+        super().__init__(in_keys=in_keys, out_keys=[(a, "pixels") for a in agents])
+        self.bank = bank
+        self.self_radius_px = self_radius_px
+        self.agents = tuple(agents)
+
+    def render(self, td: TensorDictBase) -> TensorDictBase:
+        index = td.get("polygon_index")
+        for agent in self.agents:
+            images = render_images(self.bank, index, td.get((agent, "contaminated")),
+                                   td.get((agent, "observation"))[..., 0:2], self.self_radius_px)
+            td.set((agent, "pixels"), images)
+        return td
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self.render(next_tensordict)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self.render(tensordict_reset)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """Render a stored batch (e.g. a replay-buffer sample): the root and ``"next"``."""
+        if "polygon_index" in tensordict.keys():
+            self.render(tensordict)
+        nxt = tensordict.get("next", None)
+        if nxt is not None and "polygon_index" in nxt.keys():
+            self.render(nxt)
+        return tensordict
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        r = self.bank.resolution
+        for agent in self.agents:
+            group = observation_spec[agent]
+            group["pixels"] = Bounded(
+                low=0, high=1, shape=(*group.shape, 3, r, r), dtype=torch.uint8, device=group.device
+            )
+        return observation_spec

@@ -1,0 +1,1 @@
+"""Objectives: the belief image loss and per-player SAC / baseline losses."""

@@ -1,0 +1,1 @@
+"""Networks as TensorDictModules: belief encoder, point decoder, renderer, policies, critics."""

@@ -1,0 +1,166 @@
+"""SAC policy and critic for one player group (paper §V.E, SPEC §7).
+
+Policy pi_theta: an MLP on the concatenated ``in_keys`` (for PEBS ``(agent, "belief")`` and
+``(agent, "observation")``) -> loc, scale -> TanhNormal on [-1, 1]^2, written to
+``(agent, "action")`` with its log-probability at ``(agent, "action_log_prob")``. The action is
+a target point; the env maps it to [0, 1]^2.
+
+Critic Q: an MLP on the same inputs plus ``(agent, "action")`` -> ``(agent, "state_action_value")``
+[.., 1].
+
+Both read the belief from the tensordict, so the belief module runs first: on the batch and
+on ``batch["next"]`` before a SAC loss, and as ``TensorDictSequential(encoder, actor)`` when
+acting. With torchrl 0.14.1, ``SACLoss`` picks the actor's action and log-prob keys up by itself
+(``actor.dist_sample_keys`` / ``actor.log_prob_keys``); set the rest with :func:`sac_loss_keys`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import torch
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.utils import NestedKey
+from torch import nn
+from torchrl.data import Bounded, Composite, TensorSpec
+from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
+
+ACTION_DIM = 2  # a target point (x, y)
+
+
+def _mlp(in_features: int | None, out_features: int, hidden: int, n_layers: int) -> MLP:
+    """``n_layers`` linear layers (n_layers - 1 hidden ones of width ``hidden``), ReLU between.
+
+    torchrl's MLP concatenates several inputs along the last dim; ``in_features=None`` makes
+    the first layer lazy (run one forward pass before building an optimizer or a loss).
+    """
+    if n_layers < 1:
+        raise ValueError(f"An MLP needs n_layers >= 1, got {n_layers}.")
+    return MLP(
+        in_features=in_features,
+        out_features=out_features,
+        num_cells=[hidden] * (n_layers - 1),
+        activation_class=nn.ReLU,
+    )
+
+
+class _GaussianHead(nn.Module):
+    """MLP on the concatenated inputs -> (loc, scale), each [.., action_dim]; scale > 0."""
+
+    def __init__(self, mlp: MLP) -> None:
+        super().__init__()
+        self.mlp = mlp
+        self.extractor = NormalParamExtractor()  # scale = biased softplus, >= 1e-4
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.extractor(self.mlp(*inputs))
+
+
+def _action_spec(agent: str, action_spec: TensorSpec | None) -> Composite:
+    """The actor's spec, a Composite holding ``(agent, "action")``.
+
+    ``None`` gives Bounded(-1, 1, shape [2]); a leaf spec is nested under the agent; a
+    Composite (e.g. the env's full action spec) is used as it is.
+    """
+    if action_spec is None:
+        action_spec = Bounded(-1.0, 1.0, shape=(ACTION_DIM,))
+    if isinstance(action_spec, Composite):
+        if action_spec.get((agent, "action"), None) is None:
+            raise KeyError(
+                f"The action spec given to make_actor has no ({agent!r}, 'action') entry; "
+                f"pass the env's action spec or the leaf Bounded spec of that key."
+            )
+        return action_spec
+    return Composite({agent: Composite({"action": action_spec})})
+
+
+def _bound(value: torch.Tensor) -> torch.Tensor | float:
+    """A uniform bound as a float (no per-call device copies or syncs in TanhNormal), else the tensor."""
+    flat = value.flatten()
+    return float(flat[0]) if bool((flat == flat[0]).all()) else value
+
+
+def make_actor(
+    agent: str,
+    in_keys: Sequence[NestedKey],
+    in_features: int | None = None,
+    hidden: int = 256,
+    n_layers: int = 3,
+    action_spec: TensorSpec | None = None,
+) -> ProbabilisticActor:
+    """SAC policy for ``agent``: TanhNormal on the bounds of ``(agent, "action")``.
+
+    Args:
+        agent: player group, "pursuer" or "evader".
+        in_keys: tensordict keys concatenated (last dim) as the MLP input, e.g.
+            ``[(agent, "belief"), (agent, "observation")]``.
+        in_features: total size of those inputs (e.g. 128 + 5); None for a lazy first layer.
+        hidden: width of the hidden layers.
+        n_layers: number of linear layers (3: two hidden layers and the output layer).
+        action_spec: spec of the action (leaf or Composite, see :func:`_action_spec`);
+            default Bounded(-1, 1, [2]). Its low/high are the TanhNormal bounds.
+
+    Writes ``(agent, "loc")``, ``(agent, "scale")`` [.., 2], ``(agent, "action")`` [.., 2] in
+    [low, high] and ``(agent, "action_log_prob")`` [..]. The default interaction type is
+    deterministic (tanh of loc); sampling needs ``set_exploration_type(ExplorationType.RANDOM)``
+    (collectors and SACLoss set it).
+    """
+    spec = _action_spec(agent, action_spec)
+    leaf = spec[(agent, "action")]
+    action_dim = leaf.shape[-1]
+    head = TensorDictModule(
+        _GaussianHead(_mlp(in_features, 2 * action_dim, hidden, n_layers)),
+        in_keys=list(in_keys),
+        out_keys=[(agent, "loc"), (agent, "scale")],
+    )
+    return ProbabilisticActor(
+        head,
+        in_keys=[(agent, "loc"), (agent, "scale")],
+        out_keys=[(agent, "action")],
+        spec=spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
+        return_log_prob=True,
+        log_prob_key=(agent, "action_log_prob"),
+    )
+
+
+def make_qvalue(
+    agent: str,
+    in_keys: Sequence[NestedKey],
+    in_features: int | None = None,
+    hidden: int = 256,
+    n_layers: int = 3,
+    action_dim: int = ACTION_DIM,
+) -> ValueOperator:
+    """SAC critic for ``agent``: Q(in_keys, action) -> ``(agent, "state_action_value")`` [.., 1].
+
+    Args:
+        agent: player group.
+        in_keys: state keys, as for :func:`make_actor`; ``(agent, "action")`` is appended.
+        in_features: total size of the state inputs (without the action); None for lazy.
+        hidden, n_layers: as for :func:`make_actor`.
+        action_dim: size of ``(agent, "action")``.
+    """
+    total = None if in_features is None else in_features + action_dim
+    return ValueOperator(
+        _mlp(total, 1, hidden, n_layers),
+        in_keys=[*in_keys, (agent, "action")],
+        out_keys=[(agent, "state_action_value")],
+    )
+
+
+def sac_loss_keys(agent: str) -> dict[str, NestedKey]:
+    """Keyword arguments for ``SACLoss.set_keys`` (torchrl 0.14.1) routing the loss to ``agent``.
+
+    The value key is nested too, so two groups' losses never share ``("next", "state_value")``.
+    """
+    return {
+        "action": (agent, "action"),
+        "log_prob": (agent, "action_log_prob"),
+        "state_action_value": (agent, "state_action_value"),
+        "value": (agent, "state_value"),
+        "reward": (agent, "reward"),
+        "done": (agent, "done"),
+        "terminated": (agent, "terminated"),
+    }

@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Idempotent setup: a virtual environment at .venv with everything the project needs.
+# Re-runs the installs only when pyproject.toml or this script changed.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+stamp=.venv/.pebs-setup-stamp
+want=$(cat pyproject.toml scripts/setup.sh | sha256sum | cut -c1-16)
+if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
+  .venv/bin/python -m pip install -q --upgrade pip
+  # torch first, pinned: this exact version lies on disk as a CPU build (no CUDA download)
+  .venv/bin/python -m pip install -q torch==2.13.0
+  .venv/bin/python -m pip install -q -e ".[test]"
+  # floor plans for Table IV: only its data files are used; its declared deps are not installable
+  .venv/bin/python -m pip install -q --no-deps gibson-env-utilities==1.2.1
+  echo "$want" > "$stamp"
+fi

@@ -1,0 +1,48 @@
+"""The command-line apps as a user types them (subprocesses, temporary run dirs)."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+BIN = Path(sys.executable).parent
+
+
+def run(app, *overrides, cwd):
+    env = dict(os.environ, HYDRA_FULL_ERROR="0")
+    env.pop("PEBS_DEBUG", None)
+    return subprocess.run([str(BIN / app), *overrides], cwd=cwd, env=env, capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_demo_writes_the_image_channels_figure(tmp_path):
+    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "env.resolution=64", "demo.steps=5", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert (tmp_path / "fig3_images.png").stat().st_size > 10_000
+
+
+def test_bench_prints_json_last(tmp_path):
+    out = run("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_size=4", "env.pool_size=2",
+              "env.resolution=64", "bench.steps=3", "bench.warmup=1", "bench.repeats=1",
+              "bench.naive_env_steps=4", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["env_steps_per_s"] > 0 and result["naive_env_steps_per_s"] > 0
+    assert result["speedup_vs_naive"] == result["env_steps_per_s"] / result["naive_env_steps_per_s"]
+
+
+def test_misspelt_key_fails_at_start_up_naming_it(tmp_path):
+    out = run("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_sise=4", cwd=tmp_path)
+    assert out.returncode != 0
+    assert "batch_sise" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_bad_polygon_file_is_one_sentence_no_traceback(tmp_path):
+    bad = tmp_path / "bowtie.json"
+    bad.write_text("[[0, 0], [1, 1], [1, 0], [0, 1]]")
+    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", f"env.polygon_file={bad}", cwd=tmp_path)
+    assert out.returncode == 2
+    assert "Traceback" not in out.stderr
+    assert "bowtie.json" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1

@@ -1,0 +1,64 @@
+"""The image transform: channels, the numba/torch backends pinned together, replay rendering."""
+import numpy as np
+import torch
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+
+from pebs.envs.pursuit_evasion import AGENTS, make_env
+from pebs.envs.raster import unpack_bits
+from pebs.envs.transforms import BeliefImages, render_images_torch
+
+
+def rollout(env, steps=12, seed=0):
+    generator = torch.Generator().manual_seed(seed)
+
+    def policy(td):
+        for agent in AGENTS:
+            td[agent, "action"] = torch.rand(td.batch_size[0], 2, generator=generator) * 2 - 1
+        return td
+
+    return env.rollout(steps, policy=policy, break_when_any_done=False)
+
+
+def test_channels_are_free_self_contaminated():
+    env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=6)
+    td = env.reset()
+    base = env.base_env
+    for k, agent in enumerate(AGENTS):
+        pixels = td[agent, "pixels"].numpy()
+        for b in range(4):
+            free = unpack_bits(base.bank.free[base._polygon_index[b]], 64)
+            assert (pixels[b, 0].astype(bool) == free).all()
+            x, y = base._positions[b, k]
+            assert pixels[b, 1, int(y * 64), int(x * 64)] == 1  # own pixel: row from y, column from x
+            region = unpack_bits(base._contaminated[b, k], 64)
+            assert (pixels[b, 2].astype(bool) == region).all()
+        assert set(np.unique(pixels)) <= {0, 1}
+
+
+def test_torch_backend_equals_numba_backend():
+    env = make_env(batch_size=6, pool_size=3, resolution=128, n_reflex=10)
+    data = rollout(env, 5)
+    bank = env.base_env.bank
+    free = bank.free_bits_torch("cpu")
+    for agent in AGENTS:
+        flat = data.reshape(-1)
+        fast = flat[agent, "pixels"]
+        slow = render_images_torch(free[flat["polygon_index"]], flat[agent, "contaminated"],
+                                   flat[agent, "observation"][:, :2], 2.0, 128)
+        assert torch.equal(fast, slow)
+
+
+def test_replay_buffer_stores_compact_state_and_renders_at_sample_time():
+    env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=6)
+    data = rollout(env, 10).reshape(-1)
+    compact = data.exclude(*[(a, "pixels") for a in AGENTS], *[("next", a, "pixels") for a in AGENTS])
+    buffer = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=16,
+                          transform=BeliefImages(env.base_env.bank))
+    buffer.extend(compact)
+    per_transition = sum(v.element_size() * v[0].numel() for v in compact.values(True, True))
+    assert per_transition < 8 * 1024  # kilobytes, not two pairs of 3 x R x R images
+    sample, info = buffer.sample(return_info=True)
+    index = torch.as_tensor(info["index"])
+    assert sample["pursuer", "pixels"].shape == (16, 3, 64, 64)
+    for key in [(a, "pixels") for a in AGENTS] + [("next", a, "pixels") for a in AGENTS]:
+        assert torch.equal(sample[key], data[index][key])  # rendered now == rendered in the env

@@ -1,0 +1,135 @@
+"""The compiled raster kernels against float64 references (SPEC §1 pixel convention)."""
+import numpy as np
+import pytest
+import shapely
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from pebs.envs import geometry, raster
+from pebs.envs.polygons import random_polygon
+
+# Hand-drawn polygons in the unit square (CCW): a comb, an L, a spiral-ish corridor.
+COMB = np.array([[0.05, 0.05], [0.95, 0.05], [0.95, 0.95], [0.8, 0.95], [0.8, 0.3], [0.65, 0.3],
+                 [0.65, 0.95], [0.5, 0.95], [0.5, 0.3], [0.35, 0.3], [0.35, 0.95], [0.2, 0.95],
+                 [0.2, 0.3], [0.05, 0.3]])
+ELL = np.array([[0.1, 0.1], [0.9, 0.1], [0.9, 0.4], [0.4, 0.4], [0.4, 0.9], [0.1, 0.9]])
+SPIRAL = np.array([[0.05, 0.05], [0.95, 0.05], [0.95, 0.95], [0.25, 0.95], [0.25, 0.45], [0.6, 0.45],
+                   [0.6, 0.6], [0.4, 0.6], [0.4, 0.8], [0.8, 0.8], [0.8, 0.25], [0.05, 0.25]])
+HAND_DRAWN = {"comb": COMB, "ell": ELL, "spiral": SPIRAL}
+
+
+def random_inside(vertices, rng, n):
+    points = []
+    while len(points) < n:
+        q = rng.uniform(0, 1, 2)
+        if geometry.point_in_polygon(vertices, q[0], q[1]):
+            points.append(q)
+    return points
+
+
+def test_pixel_centres_follow_the_convention():
+    c = geometry.pixel_centres(4)
+    assert c[0, 0].tolist() == [0.125, 0.125]
+    assert c[0, 3].tolist() == [0.875, 0.125]  # column j follows x
+    assert c[3, 0].tolist() == [0.125, 0.875]  # row i follows y
+
+
+@pytest.mark.parametrize("resolution", [64, 100, 128])
+def test_pack_unpack_round_trip(resolution):
+    mask = np.random.default_rng(resolution).random((3, resolution, resolution)) < 0.5
+    bits = raster.pack_bits(mask)
+    assert bits.shape == (3, resolution, raster.n_words(resolution))
+    assert (raster.unpack_bits(bits, resolution) == mask).all()
+    # column j is bit j % 64 of word j // 64
+    one = np.zeros((resolution, resolution), bool)
+    one[2, 70 % resolution] = True
+    j = 70 % resolution
+    assert raster.pack_bits(one)[2, j // 64] == np.uint64(1) << np.uint64(j % 64)
+
+
+@pytest.mark.parametrize("name", sorted(HAND_DRAWN))
+def test_free_bits_match_shapely(name):
+    vertices = HAND_DRAWN[name]
+    for resolution in (64, 128):
+        fast = raster.unpack_bits(raster.free_bits_kernel(vertices, resolution), resolution)
+        assert (fast == geometry.free_mask(vertices, resolution)).all()
+
+
+@pytest.mark.parametrize("name", sorted(HAND_DRAWN))
+def test_visibility_matches_float64_reference_hand_drawn(name):
+    vertices = HAND_DRAWN[name]
+    rng = np.random.default_rng(1)
+    for point in random_inside(vertices, rng, 6):
+        fast = geometry.visibility_mask(vertices, point, 128)
+        reference = geometry.visibility_mask_reference(vertices, point, 128)
+        assert (fast == reference).all(), f"{(fast != reference).sum()} pixels differ at {point}"
+
+
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 10_000), n_reflex=st.integers(5, 20), resolution=st.sampled_from([64, 128]))
+def test_visibility_matches_float64_reference_random(seed, n_reflex, resolution):
+    vertices = geometry.polygon_vertices(random_polygon(40, n_reflex, seed=seed))
+    rng = np.random.default_rng(seed)
+    for point in random_inside(vertices, rng, 2):
+        fast = geometry.visibility_mask(vertices, point, resolution)
+        reference = geometry.visibility_mask_reference(vertices, point, resolution)
+        assert (fast == reference).all()
+
+
+def test_visibility_is_symmetric_between_pixel_centres():
+    vertices = SPIRAL
+    free = geometry.free_mask(vertices, 64)
+    centres = geometry.pixel_centres(64)
+    cells = list(zip(*np.nonzero(free)))
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a = cells[rng.integers(len(cells))]
+        vis_a = geometry.visibility_mask(vertices, centres[a], 64)
+        for b in zip(*np.nonzero(vis_a)):
+            if rng.random() < 0.05:
+                assert geometry.visibility_mask(vertices, centres[b], 64)[a]
+
+
+def test_segment_in_polygon_and_wall_hits():
+    assert geometry.line_of_sight(ELL, 0.2, 0.2, 0.8, 0.2)
+    assert not geometry.line_of_sight(ELL, 0.8, 0.3, 0.3, 0.8)  # across the reflex corner
+    assert geometry.line_of_sight(ELL, 0.3, 0.8, 0.3, 0.2)
+    # grazing the reflex vertex (0.4, 0.4) from inside is still sight (closed segment in closed W)
+    assert geometry.line_of_sight(ELL, 0.2, 0.6, 0.6, 0.2)
+    t = geometry.first_wall_hit(ELL, 0.2, 0.2, 0.2, -0.2)
+    assert t == pytest.approx(0.25)
+    assert geometry.first_wall_hit(ELL, 0.2, 0.2, 0.3, 0.3) == 2.0
+
+
+def test_passable_links_never_cross_walls():
+    # a wall thinner than a pixel: pixels on both sides are free, but no link crosses it
+    thin = shapely.Polygon([(0.05, 0.05), (0.95, 0.05), (0.95, 0.95), (0.505, 0.95), (0.505, 0.3),
+                            (0.5, 0.3), (0.5, 0.95), (0.05, 0.95)])
+    vertices = geometry.polygon_vertices(thin)
+    free = raster.free_bits_kernel(vertices, 64)
+    passable = raster.passable_bits_kernel(vertices, free, 64)
+    east = raster.unpack_bits(passable[0], 64)
+    row = int(0.7 * 64)
+    column_left_of_wall = int(0.5 * 64) - 1  # centre 0.4921875 < 0.5, its east neighbour > 0.505
+    assert not east[row, column_left_of_wall]
+    region = np.zeros_like(free)
+    region[row, column_left_of_wall >> 6] |= np.uint64(1) << np.uint64(column_left_of_wall & 63)
+    raster.grow_bits(region, passable, 6, np.zeros((64, 1), np.uint64), 64)
+    grown = raster.unpack_bits(region, 64)
+    assert grown[row, column_left_of_wall - 3]
+    assert not grown[:, column_left_of_wall + 1:].any()  # nothing leaked through the wall
+
+
+def test_growth_alternates_square_and_cross_steps():
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]) * 0.9 + 0.05
+    free = raster.free_bits_kernel(square, 64)
+    passable = raster.passable_bits_kernel(square, free, 64)
+    region = np.zeros_like(free)
+    region[32, 0] |= np.uint64(1) << np.uint64(32)
+    raster.grow_bits(region, passable, 2, np.zeros((64, 1), np.uint64), 64)
+    grown = raster.unpack_bits(region, 64)
+    rows, cols = np.nonzero(grown)
+    di, dj = np.abs(rows - 32), np.abs(cols - 32)
+    # one square + one cross step: |di|, |dj| <= 2 and |di| + |dj| <= 3, an octagon
+    assert di.max() == 2 and dj.max() == 2 and (di + dj).max() == 3
+    assert len(rows) == 25 - 4

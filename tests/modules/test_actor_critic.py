@@ -1,0 +1,143 @@
+"""SAC policy and critic (pebs.modules.actor_critic), alone and inside torchrl's SACLoss."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictSequential
+from torchrl.data import Bounded, Composite
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
+
+from pebs.modules.actor_critic import make_actor, make_qvalue, sac_loss_keys
+from pebs.modules.belief import belief_image_loss, make_belief_module
+
+AGENT = "pursuer"
+BELIEF_DIM = 16
+IN_KEYS = [(AGENT, "belief"), (AGENT, "observation")]
+IN_FEATURES = BELIEF_DIM + 5
+
+
+def _state(batch: tuple[int, ...]) -> TensorDict:
+    return TensorDict(
+        {
+            AGENT: TensorDict(
+                {
+                    "belief": torch.randn(*batch, BELIEF_DIM),
+                    "observation": torch.rand(*batch, 5),
+                },
+                batch,
+            )
+        },
+        batch,
+    )
+
+
+@pytest.mark.parametrize("batch", [(6,), (3, 4)])
+def test_actor_samples_bounded_actions_with_log_probs(batch):
+    torch.manual_seed(0)
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32)
+    td = _state(batch)
+    with set_exploration_type(ExplorationType.RANDOM):
+        actor(td)
+    action = td[AGENT, "action"]
+    log_prob = td[AGENT, "action_log_prob"]
+    assert action.shape == (*batch, 2)
+    assert log_prob.shape == batch
+    assert action.abs().max() <= 1.0
+    assert torch.isfinite(log_prob).all()
+    assert td[AGENT, "loc"].shape == td[AGENT, "scale"].shape == (*batch, 2)
+    assert (td[AGENT, "scale"] > 0).all()
+
+
+def test_actor_deterministic_mode_is_repeatable_and_in_bounds():
+    torch.manual_seed(0)
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32)
+    td = _state((5,))
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        first = actor(td.clone())[AGENT, "action"]
+        second = actor(td.clone())[AGENT, "action"]
+    assert torch.equal(first, second)
+    assert first.abs().max() <= 1.0
+
+
+def test_actor_spec_bounds_and_composite_specs():
+    spec = Composite({AGENT: Composite({"action": Bounded(0.0, 0.5, shape=(2,))})})
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=16, action_spec=spec)
+    td = _state((64,))
+    with set_exploration_type(ExplorationType.RANDOM):
+        action = actor(td)[AGENT, "action"]
+    assert action.min() >= 0.0 and action.max() <= 0.5
+    with pytest.raises(KeyError, match="evader"):
+        make_actor("evader", IN_KEYS, in_features=IN_FEATURES, action_spec=spec)
+
+
+def test_actor_log_prob_key_is_what_sacloss_reads():
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=16)
+    assert actor.log_prob_keys == [(AGENT, "action_log_prob")]
+    assert actor.dist_sample_keys == [(AGENT, "action")]
+
+
+def test_lazy_in_features_materialise_on_first_call():
+    actor = make_actor(AGENT, IN_KEYS, hidden=16)
+    qvalue = make_qvalue(AGENT, IN_KEYS, hidden=16)
+    td = _state((4,))
+    actor(td)
+    qvalue(td)
+    assert td[AGENT, "state_action_value"].shape == (4, 1)
+
+
+@pytest.mark.parametrize("batch", [(6,), (3, 4)])
+def test_qvalue_shape(batch):
+    qvalue = make_qvalue(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32)
+    td = _state(batch)
+    td[AGENT, "action"] = torch.rand(*batch, 2) * 2 - 1
+    qvalue(td)
+    assert td[AGENT, "state_action_value"].shape == (*batch, 1)
+
+
+def _sac_batch(batch_size: int, resolution: int) -> TensorDict:
+    def group(extra: dict) -> TensorDict:
+        pixels = torch.randint(0, 2, (batch_size, 3, resolution, resolution), dtype=torch.uint8)
+        fields = {"pixels": pixels, "observation": torch.rand(batch_size, 5), **extra}
+        return TensorDict(fields, [batch_size])
+
+    flags = torch.zeros(batch_size, 1, dtype=torch.bool)
+    flags[0] = True
+    nxt = group({"reward": torch.randn(batch_size, 1), "done": flags, "terminated": flags.clone()})
+    current = group({"action": torch.rand(batch_size, 2) * 2 - 1})
+    return TensorDict({AGENT: current, "next": TensorDict({AGENT: nxt}, [batch_size])}, [batch_size])
+
+
+def test_sac_loss_on_nested_keys_backward_is_finite():
+    torch.manual_seed(0)
+    resolution = 32
+    belief = make_belief_module(AGENT, resolution, belief_dim=BELIEF_DIM, channels=8)
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32)
+    qvalue = make_qvalue(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32)
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=2)
+    loss.set_keys(**sac_loss_keys(AGENT))
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
+    target_updater = SoftUpdate(loss, tau=0.005)
+    assert loss.tensor_keys.log_prob == (AGENT, "action_log_prob")
+
+    td = _sac_batch(8, resolution)
+    belief(td)  # the belief is an input of both networks: run it now and at "next"
+    belief(td["next"])
+    out = loss(td)
+    image_loss = belief_image_loss(td[AGENT, "belief_image"], td[AGENT, "pixels"][:, 2])
+    total = out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"] + image_loss
+    total.backward()
+
+    for name in ("loss_actor", "loss_qvalue", "loss_alpha", "alpha", "entropy"):
+        assert torch.isfinite(out[name]).all(), name
+    assert torch.isfinite(image_loss)
+    for module in (belief, loss.actor_network_params, loss.qvalue_network_params):
+        params = (
+            list(module.parameters())
+            if isinstance(module, TensorDictSequential)
+            else list(module.values(include_nested=True, leaves_only=True))
+        )
+        grads = [p.grad for p in params if p.grad is not None]
+        assert grads, f"no gradient reached {type(module).__name__}"
+        assert all(torch.isfinite(g).all() for g in grads)
+    target_updater.step()
