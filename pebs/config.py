@@ -7,7 +7,9 @@ the README's configuration table documents the defaults and why they were chosen
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Optional
+
+from omegaconf import MISSING
+from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -74,6 +76,101 @@ class DemoAppConfig:
     demo: DemoConfig = field(default_factory=DemoConfig)
 
 
+@dataclass
+class EvalConfig:
+    """``pebs-eval``: episodes, seeds, outputs."""
+
+    episodes: int = 200  # episodes played (rounds of env.batch_size sub-envs)
+    seed: int = 0  # seed of the start positions and the players' randomness
+    out: Optional[str] = None  # JSON results file (default: eval.json in the run dir)
+    record: int = 0  # episodes written as GIFs and Fig. 5-style strips
+    record_snapshots: int = 5  # snapshots per strip
+    progress: bool = True  # show a progress bar
+    wandb: bool = False  # log the results to a W&B run (one per job)
+    wandb_project: str = "pebs"  # W&B project name
+    wandb_mode: str = "offline"  # W&B mode: offline (no network) | online | disabled
+
+
+def _eval_env() -> EnvConfig:
+    # unseen 40-vertex test polygons, reflex count 15-20, played in a fixed order
+    return EnvConfig(batch_size=50, split="test", n_reflex=15, n_reflex_max=20, pool_size=100,
+                     polygon_order="sequential")
+
+
+@dataclass
+class EvalAppConfig:
+    env: EnvConfig = field(default_factory=_eval_env)
+    pursuer: Any = MISSING
+    evader: Any = MISSING
+    eval: EvalConfig = field(default_factory=EvalConfig)
+
+
+@dataclass
+class AlgoConfig:
+    """The ``algo`` group: a learner class and its hyper-parameters (SAC-PEBS here)."""
+
+    _target_: str = "pebs.losses.sac_pebs.SACPEBSLearner"  # learner class (swap to change method)
+    name: str = "sac_pebs"  # short name for logs and run dirs
+    belief_dim: int = 128  # belief vector size
+    n_points: int = 32  # decoded points N
+    encoder_channels: int = 32  # conv channels of the belief encoder
+    hidden: int = 256  # MLP width of actor and critics
+    gamma: float = 0.99  # discount
+    tau: float = 0.005  # target-network soft update rate
+    actor_lr: float = 3e-4  # Adam learning rates
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    belief_lr: float = 3e-4
+    belief_loss_weight: float = 1.0  # weight of the belief image loss
+    alpha_init: float = 0.2  # initial SAC temperature
+    max_grad_norm: float = 10.0  # gradient clipping (global norm)
+    rl_into_belief: bool = False  # let the critic loss train the belief encoder too
+
+
+@dataclass
+class TrainConfig:
+    """``pebs-train``: schedule, curriculum, evaluation, checkpoints, logging."""
+
+    epochs: int = 600  # epochs; one epoch = frames_per_epoch env-steps + updates_per_epoch updates
+    frames_per_epoch: int = 2048  # env-steps collected per epoch (multiple of env.batch_size)
+    updates_per_epoch: int = 64  # gradient updates per learner per epoch
+    batch_size: int = 128  # replay batch size
+    buffer_size: int = 200000  # replay capacity (transitions) per learner
+    min_buffer: int = 2048  # transitions collected before the first update
+    curriculum_start: int = 5  # reflex vertices at the start
+    curriculum_increment: int = 5  # added every curriculum_every epochs
+    curriculum_every: int = 200  # epochs per curriculum stage
+    curriculum_max: int = 20  # final reflex count
+    eval_every: int = 20  # epochs between evaluations (0: never)
+    eval_episodes: int = 50  # episodes per evaluation (learned vs learned, test polygons)
+    checkpoint_every: int = 20  # epochs between checkpoints
+    keep_checkpoints: int = 3  # newest checkpoints kept
+    seed: int = 0  # seed of torch, numpy and the env
+    csv: bool = True  # CSV logger (always on in presets)
+    wandb: bool = True  # W&B logger (offline by default: no network)
+    wandb_mode: str = "offline"  # offline | online | disabled
+    wandb_project: str = "pebs"  # W&B project
+    tensorboard: bool = False  # TensorBoard logger
+    progress: bool = True  # progress bar with ETA
+    plots: bool = True  # learning curves and belief figure at the end
+
+
+def _train_env() -> EnvConfig:
+    return EnvConfig(batch_size=32, n_reflex=5, pool_size=64)
+
+
+@dataclass
+class TrainAppConfig:
+    env: EnvConfig = field(default_factory=_train_env)
+    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    pursuer: Any = MISSING
+    evader: Any = MISSING
+    train: TrainConfig = field(default_factory=TrainConfig)
+    device: str = "cpu"  # device of the models and updates: cpu | cuda
+    resume: bool = False  # continue from the latest checkpoint in the run dir
+    start_fresh_if_missing: bool = False  # with resume=true and no checkpoint: start fresh instead of failing
+
+
 def register_configs() -> None:
     """Store the schemas; each group file lists its schema first in its defaults."""
     cs = ConfigStore.instance()
@@ -81,6 +178,11 @@ def register_configs() -> None:
     cs.store(group="bench", name="bench_schema", node=BenchConfig)
     cs.store(name="bench_app_schema", node=BenchAppConfig)
     cs.store(name="demo_app_schema", node=DemoAppConfig)
+    cs.store(group="eval", name="eval_schema", node=EvalConfig)
+    cs.store(name="eval_app_schema", node=EvalAppConfig)
+    cs.store(group="algo", name="algo_schema", node=AlgoConfig)
+    cs.store(group="train", name="train_schema", node=TrainConfig)
+    cs.store(name="train_app_schema", node=TrainAppConfig)
 
 
 register_configs()
@@ -91,5 +193,10 @@ __all__ = [
     "BenchAppConfig",
     "DemoConfig",
     "DemoAppConfig",
+    "EvalConfig",
+    "EvalAppConfig",
+    "AlgoConfig",
+    "TrainConfig",
+    "TrainAppConfig",
     "register_configs",
 ]

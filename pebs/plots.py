@@ -53,8 +53,128 @@ def image_channels_figure(polygon, positions: dict, images: dict, path: str | Pa
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    return _save(fig, path)
+
+
+def _draw_trajectories(ax, polygon, positions: np.ndarray, upto: int) -> None:
+    """Polygon, both trajectories up to step ``upto`` (pursuer circles, evader crosses)."""
+    draw_polygon(ax, polygon)
+    path = positions[: upto + 1]
+    ax.plot(path[:, 0, 0], path[:, 0, 1], "-", color=PLAYER_COLOURS["pursuer"], linewidth=0.8, alpha=0.6)
+    ax.scatter(path[:, 0, 0], path[:, 0, 1], c=np.arange(len(path)), cmap="autumn", s=6, zorder=3)
+    ax.plot(path[:, 1, 0], path[:, 1, 1], "-", color=PLAYER_COLOURS["evader"], linewidth=0.8, alpha=0.6)
+    ax.plot(path[-1, 0, 0], path[-1, 0, 1], "o", color=PLAYER_COLOURS["pursuer"], markersize=7)
+    ax.plot(path[-1, 1, 0], path[-1, 1, 1], "x", color=PLAYER_COLOURS["evader"], markersize=8, mew=2)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
+def episode_strip(recording, path: str | Path, n_snapshots: int = 5, title: str = "") -> Path:
+    """The paper's Fig. 5: snapshots of the game (trajectories so far) at several time
+    steps, the pursuer's three image channels underneath each."""
+    positions = np.asarray(recording.positions)
+    n_frames = len(positions)
+    times = np.unique(np.linspace(0, n_frames - 1, n_snapshots).round().astype(int))
+    fig, axes = plt.subplots(4, len(times), figsize=(2.4 * len(times), 9.4), squeeze=False)
+    for col, t in enumerate(times):
+        _draw_trajectories(axes[0, col], recording.polygon, positions, t)
+        axes[0, col].set_title(f"t = {t}", fontsize=9)
+        for c in range(3):
+            show_image(axes[c + 1, col], recording.pursuer_pixels[t][c], cmap="gray", vmin=0, vmax=1)
+            if col == 0:
+                axes[c + 1, col].set_ylabel(CHANNEL_NAMES[c], fontsize=8)
+    outcome = "captured" if recording.captured else "timeout"
+    fig.suptitle(title or f"episode {recording.episode} ({outcome}); pursuer's images below")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def episode_gif(recording, path: str | Path, fps: int = 8) -> Path:
+    """Animated GIF: the game on the left, the pursuer's contaminated channel on the right."""
+    import imageio.v2 as imageio
+
+    positions = np.asarray(recording.positions)
+    frames = []
+    fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.3))
+    for t in range(len(positions)):
+        for ax in axes:
+            ax.clear()
+        _draw_trajectories(axes[0], recording.polygon, positions, t)
+        axes[0].set_title(f"t = {t}", fontsize=9)
+        show_image(axes[1], recording.pursuer_pixels[t][2], cmap="gray", vmin=0, vmax=1)
+        axes[1].set_title("pursuer: contaminated", fontsize=9)
+        fig.canvas.draw()
+        frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
+    plt.close(fig)
+    from pebs.io import atomic_write
+
+    return atomic_write(path, lambda tmp: imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0))
+
+
+def _save(fig, path: str | Path) -> Path:
+    from pebs.io import atomic_write
+
+    path = atomic_write(path, lambda tmp: fig.savefig(tmp, format="png", dpi=100))
     plt.close(fig)
     return path
+
+
+def learning_curves(history: list[dict], path: str | Path) -> Path:
+    """The paper's Fig. 4: both players' average returns over training (plus SR, belief IoU)."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.6))
+    steps = np.array([h["env_steps"] for h in history], dtype=float)
+
+    def series(key):
+        values = np.array([h.get(key, np.nan) for h in history], dtype=float)
+        keep = np.isfinite(values)
+        return steps[keep], values[keep]
+
+    for agent in ("pursuer", "evader"):
+        x, y = series(f"{agent}/average_return")
+        axes[0].plot(x, y, color=PLAYER_COLOURS[agent], label=agent)
+        x, y = series(f"{agent}/belief_iou")
+        axes[2].plot(x, y, color=PLAYER_COLOURS[agent], label=agent)
+    axes[0].set_title("average return per episode")
+    x, y = series("eval/success_rate")
+    axes[1].plot(x, y, "o-", color="black", label="SR (learned vs learned)")
+    x, y = series("eval/capture_time")
+    axes[1].plot(x, y, "s--", color="grey", label="CT")
+    axes[1].set_ylim(0, 1)
+    axes[1].set_title("periodic evaluation, test polygons")
+    axes[2].set_ylim(0, 1)
+    axes[2].set_title("belief IoU (training batches)")
+    x, y = series("curriculum/n_reflex")
+    for ax in axes:
+        ax.set_xlabel("env-steps")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+    if len(x):
+        twin = axes[0].twinx()
+        twin.step(x, y, where="post", color="green", alpha=0.3)
+        twin.set_ylabel("reflex vertices (curriculum)", color="green")
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def belief_figure(pixels: np.ndarray, rendered: np.ndarray, path: str | Path, title: str = "") -> Path:
+    """Rendered belief next to the true contaminated region for a few states.
+
+    ``pixels``: ``(K, 3, R, R)``; ``rendered``: ``(K, R, R)`` in [0, 1].
+    """
+    k = min(len(pixels), 6)
+    fig, axes = plt.subplots(3, k, figsize=(2.2 * k, 6.8), squeeze=False)
+    for col in range(k):
+        show_image(axes[0, col], pixels[col, 0] * 0.3 + pixels[col, 2] * 0.7, cmap="gray", vmin=0, vmax=1)
+        show_image(axes[1, col], rendered[col], cmap="magma", vmin=0, vmax=1)
+        show_image(axes[2, col], (rendered[col] > 0.5).astype(float) - pixels[col, 2] * 0.5, cmap="coolwarm",
+                   vmin=-0.5, vmax=1)
+    axes[0, 0].set_ylabel("true region I(C)")
+    axes[1, 0].set_ylabel("rendered belief")
+    axes[2, 0].set_ylabel("belief > 0.5 vs true")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)

@@ -19,10 +19,11 @@ from pebs.baselines.scripted import (
     geodesic_step,
     reach_point,
     register_player,
+    simulate_moves,
 )
-from pebs.envs.geodesic import PolygonPaths
+from pebs.envs.geodesic import PolygonPaths, point_along_path
 
-__all__ = ["RLSPursuer", "GreedyPursuer", "RandomPursuer", "choose_target_leaf"]
+__all__ = ["RLSPursuer", "GreedyPursuer", "RandomPursuer", "choose_target_leaf", "arc_length_at"]
 
 
 def choose_target_leaf(tree: RootedTree, rng: np.random.Generator) -> int:
@@ -78,10 +79,11 @@ class RLSPursuer(ScriptedPlayer):
         n_headings: int = 32  # headings simulated when a straight step cannot follow the path (count)
         lost_patience: int = 10  # extra steps allowed for the walk to the last seen position (steps)
         stuck_steps: int = 3  # observations without moving before a search round is redrawn (steps)
+        path_samples: int = 16  # points of the lion's path tried when a corner blocks the straight step (count)
 
         def __post_init__(self):
-            if self.n_headings < 4 or self.lost_patience < 0 or self.stuck_steps < 1:
-                raise ValueError("rls needs n_headings >= 4, lost_patience >= 0 and stuck_steps >= 1")
+            if self.n_headings < 4 or self.lost_patience < 0 or self.stuck_steps < 1 or self.path_samples < 2:
+                raise ValueError("rls needs n_headings >= 4, lost_patience >= 0, stuck_steps >= 1 and path_samples >= 2")
 
     Memory = _RLSMemory
 
@@ -143,14 +145,50 @@ class RLSPursuer(ScriptedPlayer):
             return evader.copy()
         if memory.stuck:
             return geodesic_step(polygon, own, evader, v, self.params.n_headings, stuck=True)
-        path = polygon.inset_path(polygon.paths.shortest_path(memory.chase_root, evader))
-        lion, _ = farthest_point_within(path, own, v)
-        if lion is None:  # off the root's path by more than a step (cannot happen in a chase): re-root here
+        target = self.lion_target(polygon, memory.chase_root, own, evader)
+        if target is None:  # off the root's path by more than a step (cannot happen in a chase): re-root here
             memory.chase_root = own.copy()
             return geodesic_step(polygon, own, evader, v, self.params.n_headings)
-        corners = path[1:-1]
-        near = corners[np.hypot(*(corners - own).T) <= v]
-        return reach_point(polygon, own, lion, v, self.params.n_headings, via=near)
+        return target
+
+    def lion_target(self, polygon: CachedPolygon, root: np.ndarray, own: np.ndarray,
+                    evader: np.ndarray) -> np.ndarray | None:
+        """The lion's step: the target on the shortest path ``root -> evader`` (inset at its
+        corners, :meth:`~pebs.baselines.scripted.CachedPolygon.inset_path`) farthest from
+        ``root`` along it that lies within one step of ``own`` and that a straight step
+        reaches (a corner of the path may hide the farthest point within ``v``: then the
+        farthest reachable point of the path, at worst the corner). ``None`` when the path
+        is farther than ``v`` from ``own``."""
+        v = self.step_length
+        path = polygon.inset_path(polygon.paths.shortest_path(root, evader))
+        lion, s_lion = farthest_point_within(path, own, v)
+        if lion is None:
+            return None
+        end = simulate_moves(polygon.vertices, own, lion[None], v)[0]
+        if np.hypot(*(end - lion)) <= 1e-7:
+            return lion
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(path, axis=0).T))])
+        s_own = arc_length_at(path, own)
+        arcs = np.linspace(s_own, s_lion, self.params.path_samples)
+        arcs = np.unique(np.concatenate([arcs, cum[(cum > s_own) & (cum < s_lion)]]))
+        points = np.stack([point_along_path(path, a) for a in arcs])
+        ends = simulate_moves(polygon.vertices, own, points, v)
+        reachable = np.nonzero(np.hypot(*(ends - points).T) <= 1e-7)[0]
+        if reachable.shape[0]:
+            return points[reachable[-1]]
+        return reach_point(polygon, own, lion, v, self.params.n_headings)
+
+
+def arc_length_at(path: np.ndarray, point: np.ndarray) -> float:
+    """Arc length along polyline ``path`` ``(K, 2)`` of its point nearest to ``point``."""
+    a = path[:-1]
+    d = np.diff(path, axis=0)
+    length2 = np.maximum(np.einsum("kc,kc->k", d, d), 1e-300)
+    t = np.clip(np.einsum("kc,kc->k", point[None] - a, d) / length2, 0.0, 1.0)
+    gap = np.hypot(*(a + t[:, None] * d - point[None]).T)
+    k = int(np.argmin(gap))
+    cum = np.concatenate([[0.0], np.cumsum(np.sqrt(length2))])
+    return float(cum[k] + t[k] * np.sqrt(length2[k]))
 
 
 @register_player("pursuer", "greedy")

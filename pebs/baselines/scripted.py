@@ -383,7 +383,8 @@ class EpisodeMemory:
     polygon_index: int
     step: int = 0  # observations of this episode already acted on
     last_position: np.ndarray | None = None  # own position at the previous observation
-    stuck: bool = False  # the own position did not change since the previous observation
+    wanted_move: bool = False  # the previous action aimed away from the own position
+    stuck: bool = False  # it did, but the own position did not change (a wall stopped the step)
 
 
 class ScriptedPlayer(TensorDictModuleBase):
@@ -466,11 +467,10 @@ class ScriptedPlayer(TensorDictModuleBase):
             if memory is None or fresh[b] or memory.polygon_index != index[b]:
                 memory = self._memory[b] = self.Memory(int(index[b]))
             own = obs[b, 0:2]
-            memory.stuck = memory.last_position is not None and bool(
-                np.hypot(*(own - memory.last_position)) < STUCK_TOLERANCE
-            )
+            memory.stuck = memory.wanted_move and bool(np.hypot(*(own - memory.last_position)) < STUCK_TOLERANCE)
             targets[b] = self.act(obs[b], memory)
             memory.last_position = own.copy()
+            memory.wanted_move = bool(np.hypot(*(targets[b] - own)) > 1e-6)
             memory.step += 1
         action = np.clip(2.0 * targets - 1.0, -1.0, 1.0).astype(np.float32)
         action = torch.from_numpy(action).reshape(*batch_shape, 2).to(observation.device)

@@ -1,0 +1,6 @@
+# A learned evader (pebs-train): in pebs-train it learns unless frozen; in pebs-eval it is
+# loaded from a checkpoint dir or a run dir.
+_target_: pebs.baselines.learned.LearnedPlayer
+name: learned
+checkpoint: null            # checkpoint dir or pebs-train run dir (eval: required; train: initial weights)
+frozen: false               # train: act but do not learn (the expert schedule's fixed opponent)

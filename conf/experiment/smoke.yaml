@@ -1,0 +1,25 @@
+# @package _global_
+# A tiny training for tests and a first look (< 2 minutes on 2 cores); checkpoints often.
+#   pebs-train experiment=smoke
+env:
+  batch_size: 8             # sub-envs
+  resolution: 64            # 64x64 images
+  pool_size: 6              # polygons per curriculum stage
+  n_vertices: 20            # smaller polygons generate faster
+algo:
+  belief_dim: 32            # small networks
+  encoder_channels: 8
+  hidden: 64
+train:
+  epochs: 6                 # epochs
+  frames_per_epoch: 64      # env-steps per epoch
+  updates_per_epoch: 2      # updates per learner per epoch
+  batch_size: 16            # replay batch
+  buffer_size: 2000         # replay capacity
+  min_buffer: 64            # updates start after the first epoch
+  curriculum_every: 3       # one curriculum step along the way
+  eval_every: 3             # two evaluations
+  eval_episodes: 4          # tiny evaluation
+  checkpoint_every: 2       # three checkpoints
+  wandb: false              # CSV only
+  progress: false           # quiet

@@ -1,0 +1,12 @@
+# Randomized lion's strategy pursuer (SPEC §5): random leaf-to-leaf search of the
+# triangulation's dual tree, lion's strategy chase. Schema: pebs.baselines.pursuers.RLSPursuer.Params.
+defaults:
+  - rls_schema
+  - _self_
+
+_target_: pebs.baselines.pursuers.RLSPursuer
+name: rls
+n_headings: 32              # headings simulated when a straight step cannot follow the path (count)
+lost_patience: 10           # extra steps allowed for the walk to the last seen position (steps)
+stuck_steps: 3              # observations without moving before a search round is redrawn (steps)
+path_samples: 16            # points of the lion's path tried when a corner blocks the straight step (count)

@@ -1,0 +1,27 @@
+# pebs-train schedule (schema: pebs.config.TrainConfig).
+defaults:
+  - train_schema
+  - _self_
+
+epochs: 600                 # one epoch = frames_per_epoch env-steps + updates_per_epoch updates
+frames_per_epoch: 2048      # env-steps per epoch (multiple of env.batch_size)
+updates_per_epoch: 64       # gradient updates per learner per epoch
+batch_size: 128             # replay batch (transitions)
+buffer_size: 200000         # replay capacity per learner (transitions)
+min_buffer: 2048            # transitions before the first update
+curriculum_start: 5         # reflex vertices at the start (SPEC §4)
+curriculum_increment: 5     # added every curriculum_every epochs
+curriculum_every: 200       # epochs per stage
+curriculum_max: 20          # final reflex vertices
+eval_every: 20              # epochs between evaluations (0: never)
+eval_episodes: 50           # episodes per evaluation
+checkpoint_every: 20        # epochs between checkpoints
+keep_checkpoints: 3         # newest checkpoints kept
+seed: 0                     # torch / numpy / env seed
+csv: true                   # CSV logger
+wandb: true                 # W&B logger
+wandb_mode: offline         # offline (no network) | online | disabled
+wandb_project: pebs         # W&B project
+tensorboard: false          # TensorBoard logger
+progress: true              # progress bar with ETA
+plots: true                 # learning curves + belief figure

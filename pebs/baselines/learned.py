@@ -1,0 +1,103 @@
+"""Learned players: a policy trained by ``pebs-train``, loaded from a checkpoint, for either side.
+
+``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
+(``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). The networks
+are rebuilt from the checkpoint's own metadata (algo config, resolution), so a player
+needs no training config; acting is deterministic (the tanh of the Gaussian's mean).
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import hydra
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.checkpoint import Checkpoint, CheckpointRotation
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from pebs.config import EnvConfig
+from pebs.envs.polygon_bank import PolygonBank
+
+
+def build_learner(algo_cfg, agent: str, resolution: int):
+    """Instantiate the ``algo`` group's learner class for one player."""
+    params = dict(algo_cfg)
+    learner_class = hydra.utils.get_class(params.pop("_target_"))
+    return learner_class(agent=agent, resolution=resolution, **params)
+
+
+def resolve_checkpoint(path: str | Path) -> Path:
+    """A checkpoint directory from a checkpoint path or a run dir; clear errors otherwise."""
+    path = Path(path)
+    if not path.exists():
+        raise FileNotFoundError(f"checkpoint '{path}' does not exist; give a checkpoint dir or a pebs-train run dir.")
+    if (path / "manifest.json").exists():
+        return path
+    for candidate in (path / "checkpoints", path):
+        if candidate.is_dir():
+            latest = CheckpointRotation(candidate, keep_last=1_000_000, prefix="epoch").latest()
+            if latest is not None:
+                return latest
+    raise FileNotFoundError(f"'{path}' holds no pebs-train checkpoint (no checkpoints/epoch_* with a manifest.json).")
+
+
+def checkpoint_metadata(path: Path) -> dict:
+    try:
+        manifest = json.loads((path / "manifest.json").read_text())
+        return manifest["metadata"]
+    except (OSError, ValueError, KeyError) as error:
+        raise ValueError(f"checkpoint '{path}' has no readable manifest.json metadata ({error}).") from None
+
+
+class LearnedPlayer(TensorDictModuleBase):
+    """A trained policy as a player: reads pixels and observation, writes the action."""
+
+    needs_full_visibility = False
+
+    def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
+                 checkpoint: str | None = None, frozen: bool = True):
+        super().__init__()
+        if not checkpoint:
+            raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
+        path = resolve_checkpoint(checkpoint)
+        meta = checkpoint_metadata(path)
+        if agent not in meta.get("agents", []):
+            raise ValueError(f"checkpoint '{path}' holds no {agent} (it has {meta.get('agents')}); "
+                             f"pick a run that trained the {agent}.")
+        if int(meta["resolution"]) != env_config.resolution:
+            raise ValueError(f"checkpoint '{path}' was trained at resolution {meta['resolution']} but "
+                             f"env.resolution={env_config.resolution}; set env.resolution={meta['resolution']}.")
+        self.agent = agent
+        self.learner = build_learner(meta["algo"], agent, env_config.resolution)
+        self.load_into(self.learner, path, agent)
+        self.learner.eval()
+        self.policy = self.learner.policy()
+        self.in_keys = list(self.policy.in_keys)
+        self.out_keys = list(self.policy.out_keys)
+
+    @staticmethod
+    def load_into(learner, checkpoint: str | Path, agent: str) -> None:
+        """Load ``agent``'s networks from a checkpoint into ``learner`` (shapes must fit)."""
+        path = resolve_checkpoint(checkpoint)
+        holder = {}
+
+        class _Capture:
+            def state_dict(self):
+                return {}
+
+            def load_state_dict(self, state):
+                holder["state"] = state
+
+        Checkpoint(**{agent: _Capture()}).load(path, components=[agent], map_location="cpu", strict="error")
+        try:
+            learner.load_state_dict(holder["state"]["modules"])
+        except RuntimeError as error:
+            first = str(error).strip().splitlines()
+            detail = next((line.strip() for line in first if "size mismatch" in line), first[-1] if first else "")
+            raise ValueError(f"checkpoint '{path}' does not fit the {agent}'s networks: {detail}") from None
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            return self.policy(td)

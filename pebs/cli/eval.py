@@ -1,0 +1,134 @@
+"""``pebs-eval``: a pursuer against an evader on unseen polygons (SPEC §6).
+
+    pebs-eval pursuer=rls evader=rash eval.episodes=200 eval.seed=0 eval.out=rls_rash.json
+    pebs-eval pursuer=rls evader=greedy env.full_visibility=true
+    pebs-eval experiment=table1_rls                  # the RLS column of Table I (multirun)
+    pebs-eval -m evader=static,greedy,rash           # any sweep, joblib launcher
+
+Prints a table row and writes JSON with the metrics, per-episode records and the
+resolved config; ``eval.record=K`` also writes K GIFs and Fig. 5-style strips.
+"""
+from __future__ import annotations
+
+import contextlib
+import json
+from pathlib import Path
+from typing import Any
+
+import hydra
+from hydra.experimental.callback import Callback
+from omegaconf import DictConfig, OmegaConf, open_dict
+
+import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
+import pebs.baselines.pursuers  # noqa: F401
+import pebs.config  # noqa: F401  (registers the schemas)
+from pebs.cli.common import CONFIG_PATH, run_dir, user_errors_are_one_line
+from pebs.envs.pursuit_evasion import make_env
+from pebs.evaluation import play_episodes, summarize
+from pebs.io import atomic_write_json, atomic_write_text
+
+
+def build_player(player_cfg: DictConfig, agent: str, env, seed: int):
+    """Instantiate a player from its config group entry (``_target_``, ``name``, params)."""
+    params = OmegaConf.to_container(player_cfg, resolve=True)
+    params.pop("name", None)
+    player_class = hydra.utils.get_class(params.pop("_target_"))
+    return player_class(agent=agent, bank=env.base_env.bank, env_config=env.base_env.config, seed=seed, **params)
+
+
+def needs_full_visibility(player_cfg: DictConfig) -> bool:
+    target = player_cfg.get("_target_")
+    return bool(target and getattr(hydra.utils.get_class(target), "needs_full_visibility", False))
+
+
+def table_row(pursuer: str, evader: str, full_visibility: bool, summary: dict) -> str:
+    ct, sr = summary["capture_time_ci95"], summary["success_rate_ci95"]
+    return (f"| {pursuer} | {evader} | {'full' if full_visibility else 'partial'} "
+            f"| {summary['capture_time']:.3f} ({summary['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
+            f"| {summary['success_rate']:.3f} ({summary['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] "
+            f"| {summary['episodes']} |")
+
+
+TABLE_HEADER = ("| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] | episodes |\n"
+                "|---|---|---|---|---|---|")
+
+
+@contextlib.contextmanager
+def wandb_run(cfg: DictConfig, directory: Path, name: str):
+    """One W&B run per job, finished on exit so the next job of a sweep starts clean."""
+    if not cfg.eval.wandb:
+        yield None
+        return
+    import wandb
+
+    run = wandb.init(project=cfg.eval.wandb_project, mode=cfg.eval.wandb_mode, dir=str(directory),
+                     name=name, config=OmegaConf.to_container(cfg, resolve=True), reinit="create_new")
+    try:
+        yield run
+    finally:
+        run.finish()
+
+
+def evaluate(cfg: DictConfig) -> dict:
+    """Run one evaluation job; returns the result dict written to JSON."""
+    if cfg.eval.episodes <= 0:
+        raise ValueError(f"eval.episodes={cfg.eval.episodes} must be a positive number of episodes")
+    if not cfg.env.full_visibility and (needs_full_visibility(cfg.pursuer) or needs_full_visibility(cfg.evader)):
+        print(f"note: {cfg.pursuer.name} vs {cfg.evader.name} needs full visibility; setting env.full_visibility=true")
+        with open_dict(cfg):
+            cfg.env.full_visibility = True
+    # no idle sub-envs when fewer episodes than sub-envs are asked for
+    env = make_env(cfg.env, batch_size=min(cfg.env.batch_size, cfg.eval.episodes))
+    pursuer = build_player(cfg.pursuer, "pursuer", env, cfg.eval.seed)
+    evader = build_player(cfg.evader, "evader", env, cfg.eval.seed + 1)
+    episodes, recordings = play_episodes(env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed,
+                                         record=cfg.eval.record, progress=cfg.eval.progress)
+    summary = summarize(episodes)
+    directory = run_dir()
+    result: dict[str, Any] = {
+        "pursuer": cfg.pursuer.name, "evader": cfg.evader.name,
+        "full_visibility": bool(cfg.env.full_visibility), **summary,
+        "seed": cfg.eval.seed, "env_seed": cfg.env.seed,
+        "episodes_detail": [vars(e) for e in episodes],
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
+    out = Path(cfg.eval.out) if cfg.eval.out else directory / "eval.json"
+    atomic_write_json(out, result)
+    if recordings:
+        from pebs.plots import episode_gif, episode_strip
+
+        for recording in recordings:
+            stem = directory / f"episode_{recording.episode:04d}"
+            episode_gif(recording, stem.with_suffix(".gif"))
+            episode_strip(recording, f"{stem}_strip.png", n_snapshots=cfg.eval.record_snapshots)
+    with wandb_run(cfg, directory, f"{cfg.pursuer.name}_vs_{cfg.evader.name}") as run:
+        if run is not None:
+            run.log({k: v for k, v in summary.items() if isinstance(v, (int, float))})
+    row = table_row(cfg.pursuer.name, cfg.evader.name, cfg.env.full_visibility, summary)
+    atomic_write_text(directory / "row.md", row + "\n")
+    print(TABLE_HEADER)
+    print(row)
+    print(f"wrote {out}")
+    return result
+
+
+class MultirunSummary(Callback):
+    """After a sweep, collect every job's ``row.md`` into ``summary.md`` in the sweep dir."""
+
+    def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        sweep = Path(config.hydra.sweep.dir)
+        rows = [p.read_text().strip() for p in sorted(sweep.glob("*/row.md"))]
+        if rows:
+            table = TABLE_HEADER + "\n" + "\n".join(rows) + "\n"
+            atomic_write_text(sweep / "summary.md", table)
+            print(f"\nsummary of {len(rows)} jobs ({sweep / 'summary.md'}):\n{table}")
+
+
+@hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="eval")
+@user_errors_are_one_line
+def main(cfg: DictConfig) -> None:
+    evaluate(cfg)
+
+
+if __name__ == "__main__":
+    main()

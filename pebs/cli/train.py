@@ -1,0 +1,26 @@
+"""``pebs-train``: self-play training; see :mod:`pebs.trainer` and ``conf/train.yaml``."""
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
+import pebs.baselines.pursuers  # noqa: F401
+import pebs.config  # noqa: F401  (registers the schemas)
+from pebs.cli.common import CONFIG_PATH, run_dir, user_errors_are_one_line
+
+
+@hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="train")
+@user_errors_are_one_line
+def main(cfg: DictConfig) -> None:
+    from pebs.trainer import run_training
+
+    directory = run_dir()
+    trainer = run_training(cfg, directory)
+    print(f"trained {trainer.epoch} epochs, {trainer.env_steps} env-steps; results in {directory}")
+    print(f"  checkpoints: {directory / 'checkpoints'}   logs: {directory / 'logs'}")
+    print(f"  plots: {directory / 'learning_curves.png'}, {directory}/belief_*.png")
+
+
+if __name__ == "__main__":
+    main()

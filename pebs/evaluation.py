@@ -1,0 +1,141 @@
+"""Evaluation: play many episodes between two players and report SPEC §6 metrics.
+
+- Success rate (SR): share of episodes with capture before T.
+- Capture time (CT): capture step / T; a timeout counts as 1.0.
+- Each metric: mean, standard deviation over episodes, 95 % confidence interval (Wilson
+  score interval for SR, normal interval of the mean for CT).
+
+Episodes are played in rounds of B sub-envs. Round r, sub-env b plays episode
+``r * B + b`` on polygon ``pool[(r * B + b) % len(pool)]`` (the env's sequential order),
+from start positions drawn by the env's seeded generator; a round lasts until every
+sub-env is done, and only the first N episodes *by index* count (not the first N to
+finish, which would favour short games). The same seed gives the same numbers.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+Z_95 = 1.959963984540054  # two-sided 95 % normal quantile
+
+
+@dataclass
+class EpisodeRecord:
+    """One evaluated episode."""
+
+    episode: int
+    polygon: str
+    captured: bool
+    steps: int  # capture step (1..T) or T on timeout
+    capture_time: float  # steps / T if captured else 1.0
+
+
+@dataclass
+class Recording:
+    """Everything needed to draw one episode: positions per step and the pursuer's images."""
+
+    episode: int
+    polygon: object  # shapely Polygon
+    positions: list = field(default_factory=list)  # per step: (2, 2) [player, (x, y)]
+    pursuer_pixels: list = field(default_factory=list)  # per step: (3, R, R) uint8
+    captured: bool = False
+
+
+def wilson_interval(successes: int, n: int, z: float = Z_95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion."""
+    if n == 0:
+        return (0.0, 1.0)
+    p = successes / n
+    denom = 1 + z * z / n
+    centre = (p + z * z / (2 * n)) / denom
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def summarize(episodes: list[EpisodeRecord]) -> dict:
+    """SR and CT with std and 95 % CIs over ``episodes`` (a timeout is CT 1.0)."""
+    n = len(episodes)
+    if n == 0:
+        raise ValueError("no episodes to summarise; eval.episodes must be positive")
+    captured = np.array([e.captured for e in episodes], dtype=np.float64)
+    capture_time = np.array([e.capture_time for e in episodes], dtype=np.float64)
+    ct_mean = float(capture_time.mean())
+    ct_std = float(capture_time.std())
+    ct_half = Z_95 * float(capture_time.std(ddof=1)) / math.sqrt(n) if n > 1 else float("nan")
+    sr_low, sr_high = wilson_interval(int(captured.sum()), n)
+    return {
+        "episodes": n,
+        "success_rate": float(captured.mean()),
+        "success_rate_std": float(captured.std()),
+        "success_rate_ci95": [sr_low, sr_high],
+        "capture_time": ct_mean,
+        "capture_time_std": ct_std,
+        "capture_time_ci95": [ct_mean - ct_half, ct_mean + ct_half],
+    }
+
+
+@torch.no_grad()
+def play_episodes(env, pursuer, evader, episodes: int, seed: int, record: int = 0,
+                  progress: bool = True) -> tuple[list[EpisodeRecord], list[Recording]]:
+    """Play ``episodes`` games of ``pursuer`` against ``evader`` in ``env``.
+
+    ``env`` is the transformed env of :func:`pebs.envs.pursuit_evasion.make_env` with
+    ``polygon_order="sequential"``; the players are callables writing
+    ``(agent, "action")``. The first ``record`` episodes are also returned as
+    :class:`Recording`.
+    """
+    if episodes <= 0:
+        raise ValueError(f"eval.episodes={episodes} must be a positive number of episodes")
+    base = env.base_env
+    b = base.batch_size[0]
+    max_steps = base.config.max_steps
+    env.set_seed(seed)
+    base._next_sequential = 0  # episode k plays on pool polygon k % len(pool)
+    records: list[EpisodeRecord] = []
+    recordings: list[Recording] = []
+    rounds = math.ceil(episodes / b)
+    bar = tqdm(total=episodes, desc="episodes", disable=not progress, leave=False)
+    for r in range(rounds):
+        td = env.reset()
+        first = r * b
+        n_here = min(b, episodes - first)
+        done = np.zeros(b, dtype=bool)
+        steps = np.full(b, max_steps, dtype=np.int64)
+        captured = np.zeros(b, dtype=bool)
+        names = [base.bank.info[int(i)].name for i in base._polygon_index]
+        watched = [Recording(first + k, base.polygon(k)) for k in range(min(record - len(recordings), n_here))]
+        for recording in watched:
+            recording.positions.append(base._positions[recording.episode - first].copy())
+            recording.pursuer_pixels.append(td["pursuer", "pixels"][recording.episode - first].numpy().copy())
+        for t in range(1, max_steps + 1):
+            td = evader(pursuer(td))
+            td = env.step(td)
+            nxt = td["next"]
+            now_done = nxt["done"].squeeze(-1).numpy() & ~done
+            now_captured = nxt["terminated"].squeeze(-1).numpy() & now_done
+            steps[now_done] = t
+            captured[now_captured] = True
+            for recording in watched:
+                k = recording.episode - first
+                if not done[k]:
+                    recording.positions.append(base._positions[k].copy())
+                    recording.pursuer_pixels.append(nxt["pursuer", "pixels"][k].numpy().copy())
+                    recording.captured = bool(captured[k])
+            bar.update(int(now_done[:n_here].sum()))
+            done |= now_done
+            if done[:n_here].all():
+                break
+            td = nxt
+        for k in range(n_here):
+            records.append(EpisodeRecord(first + k, names[k], bool(captured[k]), int(steps[k]),
+                                         steps[k] / max_steps if captured[k] else 1.0))
+        recordings.extend(watched)
+    bar.close()
+    return records, recordings
+
+
+__all__ = ["EpisodeRecord", "Recording", "summarize", "wilson_interval", "play_episodes"]

@@ -1,0 +1,144 @@
+"""SAC-PEBS: one player's belief encoder/decoder/renderer, SAC actor and twin critics.
+
+Per player (``agent`` = ``"pursuer"`` or ``"evader"``), separate models, no weight
+sharing (SPEC §7):
+
+- belief: ``(agent, "pixels")`` -> ``(agent, "belief")`` [B, belief_dim] -> 32 points ->
+  ``(agent, "belief_image")`` [B, R, R], supervised by the contaminated channel
+  ``(agent, "pixels")[:, 2]`` with :func:`~pebs.modules.belief.belief_image_loss`;
+- policy: 3-layer MLP on (belief, observation) -> TanhNormal target point;
+- TorchRL's ``SACLoss`` with ``set_keys`` on the player's nested keys.
+
+Design choice: SAC reads the belief *detached*: the encoder learns only from the image
+loss, as a supervised state estimate, and the RL losses train the MLPs on top of it.
+This keeps the critic's bootstrapped targets from reshaping the belief (``rl_into_belief``
+switches the critic's gradient into the encoder on).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.objectives import SACLoss, SoftUpdate
+
+from pebs.modules.actor_critic import make_actor, make_qvalue, sac_loss_keys
+from pebs.modules.belief import belief_image_loss, belief_iou, make_belief_module
+
+OBSERVATION_DIM = 5
+
+
+@dataclass
+class SACPEBSParams:
+    """Hyper-parameters of one SAC-PEBS learner (the ``algo`` group)."""
+
+    belief_dim: int = 128
+    n_points: int = 32
+    encoder_channels: int = 32
+    hidden: int = 256
+    gamma: float = 0.99
+    tau: float = 0.005
+    actor_lr: float = 3e-4
+    critic_lr: float = 3e-4
+    alpha_lr: float = 3e-4
+    belief_lr: float = 3e-4
+    belief_loss_weight: float = 1.0
+    alpha_init: float = 0.2
+    max_grad_norm: float = 10.0
+    rl_into_belief: bool = False
+
+
+class _Detach(nn.Module):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.detach()
+
+
+class SACPEBSLearner(nn.Module):
+    """Models, losses and optimisers of one player.
+
+    Args:
+        agent: ``"pursuer"`` or ``"evader"``.
+        resolution: image size R.
+        name: the algo's short name (ignored; kept so the ``algo`` config instantiates as is).
+        **hyper: fields of :class:`SACPEBSParams`.
+    """
+
+    def __init__(self, agent: str, resolution: int, name: str = "sac_pebs", **hyper):
+        super().__init__()
+        params = SACPEBSParams(**hyper)
+        self.agent = agent
+        self.resolution = resolution
+        self.params = params
+        self.belief = make_belief_module(agent, resolution, belief_dim=params.belief_dim,
+                                         n_points=params.n_points, channels=params.encoder_channels)
+        self.encoder = self.belief[0]  # pixels -> belief only, for acting
+        belief_key = (agent, "belief") if params.rl_into_belief else (agent, "belief_sg")
+        self._stop_gradient = TensorDictModule(_Detach(), in_keys=[(agent, "belief")], out_keys=[(agent, "belief_sg")])
+        in_keys = [belief_key, (agent, "observation")]
+        in_features = params.belief_dim + OBSERVATION_DIM
+        self.actor = make_actor(agent, in_keys, in_features=in_features, hidden=params.hidden)
+        self.qvalue = make_qvalue(agent, in_keys, in_features=in_features, hidden=params.hidden)
+        self.sac = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=params.alpha_init,
+                           fixed_alpha=False)
+        self.sac.set_keys(**sac_loss_keys(agent))
+        self.sac.make_value_estimator(gamma=params.gamma)
+        _ = self.sac.target_entropy  # created lazily otherwise; a checkpoint must find it
+        self.target_updater = SoftUpdate(self.sac, tau=params.tau)
+        self.optimizers = {
+            "actor": torch.optim.Adam(self.sac.actor_network_params.flatten_keys().values(), lr=params.actor_lr),
+            "critic": torch.optim.Adam(self.sac.qvalue_network_params.flatten_keys().values(), lr=params.critic_lr),
+            "alpha": torch.optim.Adam([self.sac.log_alpha], lr=params.alpha_lr),
+            "belief": torch.optim.Adam(self.belief.parameters(), lr=params.belief_lr),
+        }
+
+    # ------------------------------------------------------------------ acting
+    def policy(self) -> TensorDictSequential:
+        """Pixels and observation -> ``(agent, "action")`` (stochastic in collectors)."""
+        return TensorDictSequential(self.encoder, self._stop_gradient, self.actor)
+
+    # ------------------------------------------------------------------ learning
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One gradient step of the belief and SAC losses on a rendered batch."""
+        agent = self.agent
+        self.belief(batch)
+        self._stop_gradient(batch)
+        with torch.no_grad():
+            nxt = batch["next"]
+            self.encoder(nxt)
+            self._stop_gradient(nxt)
+        target = batch[agent, "pixels"][:, 2].float()
+        belief_loss = belief_image_loss(batch[agent, "belief_image"], target)
+        sac_losses = self.sac(batch)
+        total = (sac_losses["loss_actor"] + sac_losses["loss_qvalue"] + sac_losses["loss_alpha"]
+                 + self.params.belief_loss_weight * belief_loss)
+        for optimizer in self.optimizers.values():
+            optimizer.zero_grad(set_to_none=True)
+        total.backward()
+        nn.utils.clip_grad_norm_(self.parameters(), self.params.max_grad_norm)
+        for optimizer in self.optimizers.values():
+            optimizer.step()
+        self.target_updater.step()
+        with torch.no_grad():
+            iou = belief_iou(batch[agent, "belief_image"].detach(), target > 0.5).mean()
+        return {
+            "loss_actor": float(sac_losses["loss_actor"].detach()),
+            "loss_qvalue": float(sac_losses["loss_qvalue"].detach()),
+            "loss_alpha": float(sac_losses["loss_alpha"].detach()),
+            "alpha": float(sac_losses["alpha"].detach()),
+            "entropy": float(sac_losses["entropy"].detach()),
+            "belief_loss": float(belief_loss.detach()),
+            "belief_iou": float(iou),
+        }
+
+    # ------------------------------------------------------------------ checkpoints
+    def full_state_dict(self) -> dict:
+        """Models, target networks and optimiser states."""
+        return {"modules": self.state_dict(),
+                "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_full_state_dict(self, state: dict) -> None:
+        self.load_state_dict(state["modules"])
+        for key, optimizer in self.optimizers.items():
+            optimizer.load_state_dict(state["optimizers"][key])

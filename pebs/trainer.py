@@ -1,0 +1,327 @@
+"""Self-play training (SPEC §7): two learners, a TorchRL Collector, a polygon curriculum.
+
+One epoch = ``train.frames_per_epoch`` env-steps collected by the ``Collector`` (both
+players acting), stored in each learner's replay buffer as compact transitions (bit-packed
+regions, positions, polygon index: a few KB each; images are rendered at sampling time),
+then ``train.updates_per_epoch`` gradient updates per learner.
+
+A side is *learned* (``pursuer=learned``, optionally initialised from a checkpoint and
+optionally ``frozen``) or *scripted* (``pursuer=rls``, ...): scripted and frozen sides act
+but do not learn, which is how the two-step expert schedule trains one player against a
+fixed opponent.
+
+Everything lives in the Hydra run dir: ``checkpoints/`` (TorchRL ``Checkpoint`` +
+``CheckpointRotation``, atomic), ``progress.json``, CSV / W&B (offline) / TensorBoard logs,
+``learning_curves.png`` and ``belief.png``. ``resume=true`` in the same run dir continues
+from the latest checkpoint: models, optimisers, counters, curriculum stage, RNG states.
+The replay buffers are not checkpointed (hundreds of MB); a resumed run refills them
+(``train.min_buffer``) before updating again.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf, open_dict
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictSequential
+from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+from tqdm import tqdm
+
+from pebs.envs.pursuit_evasion import AGENTS, make_env
+from pebs.envs.transforms import BeliefImages
+from pebs.evaluation import play_episodes, summarize
+from pebs.io import atomic_write_json
+
+CHECKPOINT_PREFIX = "epoch"
+
+
+def stage_reflex(cfg: DictConfig, epoch: int) -> int:
+    """Reflex vertices of the curriculum stage at ``epoch`` (SPEC §4)."""
+    t = cfg.train
+    stages = epoch // t.curriculum_every if t.curriculum_every > 0 else 0
+    return min(t.curriculum_start + stages * t.curriculum_increment, t.curriculum_max)
+
+
+def compact_keys(agent: str) -> list:
+    """What a learner's buffer stores per transition (everything else is re-rendered)."""
+    keys = ["polygon_index", (agent, "observation"), (agent, "contaminated"), (agent, "action"),
+            ("next", "polygon_index"), ("next", agent, "observation"), ("next", agent, "contaminated"),
+            ("next", agent, "reward"), ("next", agent, "done"), ("next", agent, "terminated")]
+    return keys
+
+
+class _StateDict:
+    """Adapts a getter/setter pair to the ``state_dict`` protocol of TorchRL's Checkpoint."""
+
+    def __init__(self, get, set_):
+        self._get, self._set = get, set_
+
+    def state_dict(self):
+        return self._get()
+
+    def load_state_dict(self, state):
+        self._set(state)
+
+
+class Trainer:
+    """Owns the env, the collector, the learners, their buffers, loggers and checkpoints."""
+
+    def __init__(self, cfg: DictConfig, run_dir: Path):
+        self.cfg = cfg
+        self.run_dir = Path(run_dir)
+        self.device = torch.device(cfg.device)
+        if self.device.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError("device=cuda but no CUDA device is available; use device=cpu")
+        torch.manual_seed(cfg.train.seed)
+        np.random.seed(cfg.train.seed)
+        with open_dict(cfg):
+            cfg.env.n_reflex = stage_reflex(cfg, 0)
+            cfg.env.n_reflex_max = None
+            cfg.env.seed = cfg.train.seed
+        self.env = make_env(cfg.env)
+        self.bank = self.env.base_env.bank
+        self.resolution = cfg.env.resolution
+        self.learners: dict = {}
+        policies = {}
+        from pebs.baselines.learned import LearnedPlayer, build_learner
+        from pebs.cli.eval import build_player
+
+        for agent in AGENTS:
+            player_cfg = cfg[agent]
+            if player_cfg.name == "learned":
+                learner = build_learner(cfg.algo, agent, self.resolution).to(self.device)
+                if player_cfg.get("checkpoint"):
+                    LearnedPlayer.load_into(learner, player_cfg.checkpoint, agent)
+                if not player_cfg.get("frozen", False):
+                    self.learners[agent] = learner
+                policies[agent] = learner.policy()
+            else:
+                policies[agent] = build_player(player_cfg, agent, self.env, cfg.train.seed + AGENTS.index(agent))
+        if not self.learners:
+            raise ValueError("nothing to train: set pursuer=learned and/or evader=learned (not frozen)")
+        self.policies = policies
+        self.policy = TensorDictSequential(policies["pursuer"], policies["evader"])
+        self.buffers = {
+            agent: TensorDictReplayBuffer(
+                storage=LazyTensorStorage(cfg.train.buffer_size, device="cpu"),
+                transform=BeliefImages(self.bank, self_radius_px=cfg.env.self_radius_px, agents=(agent,)),
+            )
+            for agent in self.learners
+        }
+        self.epoch = 0
+        self.env_steps = 0
+        self.updates = {agent: 0 for agent in self.learners}
+        self.history: list[dict] = []
+        self._running_return = np.zeros((cfg.env.batch_size, 2))
+        self._finished_returns: dict[str, list] = defaultdict(list)
+        self.rotation = CheckpointRotation(self.run_dir / "checkpoints", keep_last=cfg.train.keep_checkpoints,
+                                           prefix=CHECKPOINT_PREFIX)
+        self._eval_env = None
+        self.loggers = self._make_loggers()
+
+    # ------------------------------------------------------------------ state
+    def _checkpoint(self) -> Checkpoint:
+        components = {agent: _StateDict(learner.full_state_dict, learner.load_full_state_dict)
+                      for agent, learner in self.learners.items()}
+        components["counters"] = _StateDict(self._counters, self._load_counters)
+        components["rng"] = GlobalRNGState()
+        return Checkpoint(**components)
+
+    def _counters(self) -> dict:
+        return {"epoch": self.epoch, "env_steps": self.env_steps, "updates": dict(self.updates),
+                "n_reflex": stage_reflex(self.cfg, self.epoch),
+                "env_rng": json.dumps(self.env.base_env._rng.bit_generator.state),
+                "history": json.dumps(self.history)}
+
+    def _load_counters(self, state: dict) -> None:
+        self.epoch = int(state["epoch"])
+        self.env_steps = int(state["env_steps"])
+        self.updates = {k: int(v) for k, v in dict(state["updates"]).items()}
+        self.env.base_env._rng.bit_generator.state = json.loads(state["env_rng"])
+        self.history = json.loads(state["history"])
+
+    def metadata(self) -> dict:
+        """What a loader needs to rebuild the players without the run's config."""
+        return {"algo": OmegaConf.to_container(self.cfg.algo, resolve=True), "resolution": self.resolution,
+                "agents": sorted(self.learners), "epoch": self.epoch, "env_steps": self.env_steps}
+
+    def save(self) -> Path:
+        return self.rotation.save(self._checkpoint(), step=self.epoch, metadata=self.metadata())
+
+    def resume(self) -> bool:
+        """Load the latest checkpoint of the run dir; False if there is none."""
+        latest = self.rotation.latest()
+        if latest is None:
+            return False
+        self.rotation.load_latest(self._checkpoint(), map_location=self.device)
+        reflex = stage_reflex(self.cfg, self.epoch)
+        if reflex != self.env.base_env._pool_reflex:
+            self.env.base_env.set_n_reflex(reflex)
+        return True
+
+    # ------------------------------------------------------------------ logging
+    def _make_loggers(self) -> list:
+        from torchrl.record.loggers import CSVLogger, TensorboardLogger, WandbLogger
+
+        t = self.cfg.train
+        name = f"{self.cfg.algo.name}"
+        loggers = []
+        if t.csv:
+            loggers.append(CSVLogger(exp_name=name, log_dir=str(self.run_dir / "logs")))
+        if t.tensorboard:
+            loggers.append(TensorboardLogger(exp_name=name, log_dir=str(self.run_dir / "logs" / "tensorboard")))
+        if t.wandb and t.wandb_mode != "disabled":
+            loggers.append(WandbLogger(exp_name=name, offline=t.wandb_mode == "offline", project=t.wandb_project,
+                                       save_dir=str(self.run_dir / "logs"),
+                                       config=OmegaConf.to_container(self.cfg, resolve=True)))
+        return loggers
+
+    def log(self, scalars: dict, step: int) -> None:
+        for logger in self.loggers:
+            for key, value in scalars.items():
+                if value is not None and math.isfinite(value):
+                    logger.log_scalar(key, value, step=step)
+
+    def close(self) -> None:
+        for logger in self.loggers:
+            experiment = getattr(logger, "experiment", None)
+            if hasattr(experiment, "finish"):
+                experiment.finish()
+
+    # ------------------------------------------------------------------ loop
+    def _track_returns(self, data: TensorDictBase) -> None:
+        """Episode returns of both players from a collected batch ``[B, T]``."""
+        rewards = np.stack([data["next", a, "reward"].squeeze(-1).numpy() for a in AGENTS], axis=-1)
+        done = data["next", "done"].squeeze(-1).numpy()
+        for t in range(rewards.shape[1]):
+            self._running_return += rewards[:, t]
+            for b in np.nonzero(done[:, t])[0]:
+                for k, agent in enumerate(AGENTS):
+                    self._finished_returns[agent].append(self._running_return[b, k])
+                self._running_return[b] = 0.0
+
+    def evaluate(self) -> dict:
+        """SR / CT of the current players against each other on unseen test polygons."""
+        cfg = self.cfg
+        if self._eval_env is None:
+            # the SPEC §4 test set: unseen 40-vertex polygons with 15-20 reflex vertices
+            self._eval_env = make_env(cfg.env, batch_size=min(cfg.train.eval_episodes, 50), split="test",
+                                      n_vertices=40, n_reflex=15, n_reflex_max=20,
+                                      pool_size=cfg.train.eval_episodes, polygon_order="sequential", seed=0)
+        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+            episodes, _ = play_episodes(self._eval_env, self.policies["pursuer"], self.policies["evader"],
+                                        cfg.train.eval_episodes, seed=1234, progress=False)
+        summary = summarize(episodes)
+        return {"eval/success_rate": summary["success_rate"], "eval/capture_time": summary["capture_time"]}
+
+    def train(self) -> None:
+        cfg = self.cfg
+        t = cfg.train
+        collector = Collector(self.env, self.policy, frames_per_batch=t.frames_per_epoch, total_frames=-1,
+                              policy_device=self.device, env_device="cpu", storing_device="cpu")
+        batches = iter(collector)
+        bar = tqdm(total=t.epochs, initial=self.epoch, desc="epochs", disable=not t.progress, dynamic_ncols=True)
+        try:
+            while self.epoch < t.epochs:
+                reflex = stage_reflex(cfg, self.epoch)
+                if reflex != self.env.base_env._pool_reflex:
+                    self.env.base_env.set_n_reflex(reflex)
+                start = time.perf_counter()
+                with torch.no_grad():
+                    data = next(batches)
+                collect_time = time.perf_counter() - start
+                self.env_steps += data.numel()
+                self._track_returns(data)
+                flat = data.reshape(-1)
+                for agent, buffer in self.buffers.items():
+                    buffer.extend(flat.select(*compact_keys(agent)).clone())
+                metrics = defaultdict(list)
+                start = time.perf_counter()
+                n_updates = 0
+                for agent, learner in self.learners.items():
+                    if len(self.buffers[agent]) < t.min_buffer:
+                        continue
+                    for _ in range(t.updates_per_epoch):
+                        batch = self.buffers[agent].sample(t.batch_size).to(self.device)
+                        for key, value in learner.update(batch).items():
+                            metrics[f"{agent}/{key}"].append(value)
+                        self.updates[agent] += 1
+                        n_updates += 1
+                update_time = time.perf_counter() - start
+                self.epoch += 1
+                scalars = {key: float(np.mean(values)) for key, values in metrics.items()}
+                for agent in AGENTS:
+                    finished = self._finished_returns[agent]
+                    if finished:
+                        scalars[f"{agent}/average_return"] = float(np.mean(finished))
+                    self._finished_returns[agent] = []
+                scalars["curriculum/n_reflex"] = float(reflex)
+                scalars["throughput/env_steps_per_s"] = data.numel() / max(collect_time, 1e-9)
+                if n_updates:
+                    scalars["throughput/updates_per_s"] = n_updates / max(update_time, 1e-9)
+                if t.eval_every and self.epoch % t.eval_every == 0:
+                    scalars.update(self.evaluate())
+                self.log(scalars, step=self.env_steps)
+                self.history.append({"epoch": self.epoch, "env_steps": self.env_steps, **scalars})
+                if t.checkpoint_every and (self.epoch % t.checkpoint_every == 0 or self.epoch == t.epochs):
+                    self.save()
+                    if t.plots:
+                        self.plot()
+                atomic_write_json(self.run_dir / "progress.json",
+                                  {"epoch": self.epoch, "epochs": t.epochs, "env_steps": self.env_steps,
+                                   "updates": dict(self.updates), "n_reflex": reflex})
+                bar.update(1)
+                bar.set_postfix({k.split("/")[-1][:10]: f"{v:.3g}" for k, v in scalars.items()
+                                 if k.endswith(("average_return", "belief_iou", "success_rate"))})
+        finally:
+            bar.close()
+            collector.shutdown()
+
+    # ------------------------------------------------------------------ pictures
+    def plot(self) -> None:
+        from pebs.plots import belief_figure, learning_curves
+
+        learning_curves(self.history, self.run_dir / "learning_curves.png")
+        for agent, buffer in self.buffers.items():
+            learner = self.learners[agent]
+            if len(buffer) == 0:
+                continue
+            sample = buffer.sample(8).to(self.device)
+            with torch.no_grad():
+                learner.belief(sample)
+            belief_figure(sample[agent, "pixels"].cpu().numpy(), sample[agent, "belief_image"].cpu().numpy(),
+                          self.run_dir / f"belief_{agent}.png", title=f"{agent}: rendered belief vs true region")
+
+
+def run_training(cfg: DictConfig, run_dir: Path) -> Trainer:
+    """Build a trainer in ``run_dir``, resume if asked, train, plot; returns the trainer."""
+    trainer = Trainer(cfg, run_dir)
+    try:
+        if cfg.resume:
+            if not trainer.resume():
+                if not cfg.start_fresh_if_missing:
+                    raise FileNotFoundError(
+                        f"resume=true but {run_dir / 'checkpoints'} holds no checkpoint; pass the run dir of an "
+                        f"earlier run (hydra.run.dir=...) or add start_fresh_if_missing=true to start fresh."
+                    )
+                print(f"note: no checkpoint in {run_dir / 'checkpoints'}; starting fresh as asked")
+            else:
+                print(f"resumed from epoch {trainer.epoch} ({trainer.rotation.latest()})")
+        trainer.train()
+        if cfg.train.plots:
+            trainer.plot()
+    finally:
+        trainer.close()
+    return trainer
+
+
+__all__ = ["Trainer", "run_training", "stage_reflex", "compact_keys"]
