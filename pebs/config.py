@@ -28,8 +28,8 @@ class EnvConfig:
     polygon_file: Optional[str] = None  # a polygon file (JSON / GeoJSON / WKT) used by every sub-env
     map_set: Optional[str] = None  # a directory written by pebs-maps; sub-envs cycle over its polygons
     resolution: int = 128  # raster size R (pixels per side of the unit square)
-    step_length: float = 0.03  # maximum step v per time step (unit-square units)
-    capture_radius: float = 0.04  # capture distance c (unit-square units), c >= v
+    step_length: float = 0.025  # maximum step v per time step (unit-square units); calibrated, see README
+    capture_radius: float = 0.03  # capture distance c (unit-square units), c >= v
     max_steps: int = 150  # episode timeout T (steps)
     full_visibility: bool = False  # each player always observes the other (Table I rows 2, 4)
     hidden_start: bool = True  # players start out of each other's sight

@@ -74,7 +74,8 @@ def summarize(episodes: list[EpisodeRecord]) -> dict:
         "success_rate_ci95": [sr_low, sr_high],
         "capture_time": ct_mean,
         "capture_time_std": ct_std,
-        "capture_time_ci95": [ct_mean - ct_half, ct_mean + ct_half],
+        # CT lies in [0, 1], so is its interval
+        "capture_time_ci95": [max(0.0, ct_mean - ct_half), min(1.0, ct_mean + ct_half)],
     }
 
 

@@ -14,8 +14,8 @@ polygon_order: random       # random: each reset draws a pool polygon; sequentia
 polygon_file: null          # one polygon file (JSON list / GeoJSON / WKT) for every sub-env
 map_set: null               # a directory written by pebs-maps (its index.json)
 resolution: 128             # raster size R, pixels per side
-step_length: 0.03           # maximum step v per time step (units)
-capture_radius: 0.04        # capture distance c (units), c >= v
+step_length: 0.025          # maximum step v per time step (units); calibrated on RLS, see README
+capture_radius: 0.03        # capture distance c (units), c >= v
 max_steps: 150              # episode timeout T (steps)
 full_visibility: false      # each player always observes the other
 hidden_start: true          # players start out of each other's sight

@@ -68,7 +68,8 @@ class GreedyEvader(ScriptedPlayer):
     @dataclass
     class Params:
         n_headings: int = 32  # candidate headings, evenly spaced (count)
-        step_fractions: List[float] = field(default_factory=lambda: [1.0, 0.5])  # candidate step lengths (fractions of v)
+        # candidate step lengths (fractions of v)
+        step_fractions: List[float] = field(default_factory=lambda: [1.0, 0.5])
         tie_tolerance: float = 1e-9  # scores this close to the best are tied (unit-square units)
 
         def __post_init__(self):

@@ -51,6 +51,20 @@ def checkpoint_metadata(path: Path) -> dict:
         raise ValueError(f"checkpoint '{path}' has no readable manifest.json metadata ({error}).") from None
 
 
+def shape_mismatch(expected: dict, saved: dict) -> str:
+    """First difference between two state dicts' keys or shapes ('' when they fit)."""
+    missing = sorted(set(expected) - set(saved))
+    unexpected = sorted(set(saved) - set(expected))
+    if missing:
+        return f"'{missing[0]}' is missing"
+    if unexpected:
+        return f"'{unexpected[0]}' is unexpected"
+    for key, tensor in expected.items():
+        if tuple(tensor.shape) != tuple(saved[key].shape):
+            return f"'{key}' has shape {tuple(saved[key].shape)} but the config makes {tuple(tensor.shape)}"
+    return ""
+
+
 class LearnedPlayer(TensorDictModuleBase):
     """A trained policy as a player: reads pixels and observation, writes the action."""
 
@@ -91,12 +105,12 @@ class LearnedPlayer(TensorDictModuleBase):
                 holder["state"] = state
 
         Checkpoint(**{agent: _Capture()}).load(path, components=[agent], map_location="cpu", strict="error")
-        try:
-            learner.load_state_dict(holder["state"]["modules"])
-        except RuntimeError as error:
-            first = str(error).strip().splitlines()
-            detail = next((line.strip() for line in first if "size mismatch" in line), first[-1] if first else "")
-            raise ValueError(f"checkpoint '{path}' does not fit the {agent}'s networks: {detail}") from None
+        saved = holder["state"]["modules"]
+        mismatch = shape_mismatch(learner.state_dict(), saved)
+        if mismatch:
+            raise ValueError(f"checkpoint '{path}' does not fit the {agent}'s networks: {mismatch}; "
+                             f"use the algo settings it was trained with.")
+        learner.load_state_dict(saved)
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():

@@ -83,7 +83,9 @@ class RLSPursuer(ScriptedPlayer):
 
         def __post_init__(self):
             if self.n_headings < 4 or self.lost_patience < 0 or self.stuck_steps < 1 or self.path_samples < 2:
-                raise ValueError("rls needs n_headings >= 4, lost_patience >= 0, stuck_steps >= 1 and path_samples >= 2")
+                raise ValueError(
+                    "rls pursuer: n_headings must be >= 4, lost_patience >= 0, stuck_steps >= 1, path_samples >= 2"
+                )
 
     Memory = _RLSMemory
 

@@ -161,20 +161,23 @@ class CachedPolygon:
 
 
 def _corner_targets(vertices: np.ndarray) -> np.ndarray:
+    """``(V, 2)``: each vertex moved ``CORNER_OFFSET`` along the bisector of its interior angle
+    (less, for a sliver corner where that point would be outside W)."""
     nxt = np.roll(vertices, -1, axis=0) - vertices
     prv = np.roll(vertices, 1, axis=0) - vertices
-    nxt /= np.hypot(nxt[:, 0], nxt[:, 1])[:, None]
-    prv /= np.hypot(prv[:, 0], prv[:, 1])[:, None]
-    # the interior angle runs counter-clockwise from the outgoing to the incoming edge: its
-    # bisector is the outgoing edge turned by half that angle
-    angle = np.mod(np.arctan2(prv[:, 1], prv[:, 0]) - np.arctan2(nxt[:, 1], nxt[:, 0]), 2 * np.pi)
-    half = np.arctan2(nxt[:, 1], nxt[:, 0]) + 0.5 * angle
-    out = vertices + CORNER_OFFSET * np.stack([np.cos(half), np.sin(half)], axis=1)
-    for i in range(vertices.shape[0]):  # a sliver corner: fall back to tinier offsets
-        scale = 1.0
-        while not point_in_polygon(vertices, out[i, 0], out[i, 1]) and scale > 1e-3:
-            scale *= 0.1
-            out[i] = vertices[i] + scale * (out[i] - vertices[i]) / np.hypot(*(out[i] - vertices[i])) * CORNER_OFFSET
+    out_angle = np.arctan2(nxt[:, 1], nxt[:, 0])
+    # on a CCW ring the interior angle runs counter-clockwise from the outgoing edge to the
+    # reversed incoming one; its bisector is the outgoing edge turned by half of it
+    interior = np.mod(np.arctan2(prv[:, 1], prv[:, 0]) - out_angle, 2 * np.pi)
+    bisector = out_angle + 0.5 * interior
+    direction = np.stack([np.cos(bisector), np.sin(bisector)], axis=1)
+    out = vertices.copy()
+    for i in range(vertices.shape[0]):
+        for scale in (1.0, 0.1, 0.01):
+            point = vertices[i] + scale * CORNER_OFFSET * direction[i]
+            if point_in_polygon(vertices, point[0], point[1]):
+                out[i] = point
+                break
     return out
 
 
@@ -442,8 +445,9 @@ class ScriptedPlayer(TensorDictModuleBase):
         self.out_keys = [(agent, "action")]
         self._memory: list[EpisodeMemory | None] = []
 
-    def extra_repr(self) -> str:
-        return f"agent={self.agent!r}, seed={self.seed}, {self.params}"
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in vars(self.params).items())
+        return f"{type(self).__name__}(agent={self.agent!r}, seed={self.seed}{', ' if params else ''}{params})"
 
     def reset(self) -> None:
         """Forget every sub-env's episode and restart the random stream from the seed."""

@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 from pebs.envs.geometry import first_wall_hit, line_of_sight, point_in_polygon
-from pebs.envs.raster import disk_bits, grow_bits, hidden_bits
+from pebs.envs.raster import clip_to_hidden, disk_bits, grow_bits, hidden_bits
 
 # How far before a wall a blocked step stops, in unit-square units (SPEC: "just inside").
 WALL_CLEARANCE = 1e-6
@@ -54,11 +54,7 @@ def _update_region(region, work, vertices, free, passable, y_lo, y_hi,
         disk_bits(region, opp_x, opp_y, reveal_radius_px, free)
         return
     grow_bits(region, passable, n_grow, work, resolution)
-    hidden = work  # grow_bits is done with it
-    hidden_bits(vertices, own_x, own_y, free, y_lo, y_hi, halo_px, hidden)
-    for i in range(resolution):
-        for w in range(region.shape[1]):
-            region[i, w] &= hidden[i, w]
+    clip_to_hidden(region, vertices, own_x, own_y, free, y_lo, y_hi, halo_px, work)  # work is free again
 
 
 @numba.njit(cache=True, parallel=True)

@@ -159,18 +159,45 @@ def _orient_constraint(kinds, alphas, betas, c, ux, uy, vx, vy, sign):
     _set_constraint(kinds, alphas, betas, c, (vy - uy) * ux - (vx - ux) * uy, vx - ux, -(vy - uy), sign)
 
 
+@numba.njit(cache=True, inline="always")
+def _ones_from(j):
+    """uint64 with bits j..63 set (all for j <= 0, none for j >= 64)."""
+    if j <= 0:
+        return np.uint64(0xFFFFFFFFFFFFFFFF)
+    if j >= 64:
+        return np.uint64(0)
+    return np.uint64(0xFFFFFFFFFFFFFFFF) << np.uint64(j)
+
+
+@numba.njit(cache=True, inline="always")
+def _ones_upto(j):
+    """uint64 with bits 0..j set (none for j < 0, all for j >= 63)."""
+    if j < 0:
+        return np.uint64(0)
+    if j >= 63:
+        return np.uint64(0xFFFFFFFFFFFFFFFF)
+    return np.uint64(0xFFFFFFFFFFFFFFFF) >> np.uint64(63 - j)
+
+
 @numba.njit(cache=True)
-def _fill_convex(out, kinds, alphas, betas, n_constraints, i0, i1, resolution, closed):
-    """OR the pixel centres of rows i0..i1 satisfying every constraint into ``out``.
+def _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, closed):
+    """OR the pixel centres of rows i0..i1 satisfying all three constraints into ``out``.
 
     ``closed`` takes the interval ends as inside (halos) rather than outside (shadows).
+
+    At two words a row (R = 128) the interval's bits are built with two masks instead of
+    the loop over words of :func:`_fill_columns` (a few per cent of a region update; the
+    same bits). Sorting the constraints into branch-free lower/upper/row-only slots was
+    tried and was slower than this loop, whose branches on ``kinds`` are the same on every
+    row and so predicted.
     """
+    two_words = out.shape[1] == 2
     inv = 1.0 / resolution
     for i in range(i0, i1 + 1):
         y = (i + 0.5) * inv
         lo = -1e30
         hi = 1e30
-        for c in range(n_constraints):
+        for c in range(3):
             v = alphas[c] + betas[c] * y
             kind = kinds[c]
             if kind == _LOWER:
@@ -190,7 +217,13 @@ def _fill_convex(out, kinds, alphas, betas, n_constraints, i0, i1, resolution, c
         j0f = max(j0f, 0.0)
         j1f = min(j1f, resolution - 1.0)
         if j1f >= j0f:
-            _fill_columns(out[i], int(j0f), int(j1f))
+            j0 = int(j0f)
+            j1 = int(j1f)
+            if two_words:
+                out[i, 0] |= _ones_from(j0) & _ones_upto(j1)
+                out[i, 1] |= _ones_from(j0 - 64) & _ones_upto(j1 - 64)
+            else:
+                _fill_columns(out[i], j0, j1)
 
 
 @numba.njit(cache=True, inline="always")
@@ -211,11 +244,13 @@ def _ray_exit_y(vx, vy, dx, dy, y_lo, y_hi):
 
 
 @numba.njit(cache=True)
-def _or_shadows(vertices, px, py, out, resolution, y_lo, y_hi, kinds, alphas, betas):
+def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
+                kinds, alphas, betas):
     """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py).
 
     The shadow of edge ab is the open convex region beyond ab between the rays p->a and
-    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4.
+    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4. Only rows
+    ``row_lo..row_hi`` are written.
     """
     n = vertices.shape[0]
     for k in range(n):
@@ -243,16 +278,19 @@ def _or_shadows(vertices, px, py, out, resolution, y_lo, y_hi, kinds, alphas, be
                     and (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) < 0.0):
                 s_lo = min(s_lo, cy)
                 s_hi = max(s_hi, cy)
-        i0 = max(int(np.floor(max(s_lo, y_lo) * resolution - 0.5)), 0)
-        i1 = min(int(np.ceil(min(s_hi, y_hi) * resolution - 0.5)), resolution - 1)
+        i0 = max(int(np.floor(max(s_lo, y_lo) * resolution - 0.5)), row_lo)
+        i1 = min(int(np.ceil(min(s_hi, y_hi) * resolution - 0.5)), row_hi)
+        if i1 < i0:
+            continue
         _orient_constraint(kinds, alphas, betas, 0, ax, ay, bx, by, -1.0)  # beyond ab
         _orient_constraint(kinds, alphas, betas, 1, px, py, ax, ay, 1.0)  # left of p->a
         _orient_constraint(kinds, alphas, betas, 2, px, py, bx, by, -1.0)  # right of p->b
-        _fill_convex(out, kinds, alphas, betas, 3, i0, i1, resolution, False)
+        _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, False)
 
 
 @numba.njit(cache=True)
-def _or_window_halos(vertices, px, py, out, resolution, y_lo, y_hi, halo_px, kinds, alphas, betas):
+def _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
+                     kinds, alphas, betas):
     """OR into ``out`` the pixel centres within ``halo_px`` of a window seen from (px, py).
 
     A window is where sight past a reflex vertex a continues into W, along the ray from a
@@ -261,7 +299,7 @@ def _or_window_halos(vertices, px, py, out, resolution, y_lo, y_hi, halo_px, kin
     region conservative (the hidden opponent is then always within a pixel of it). The halo
     follows the whole ray: a hidden vertex's ray, and a ray past the wall it hits, run
     through hidden points only, so the halo never keeps more than a pixel beside hidden
-    points.
+    points. Only rows ``row_lo..row_hi`` are written.
     """
     n = vertices.shape[0]
     half = halo_px / resolution
@@ -284,31 +322,77 @@ def _or_window_halos(vertices, px, py, out, resolution, y_lo, y_hi, halo_px, kin
         tx = dx / dist
         ty = dy / dist
         ey = _ray_exit_y(ax, ay, tx, ty, y_lo, y_hi)
-        i0 = max(int(np.floor((min(ay, ey) - half) * resolution - 0.5)), 0)
-        i1 = min(int(np.ceil((max(ay, ey) + half) * resolution - 0.5)), resolution - 1)
+        i0 = max(int(np.floor((min(ay, ey) - half) * resolution - 0.5)), row_lo)
+        i1 = min(int(np.ceil((max(ay, ey) + half) * resolution - 0.5)), row_hi)
+        if i1 < i0:
+            continue
         # along the ray: t . (q - a) > -half
         _set_constraint(kinds, alphas, betas, 0, half - tx * ax - ty * ay, ty, tx, 1.0)
         # across: |n . (q - a)| < half with n = (-ty, tx)
         k0 = ty * ax - tx * ay
         _set_constraint(kinds, alphas, betas, 1, half - k0, -tx, ty, 1.0)
         _set_constraint(kinds, alphas, betas, 2, half + k0, tx, -ty, 1.0)
-        _fill_convex(out, kinds, alphas, betas, 3, i0, i1, resolution, True)
+        _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, True)
+
+
+@numba.njit(cache=True, inline="always")
+def _row_range(bits):
+    """First and last row of ``bits`` (R, W) holding a set bit; (0, -1) when empty."""
+    lo = -1
+    hi = -1
+    for i in range(bits.shape[0]):
+        for w in range(bits.shape[1]):
+            if bits[i, w] != 0:
+                if lo < 0:
+                    lo = i
+                hi = i
+                break
+    if lo < 0:
+        return 0, -1
+    return lo, hi
+
+
+@numba.njit(cache=True)
+def _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, out):
+    """``out`` (R, W) <- shadows plus window halos of the viewer on rows row_lo..row_hi,
+    zero elsewhere."""
+    resolution = out.shape[0]
+    out[:, :] = 0
+    kinds = np.empty(4, dtype=np.int64)
+    alphas = np.empty(4)
+    betas = np.empty(4)
+    _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas)
+    if halo_px > 0.0:
+        _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
+                         kinds, alphas, betas)
 
 
 @numba.njit(cache=True)
 def hidden_bits(vertices, px, py, free_bits, y_lo, y_hi, halo_px, out):
     """``out`` (R, W) <- free pixels the viewer may not see: shadows plus window halos."""
-    resolution = free_bits.shape[0]
-    out[:, :] = 0
-    kinds = np.empty(4, dtype=np.int64)
-    alphas = np.empty(4)
-    betas = np.empty(4)
-    _or_shadows(vertices, px, py, out, resolution, y_lo, y_hi, kinds, alphas, betas)
-    if halo_px > 0.0:
-        _or_window_halos(vertices, px, py, out, resolution, y_lo, y_hi, halo_px, kinds, alphas, betas)
-    for i in range(resolution):
+    _or_hidden(vertices, px, py, 0, free_bits.shape[0] - 1, y_lo, y_hi, halo_px, out)
+    for i in range(free_bits.shape[0]):
         for w in range(out.shape[1]):
             out[i, w] &= free_bits[i, w]
+
+
+@numba.njit(cache=True)
+def clip_to_hidden(region, vertices, px, py, free_bits, y_lo, y_hi, halo_px, work):
+    """``region`` (R, W) <- ``region & hidden_bits(vertices, px, py, free_bits, ...)``;
+    ``work`` is an (R, W) scratch buffer.
+
+    Cheaper than the whole hidden mask: the shadows and halos are drawn only on the rows
+    between the region's first and last non-empty row; the others are empty anyway.
+    (Skipping single rows that are empty or already hidden was tried: the extra branch per
+    row cost more than the ~10 cycles of filling the row.)
+    """
+    row_lo, row_hi = _row_range(region)
+    if row_hi < row_lo:
+        return  # an empty region stays empty
+    _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, work)
+    for i in range(region.shape[0]):
+        for w in range(region.shape[1]):
+            region[i, w] &= work[i, w] & free_bits[i, w]
 
 
 @numba.njit(cache=True)
@@ -319,8 +403,8 @@ def visibility_bits(vertices, px, py, free_bits):
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
-    _or_shadows(vertices, px, py, shadow, resolution, vertices[:, 1].min(), vertices[:, 1].max(),
-                kinds, alphas, betas)
+    _or_shadows(vertices, px, py, shadow, 0, resolution - 1, resolution,
+                vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas)
     return free_bits & ~shadow
 
 
@@ -335,9 +419,107 @@ def grow_bits(region, passable, n_steps, work, resolution):
 
     Steps alternate square (8-neighbour) and cross (4-neighbour), starting with a square.
     ``passable`` is ``(4, R, W)`` from :func:`passable_bits_kernel`; ``work`` is an
-    ``(R, W)`` uint64 buffer. The result stays inside the free space. Only the rows between
-    the first and last non-empty row (plus one) are touched; each direction is one flat
-    loop over those words (so LLVM vectorises it), plus a carry loop across words.
+    ``(R, W)`` uint64 buffer. The result stays inside the free space.
+
+    Two implementations of the same bit operations: :func:`_grow_bits_w2` for two words a
+    row (65 <= R <= 128, the default R = 128), the hot path; :func:`_grow_bits_generic` for
+    any W. A test pins them to each other on random masks.
+    """
+    if region.shape[1] == 2:
+        _grow_bits_w2(region, passable, n_steps, resolution)
+    else:
+        _grow_bits_generic(region, passable, n_steps, work, resolution)
+
+
+@numba.njit(cache=True, inline="always")
+def _shl1(lo, hi):
+    """The 128-bit row (lo, hi) shifted one column towards +x (bit 127 drops out)."""
+    return lo << np.uint64(1), (hi << np.uint64(1)) | (lo >> np.uint64(63))
+
+
+@numba.njit(cache=True, inline="always")
+def _shr1(lo, hi):
+    """The 128-bit row (lo, hi) shifted one column towards -x (bit 0 drops out)."""
+    return (lo >> np.uint64(1)) | (hi << np.uint64(63)), hi >> np.uint64(1)
+
+
+@numba.njit(cache=True, boundscheck=False)
+def _grow_bits_w2(region, passable, n_steps, resolution):
+    """:func:`grow_bits` for ``(R, 2)`` regions: one pass per step, rows kept in registers.
+
+    Each new row is gathered ("pulled") from the old rows i-1, i, i+1 and written once, in
+    place: the old rows i-1 and i are carried in registers, so no work buffer, no second
+    pass and no copy-back (the generic kernel makes ~12 read-modify-write passes a step).
+    Rows outside [first non-empty - s, last non-empty + s] after s steps are empty and stay
+    so (a step grows by one row at most), so the row range is found once and widened by one
+    row a step instead of rescanning the region.
+    """
+    last_mask = _last_word_mask(resolution)
+    n_rows = region.shape[0]
+    lo = -1
+    hi = -1
+    for i in range(n_rows):
+        if region[i, 0] != 0 or region[i, 1] != 0:
+            if lo < 0:
+                lo = i
+            hi = i
+    if lo < 0:
+        return  # an empty region stays empty
+    zero = np.uint64(0)
+    p_e = passable[0]
+    p_n = passable[1]
+    p_ne = passable[2]
+    p_nw = passable[3]
+    for step in range(n_steps):
+        square = step % 2 == 0
+        lo = max(lo - 1, 0)
+        hi = min(hi + 1, n_rows - 1)
+        # old row i-1 (zero below row 0) and old row i
+        a_lo = region[lo - 1, 0] if lo > 0 else zero
+        a_hi = region[lo - 1, 1] if lo > 0 else zero
+        c_lo = region[lo, 0]
+        c_hi = region[lo, 1]
+        for i in range(lo, hi + 1):
+            # old row i+1 (zero above the last row); read before row i is overwritten
+            d_lo = region[i + 1, 0] if i + 1 < n_rows else zero
+            d_hi = region[i + 1, 1] if i + 1 < n_rows else zero
+            e_lo = p_e[i, 0]
+            e_hi = p_e[i, 1]
+            # stay, E (from column j-1), W (from column j+1)
+            m_lo, m_hi = _shl1(c_lo & e_lo, c_hi & e_hi)
+            w_lo, w_hi = _shr1(c_lo, c_hi)
+            n_lo = c_lo | m_lo | (w_lo & e_lo)
+            n_hi = c_hi | m_hi | (w_hi & e_hi)
+            # S (from row i+1 along row i's N link) and N (from row i-1)
+            n_lo |= d_lo & p_n[i, 0]
+            n_hi |= d_hi & p_n[i, 1]
+            if i > 0:
+                n_lo |= a_lo & p_n[i - 1, 0]
+                n_hi |= a_hi & p_n[i - 1, 1]
+            if square:
+                # SW: from (i+1, j+1) along (i, j)'s NE link; SE: from (i+1, j-1) along NW
+                s_lo, s_hi = _shr1(d_lo, d_hi)
+                t_lo, t_hi = _shl1(d_lo, d_hi)
+                n_lo |= (s_lo & p_ne[i, 0]) | (t_lo & p_nw[i, 0])
+                n_hi |= (s_hi & p_ne[i, 1]) | (t_hi & p_nw[i, 1])
+                if i > 0:
+                    # NE: from (i-1, j-1) along its NE link; NW: from (i-1, j+1) along NW
+                    s_lo, s_hi = _shl1(a_lo & p_ne[i - 1, 0], a_hi & p_ne[i - 1, 1])
+                    t_lo, t_hi = _shr1(a_lo & p_nw[i - 1, 0], a_hi & p_nw[i - 1, 1])
+                    n_lo |= s_lo | t_lo
+                    n_hi |= s_hi | t_hi
+            region[i, 0] = n_lo
+            region[i, 1] = n_hi & last_mask
+            a_lo, a_hi = c_lo, c_hi
+            c_lo, c_hi = d_lo, d_hi
+
+
+@numba.njit(cache=True)
+def _grow_bits_generic(region, passable, n_steps, work, resolution):
+    """:func:`grow_bits` for any number of words a row.
+
+    Only the rows between the first and last non-empty row (plus one) are touched; each
+    direction is one flat loop over those words, plus a carry loop across words.
     """
     n_w = region.shape[1]
     last_mask = _last_word_mask(resolution)

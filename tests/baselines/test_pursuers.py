@@ -22,7 +22,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictSequential
 
 from pebs.baselines.pursuers import GreedyPursuer, RandomPursuer, RLSPursuer
-from pebs.baselines.scripted import CORNER_OFFSET, EVADERS, PURSUERS, RootedTree, make_player
+from pebs.baselines.scripted import CORNER_OFFSET, EVADERS, PURSUERS, PolygonCache, RootedTree, make_player
 from pebs.config import EnvConfig
 from pebs.envs.dynamics import move_point
 from pebs.envs.geodesic import PolygonPaths
@@ -356,3 +356,14 @@ def test_misspelt_config_key_fails_at_composition(tmp_path):
     with pytest.raises(Exception, match="n_headingz"):
         with initialize_config_dir(config_dir=str(tmp_path), version_base=None):
             compose(overrides=["+pursuer=rls"])
+
+
+def test_corner_targets_sit_just_inside_w():
+    env = small_env(n_vertices=40, n_reflex=15, transform=False)
+    for index in range(len(env.bank)):
+        polygon = PolygonCache.for_bank(env.bank).get(index)
+        vertices = polygon.vertices
+        offset = np.hypot(*(polygon.corner_targets - vertices).T)
+        assert np.all(offset <= CORNER_OFFSET * (1 + 1e-9)) and np.all(offset > 0)
+        assert all(point_in_polygon(vertices, x, y) for x, y in polygon.corner_targets)
+        assert np.mean(offset > 0.99 * CORNER_OFFSET) > 0.9

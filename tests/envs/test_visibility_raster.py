@@ -133,3 +133,52 @@ def test_growth_alternates_square_and_cross_steps():
     # one square + one cross step: |di|, |dj| <= 2 and |di| + |dj| <= 3, an octagon
     assert di.max() == 2 and dj.max() == 2 and (di + dj).max() == 3
     assert len(rows) == 25 - 4
+
+
+@pytest.mark.parametrize("resolution", [65, 100, 128])
+def test_two_word_growth_equals_generic_growth(resolution):
+    """The specialised W = 2 growth kernel is bit-identical to the generic one."""
+    rng = np.random.default_rng(resolution)
+    w = raster.n_words(resolution)
+    assert w == 2
+    vertices = geometry.polygon_vertices(random_polygon(40, 15, seed=resolution))
+    free = raster.free_bits_kernel(vertices, resolution)
+    real_passable = raster.passable_bits_kernel(vertices, free, resolution)
+    for trial in range(40):
+        if trial % 2:  # arbitrary bits, also where no real passable mask has any
+            passable = rng.integers(0, 2**63, size=(4, resolution, w), dtype=np.int64).view(np.uint64)
+            passable |= rng.integers(0, 2**63, size=passable.shape, dtype=np.int64).view(np.uint64) << np.uint64(1)
+        else:
+            passable = real_passable
+        density = rng.choice([0.0005, 0.01, 0.3])
+        region = raster.pack_bits(rng.random((resolution, resolution)) < density) & (free if trial % 2 == 0 else ~np.uint64(0))
+        if trial % 5 == 0:  # a few extreme row ranges: the first and last row only, and empty
+            region[:] = 0
+            region[0, 0] = region[-1, 1] = np.uint64(trial + 1) if trial % 10 else np.uint64(0)
+        for n_steps in (1, 2, 5):
+            fast = region.copy()
+            slow = region.copy()
+            raster._grow_bits_w2(fast, passable, n_steps, resolution)
+            raster._grow_bits_generic(slow, passable, n_steps, np.zeros_like(slow), resolution)
+            assert (fast == slow).all(), (trial, n_steps)
+
+
+@pytest.mark.parametrize("resolution", [64, 100, 128])
+def test_clip_to_hidden_equals_region_and_hidden_bits(resolution):
+    """The region update's row-clipped hidden mask gives region & hidden_bits exactly."""
+    rng = np.random.default_rng(resolution)
+    for seed in range(4):
+        vertices = geometry.polygon_vertices(random_polygon(40, 15, seed=seed))
+        free = raster.free_bits_kernel(vertices, resolution)
+        y_lo, y_hi = vertices[:, 1].min(), vertices[:, 1].max()
+        for point in random_inside(vertices, rng, 3):
+            hidden = np.zeros_like(free)
+            raster.hidden_bits(vertices, point[0], point[1], free, y_lo, y_hi, 1.0, hidden)
+            for density in (0.0, 0.002, 0.3):
+                mask = rng.random((resolution, resolution)) < density
+                mask[: rng.integers(0, resolution)] = False  # regions spanning some rows only
+                region = raster.pack_bits(mask) & free
+                expected = region & hidden
+                raster.clip_to_hidden(region, vertices, point[0], point[1], free, y_lo, y_hi, 1.0,
+                                      np.zeros_like(region))
+                assert (region == expected).all()

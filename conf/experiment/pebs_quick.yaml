@@ -1,0 +1,20 @@
+# @package _global_
+# SAC-PEBS on the CPU: 64x64 images, the curriculum compressed (5 -> 20 reflex vertices in
+# 4 stages), about 30 minutes on a 2-core machine.
+#   pebs-train experiment=pebs_quick
+env:
+  batch_size: 32            # sub-envs collecting
+  resolution: 64            # 64x64 images
+  pool_size: 64             # training polygons per curriculum stage
+device: cpu                 # models and updates on the CPU
+train:
+  epochs: 200               # 4 curriculum stages of 50 epochs
+  frames_per_epoch: 1024    # env-steps per epoch (32 sub-envs x 32 steps)
+  updates_per_epoch: 64     # updates per learner per epoch
+  batch_size: 64            # replay batch
+  buffer_size: 100000       # replay capacity per learner
+  min_buffer: 2048          # transitions before the first update
+  curriculum_every: 50      # epochs per stage
+  eval_every: 10            # epochs between evaluations
+  eval_episodes: 30         # episodes per evaluation (learned vs learned)
+  checkpoint_every: 10      # epochs between checkpoints

@@ -1,0 +1,104 @@
+"""A few epochs of the smoke preset: logs, checkpoints, resume round trip, learned players."""
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import open_dict
+
+import pebs.baselines.evaders  # noqa: F401  (player schemas)
+import pebs.baselines.pursuers  # noqa: F401
+import pebs.config  # noqa: F401
+from pebs.baselines.learned import LearnedPlayer, build_learner
+from pebs.cli.common import CONFIG_PATH
+from pebs.trainer import Trainer, run_training, stage_reflex
+
+
+def smoke_config(*overrides):
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
+        return compose(config_name="train", overrides=["experiment=smoke", *overrides])
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    run_dir = tmp_path_factory.mktemp("smoke")
+    cfg = smoke_config("train.epochs=4")
+    trainer = run_training(cfg, run_dir)
+    return cfg, run_dir, trainer
+
+
+def test_smoke_run_writes_logs_checkpoints_progress_and_plots(trained):
+    cfg, run_dir, trainer = trained
+    assert trainer.epoch == 4 and trainer.env_steps == 4 * cfg.train.frames_per_epoch
+    progress = json.loads((run_dir / "progress.json").read_text())
+    assert progress["epoch"] == 4 and progress["env_steps"] == trainer.env_steps
+    assert progress["updates"] == {"pursuer": 8, "evader": 8}  # min_buffer is reached by the first epoch
+    checkpoints = sorted(p.name for p in (run_dir / "checkpoints").iterdir() if not p.name.startswith("."))
+    assert len(checkpoints) == 2 and checkpoints[-1].endswith("4")
+    scalars = run_dir / "logs" / "sac_pebs" / "scalars"
+    rows = list(csv.reader(open(scalars / "pursuer" / "belief_iou.csv")))
+    assert len(rows) == 4 and all(0.0 <= float(r[1]) <= 1.0 for r in rows)  # one row per epoch
+    assert (scalars / "eval" / "success_rate.csv").exists()
+    assert (scalars / "pursuer" / "average_return.csv").exists()
+    for picture in ("learning_curves.png", "belief_pursuer.png", "belief_evader.png"):
+        assert (run_dir / picture).stat().st_size > 5_000
+
+
+def test_curriculum_stages():
+    cfg = smoke_config()
+    assert [stage_reflex(cfg, e) for e in (0, 2, 3, 5, 6, 60)] == [5, 5, 10, 10, 15, 20]
+    paper = smoke_config("train.curriculum_every=200")
+    assert [stage_reflex(paper, e) for e in (0, 199, 200, 400, 600, 10_000)] == [5, 5, 10, 15, 20, 20]
+
+
+def test_resume_restores_parameters_optimisers_and_counters(trained):
+    cfg, run_dir, trainer = trained
+    fresh = Trainer(smoke_config("train.epochs=4"), run_dir)
+    assert fresh.resume()
+    assert (fresh.epoch, fresh.env_steps, fresh.updates) == (trainer.epoch, trainer.env_steps, trainer.updates)
+    assert fresh.env.base_env._pool_reflex == trainer.env.base_env._pool_reflex
+    assert fresh.history == trainer.history
+    for agent, learner in trainer.learners.items():
+        restored = fresh.learners[agent]
+        for (name, a), (_, b) in zip(learner.state_dict().items(), restored.state_dict().items()):
+            assert torch.equal(a, b), name
+        for key, optimizer in learner.optimizers.items():
+            sa, sb = optimizer.state_dict()["state"], restored.optimizers[key].state_dict()["state"]
+            assert sa.keys() == sb.keys() and len(sa) > 0
+            for index in sa:
+                for field in ("exp_avg", "exp_avg_sq", "step"):
+                    assert torch.equal(sa[index][field], sb[index][field])
+    fresh.close()
+    # and it carries on from there
+    more = run_training(smoke_config("train.epochs=6", "resume=true"), run_dir)
+    assert more.epoch == 6 and more.env_steps == 6 * cfg.train.frames_per_epoch
+
+
+def test_resume_without_checkpoint_says_so(tmp_path):
+    with pytest.raises(FileNotFoundError, match="start_fresh_if_missing"):
+        run_training(smoke_config("resume=true"), tmp_path)
+
+
+def test_checkpoint_that_does_not_fit_is_a_clear_error(trained):
+    _, run_dir, _ = trained
+    cfg = smoke_config("algo.hidden=32")
+    learner = build_learner(cfg.algo, "pursuer", 64)
+    with pytest.raises(ValueError, match="does not fit the pursuer's networks"):
+        LearnedPlayer.load_into(learner, run_dir, "pursuer")
+
+
+def test_learned_players_load_into_pebs_eval(trained, tmp_path):
+    _, run_dir, _ = trained
+    bin_dir = Path(sys.executable).parent
+    for side, other in (("pursuer", "evader=static"), ("evader", "pursuer=random")):
+        out = subprocess.run(
+            [str(bin_dir / "pebs-eval"), f"{side}=learned", f"{side}.checkpoint={run_dir}", other,
+             "env.resolution=64", "eval.episodes=3", "eval.progress=false", f"hydra.run.dir={tmp_path / side}"],
+            capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        result = json.loads((tmp_path / side / "eval.json").read_text())
+        assert result["episodes"] == 3 and result[side] == "learned"
