@@ -48,7 +48,8 @@ class EnvConfig:
 class BenchConfig:
     """``pebs-bench``: throughput measurements."""
 
-    target: str = "env"  # what to measure: "env"
+    target: str = "env"  # what to measure: "env" (the batched env) or "train" (collection + updates)
+    train_epochs: int = 3  # target=train: timed epochs (after filling the buffer to train.min_buffer)
     steps: int = 200  # batched env steps timed (after warm-up)
     warmup: int = 10  # batched steps run before timing (numba compilation, caches)
     repeats: int = 3  # timed repeats; the median is reported
@@ -57,17 +58,14 @@ class BenchConfig:
 
 
 @dataclass
-class BenchAppConfig:
-    env: EnvConfig = field(default_factory=EnvConfig)
-    bench: BenchConfig = field(default_factory=BenchConfig)
-
-
-@dataclass
 class DemoConfig:
     """``pebs-demo``: one short episode with random players, pictures of the images."""
 
     steps: int = 30  # steps played before the snapshot
     out: str = "fig3_images.png"  # file name inside the Hydra run dir
+    train: bool = True  # also train the smoke preset and evaluate its pursuer against the rash evader
+    train_preset: str = "smoke"  # the conf/experiment preset trained
+    eval_episodes: int = 20  # episodes of the evaluation (unseen test polygons)
 
 
 @dataclass
@@ -169,6 +167,16 @@ class TrainAppConfig:
     device: str = "cpu"  # device of the models and updates: cpu | cuda
     resume: bool = False  # continue from the latest checkpoint in the run dir
     start_fresh_if_missing: bool = False  # with resume=true and no checkpoint: start fresh instead of failing
+
+
+@dataclass
+class BenchAppConfig(TrainAppConfig):
+    """``pebs-bench``: the env and, for ``bench.target=train``, a whole training setup."""
+
+    env: EnvConfig = field(default_factory=EnvConfig)
+    pursuer: Any = None
+    evader: Any = None
+    bench: BenchConfig = field(default_factory=BenchConfig)
 
 
 def register_configs() -> None:

@@ -223,11 +223,36 @@ class Trainer:
         summary = summarize(episodes)
         return {"eval/success_rate": summary["success_rate"], "eval/capture_time": summary["capture_time"]}
 
+    def make_collector(self) -> Collector:
+        t = self.cfg.train
+        return Collector(self.env, self.policy, frames_per_batch=t.frames_per_epoch, total_frames=-1,
+                         policy_device=self.device, env_device="cpu", storing_device="cpu")
+
+    def store(self, data: TensorDictBase) -> None:
+        """Count a collected batch ``[B, T]``, track returns, extend the learners' buffers."""
+        self.env_steps += data.numel()
+        self._track_returns(data)
+        flat = data.reshape(-1)
+        for agent, buffer in self.buffers.items():
+            buffer.extend(flat.select(*compact_keys(agent)).clone())
+
+    def update_learners(self) -> list[tuple[str, dict]]:
+        """``updates_per_epoch`` updates of every learner whose buffer is full enough."""
+        t = self.cfg.train
+        done = []
+        for agent, learner in self.learners.items():
+            if len(self.buffers[agent]) < t.min_buffer:
+                continue
+            for _ in range(t.updates_per_epoch):
+                batch = self.buffers[agent].sample(t.batch_size).to(self.device)
+                done.append((agent, learner.update(batch)))
+                self.updates[agent] += 1
+        return done
+
     def train(self) -> None:
         cfg = self.cfg
         t = cfg.train
-        collector = Collector(self.env, self.policy, frames_per_batch=t.frames_per_epoch, total_frames=-1,
-                              policy_device=self.device, env_device="cpu", storing_device="cpu")
+        collector = self.make_collector()
         batches = iter(collector)
         bar = tqdm(total=t.epochs, initial=self.epoch, desc="epochs", disable=not t.progress, dynamic_ncols=True)
         try:
@@ -239,25 +264,15 @@ class Trainer:
                 with torch.no_grad():
                     data = next(batches)
                 collect_time = time.perf_counter() - start
-                self.env_steps += data.numel()
-                self._track_returns(data)
-                flat = data.reshape(-1)
-                for agent, buffer in self.buffers.items():
-                    buffer.extend(flat.select(*compact_keys(agent)).clone())
-                metrics = defaultdict(list)
+                self.store(data)
                 start = time.perf_counter()
-                n_updates = 0
-                for agent, learner in self.learners.items():
-                    if len(self.buffers[agent]) < t.min_buffer:
-                        continue
-                    for _ in range(t.updates_per_epoch):
-                        batch = self.buffers[agent].sample(t.batch_size).to(self.device)
-                        for key, value in learner.update(batch).items():
-                            metrics[f"{agent}/{key}"].append(value)
-                        self.updates[agent] += 1
-                        n_updates += 1
+                updates = self.update_learners()
                 update_time = time.perf_counter() - start
                 self.epoch += 1
+                metrics = defaultdict(list)
+                for agent, values in updates:
+                    for key, value in values.items():
+                        metrics[f"{agent}/{key}"].append(value)
                 scalars = {key: float(np.mean(values)) for key, values in metrics.items()}
                 for agent in AGENTS:
                     finished = self._finished_returns[agent]
@@ -266,8 +281,8 @@ class Trainer:
                     self._finished_returns[agent] = []
                 scalars["curriculum/n_reflex"] = float(reflex)
                 scalars["throughput/env_steps_per_s"] = data.numel() / max(collect_time, 1e-9)
-                if n_updates:
-                    scalars["throughput/updates_per_s"] = n_updates / max(update_time, 1e-9)
+                if updates:
+                    scalars["throughput/updates_per_s"] = len(updates) / max(update_time, 1e-9)
                 if t.eval_every and self.epoch % t.eval_every == 0:
                     scalars.update(self.evaluate())
                 self.log(scalars, step=self.env_steps)
@@ -280,7 +295,8 @@ class Trainer:
                                   {"epoch": self.epoch, "epochs": t.epochs, "env_steps": self.env_steps,
                                    "updates": dict(self.updates), "n_reflex": reflex})
                 bar.update(1)
-                bar.set_postfix({k.split("/")[-1][:10]: f"{v:.3g}" for k, v in scalars.items()
+                bar.set_postfix({k.replace("average_return", "return").replace("success_rate", "SR"): f"{v:.3g}"
+                                 for k, v in scalars.items()
                                  if k.endswith(("average_return", "belief_iou", "success_rate"))})
         finally:
             bar.close()

@@ -3,7 +3,8 @@ defaults:
   - bench_schema
   - _self_
 
-target: env                 # what to measure: env
+target: env                 # what to measure: env | train
+train_epochs: 3             # target=train: timed epochs after the buffer holds train.min_buffer
 steps: 200                  # batched env steps timed per repeat (after warm-up)
 warmup: 10                  # batched steps before timing (compilation, caches)
 repeats: 3                  # timed repeats; the median is reported

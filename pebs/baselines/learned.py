@@ -19,6 +19,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
+from pebs.modules.belief import belief_iou
 
 
 def build_learner(algo_cfg, agent: str, resolution: int):
@@ -90,6 +91,8 @@ class LearnedPlayer(TensorDictModuleBase):
         self.policy = self.learner.policy()
         self.in_keys = list(self.policy.in_keys)
         self.out_keys = list(self.policy.out_keys)
+        self._iou_sum = 0.0
+        self._iou_count = 0
 
     @staticmethod
     def load_into(learner, checkpoint: str | Path, agent: str) -> None:
@@ -114,4 +117,16 @@ class LearnedPlayer(TensorDictModuleBase):
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-            return self.policy(td)
+            td = self.policy(td)
+            # the belief on every state it acts in: rendered, thresholded at 0.5, against the
+            # true contaminated region (held-out states when the env plays test polygons)
+            decoded = self.learner.belief[1:](td.select((self.agent, "belief")).clone())
+            iou = belief_iou(decoded[self.agent, "belief_image"], td[self.agent, "pixels"][..., 2, :, :].bool())
+            self._iou_sum += float(iou.sum())
+            self._iou_count += iou.numel()
+        return td
+
+    @property
+    def belief_iou(self) -> float | None:
+        """Mean belief IoU over every state this player has acted in (None before acting)."""
+        return self._iou_sum / self._iou_count if self._iou_count else None

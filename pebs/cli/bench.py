@@ -14,9 +14,11 @@ import time
 import hydra
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from tqdm import tqdm
 
+import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
+import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, user_errors_are_one_line
 from pebs.envs.naive_loop import NaiveLoop
@@ -64,13 +66,49 @@ def bench_env(cfg: DictConfig) -> dict:
     return result
 
 
+def bench_train(cfg: DictConfig) -> dict:
+    """Collection and update throughput of a training setup (e.g. ``experiment=pebs_quick``)."""
+    import tempfile
+
+    from pebs.trainer import Trainer
+
+    with tempfile.TemporaryDirectory() as tmp, open_dict(cfg):
+        cfg.train.wandb = False
+        cfg.train.csv = False
+        trainer = Trainer(cfg, tmp)
+        collector = trainer.make_collector()
+        batches = iter(collector)
+        with torch.no_grad():  # fill the buffers so that updates can start
+            while min(len(b) for b in trainer.buffers.values()) < cfg.train.min_buffer:
+                trainer.store(next(batches))
+        collect_s = update_s = 0.0
+        frames = updates = 0
+        for _ in tqdm(range(cfg.bench.train_epochs), desc="epochs", leave=False):
+            start = time.perf_counter()
+            with torch.no_grad():
+                data = next(batches)
+            collect_s += time.perf_counter() - start
+            frames += data.numel()
+            trainer.store(data)
+            start = time.perf_counter()
+            updates += len(trainer.update_learners())
+            update_s += time.perf_counter() - start
+        collector.shutdown()
+        trainer.close()
+    return {"updates_per_s": updates / update_s, "env_steps_per_s": frames / collect_s,
+            "learners": sorted(trainer.learners), "batch_size": cfg.train.batch_size,
+            "resolution": cfg.env.resolution, "device": cfg.device, "torch_threads": torch.get_num_threads()}
+
+
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="bench")
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
     if cfg.bench.target == "env":
         result = bench_env(cfg)
+    elif cfg.bench.target == "train":
+        result = bench_train(cfg)
     else:
-        raise ValueError(f"bench.target={cfg.bench.target!r} is unknown; valid targets: env")
+        raise ValueError(f"bench.target={cfg.bench.target!r} is unknown; valid targets: env, train")
     result["config"] = OmegaConf.to_container(cfg, resolve=True)
     line = json.dumps(result)
     if cfg.bench.out:

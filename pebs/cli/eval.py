@@ -84,6 +84,9 @@ def evaluate(cfg: DictConfig) -> dict:
     episodes, recordings = play_episodes(env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed,
                                          record=cfg.eval.record, progress=cfg.eval.progress)
     summary = summarize(episodes)
+    for agent, player in (("pursuer", pursuer), ("evader", evader)):
+        if getattr(player, "belief_iou", None) is not None:
+            summary[f"{agent}_belief_iou"] = player.belief_iou
     directory = run_dir()
     result: dict[str, Any] = {
         "pursuer": cfg.pursuer.name, "evader": cfg.evader.name,

@@ -1,1 +1,16 @@
-"""The game: polygons, exact geometry, rasters, the batched TorchRL env and its transforms."""
+"""The game: polygons, exact geometry, rasters, the batched TorchRL env and its transforms.
+
+``pebs.envs.make_env(**overrides)`` builds the env with its image transform (imported
+lazily, so that the geometry modules load without TorchRL).
+"""
+
+
+def __getattr__(name):
+    if name in ("make_env", "PursuitEvasionEnv", "AGENTS"):
+        from pebs.envs import pursuit_evasion
+
+        return getattr(pursuit_evasion, name)
+    raise AttributeError(f"module 'pebs.envs' has no attribute {name!r}")
+
+
+__all__ = ["make_env", "PursuitEvasionEnv", "AGENTS"]

@@ -13,33 +13,46 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pebs.envs.geometry import first_wall_hit, line_of_sight, point_in_polygon
+from pebs.envs.geometry import first_wall_hit_edge, line_of_sight, point_in_polygon
 from pebs.envs.raster import clip_to_hidden, disk_bits, grow_bits, hidden_bits
 
-# How far before a wall a blocked step stops, in unit-square units (SPEC: "just inside").
+# How far from a wall a blocked step stops, perpendicular to the wall, in unit-square units
+# (SPEC: "just inside"). Well above float32 resolution (~6e-8 near 1), so an observed
+# position of a player at a wall is still inside W.
 WALL_CLEARANCE = 1e-6
+# A target closer than this is "stay": float32 actions cannot name a point more exactly.
+STAY_TOLERANCE = 1e-7
 
 
 @numba.njit(cache=True)
 def move_point(vertices, x, y, tx, ty, step_length):
     """One holonomic step from (x, y) towards target (tx, ty) of length min(v, distance).
 
-    A step that would touch the boundary stops ``WALL_CLEARANCE`` before it; the result is
-    always inside W (if the stop point fails the inside test the player stays put).
+    A step that would touch the boundary stops ``WALL_CLEARANCE`` from the wall it meets,
+    measured perpendicular to that wall (on a grazing approach the player stops earlier
+    along its heading). The result is always inside W: if the stop point fails the inside
+    test the player stays put.
     """
     dx = tx - x
     dy = ty - y
     dist = np.sqrt(dx * dx + dy * dy)
-    if dist < 1e-12:
+    if dist < STAY_TOLERANCE:
         return x, y
+    ux = dx / dist
+    uy = dy / dist
     length = min(step_length, dist)
-    nx = x + dx / dist * length
-    ny = y + dy / dist * length
-    t = first_wall_hit(vertices, x, y, nx, ny)
+    nx = x + ux * length
+    ny = y + uy * length
+    t, edge = first_wall_hit_edge(vertices, x, y, nx, ny)
     if t <= 1.0:
-        travel = max(t * length - WALL_CLEARANCE, 0.0)
-        nx = x + dx / dist * travel
-        ny = y + dy / dist * travel
+        k2 = edge + 1 if edge + 1 < vertices.shape[0] else 0
+        ex = vertices[k2, 0] - vertices[edge, 0]
+        ey = vertices[k2, 1] - vertices[edge, 1]
+        sine = abs(ux * ey - uy * ex) / max(np.sqrt(ex * ex + ey * ey), 1e-300)
+        back_off = WALL_CLEARANCE / max(sine, 1e-12)
+        travel = max(t * length - back_off, 0.0)
+        nx = x + ux * travel
+        ny = y + uy * travel
     if not point_in_polygon(vertices, nx, ny):
         return x, y
     return nx, ny

@@ -27,6 +27,7 @@ __all__ = [
     "line_of_sight",
     "segment_in_polygon",
     "first_wall_hit",
+    "first_wall_hit_edge",
     "visibility_mask",
     "visibility_mask_reference",
     "reflex_vertex_mask",
@@ -173,13 +174,15 @@ def line_of_sight(vertices, ax, ay, bx, by):
 
 
 @numba.njit(cache=True)
-def first_wall_hit(vertices, ax, ay, bx, by):
-    """Smallest parameter t in [0, 1] where segment a->b meets the boundary (2.0 if none).
+def first_wall_hit_edge(vertices, ax, ay, bx, by):
+    """``(t, k)``: smallest parameter t in [0, 1] where segment a->b meets the boundary, and
+    the edge k (from vertex k to k+1) it meets there; ``(2.0, -1)`` if none.
 
-    Touching counts, so a step that would slide along or graze a wall stops there too.
+    Touching counts, so a step that would graze a wall stops there too.
     """
     n = vertices.shape[0]
     best = 2.0
+    best_edge = -1
     rx = bx - ax
     ry = by - ay
     for i in range(n):
@@ -196,7 +199,14 @@ def first_wall_hit(vertices, ax, ay, bx, by):
         u = (qx * ry - qy * rx) / denom
         if 0.0 <= t <= 1.0 and 0.0 <= u <= 1.0 and t < best:
             best = t
-    return best
+            best_edge = i
+    return best, best_edge
+
+
+@numba.njit(cache=True)
+def first_wall_hit(vertices, ax, ay, bx, by):
+    """Smallest parameter t in [0, 1] where segment a->b meets the boundary (2.0 if none)."""
+    return first_wall_hit_edge(vertices, ax, ay, bx, by)[0]
 
 
 # --------------------------------------------------------------------------------------

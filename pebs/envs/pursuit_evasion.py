@@ -267,11 +267,9 @@ def make_env(config: EnvConfig | None = None, bank: PolygonBank | None = None, t
     env = PursuitEvasionEnv(config, bank=bank)
     if not transform:
         return env
-    from torchrl.envs import TransformedEnv
+    from pebs.envs.transforms import BeliefImages, ImageEnv
 
-    from pebs.envs.transforms import BeliefImages
-
-    return TransformedEnv(env, BeliefImages(env.bank, self_radius_px=config.self_radius_px))
+    return ImageEnv(env, BeliefImages(env.bank, self_radius_px=config.self_radius_px))
 
 
 def as_env_config(config=None, **overrides) -> EnvConfig:

@@ -19,6 +19,7 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
+from torchrl.envs import TransformedEnv
 from torchrl.envs.transforms import Transform
 
 from pebs.envs.dynamics import render_kernel
@@ -123,3 +124,24 @@ class BeliefImages(Transform):
                 low=0, high=1, shape=(*group.shape, 3, r, r), dtype=torch.uint8, device=group.device
             )
         return observation_spec
+
+
+class ImageEnv(TransformedEnv):
+    """The env with its :class:`BeliefImages` transform, cheaper on partial resets.
+
+    TorchRL merges a partial reset's output with the running state key by key
+    (``torch.where``); on the two uint8 ``[B, 3, R, R]`` image stacks that costs more than
+    the whole step. Here the images are left out of the merge and rendered afresh from the
+    merged compact state, which gives the same pixels.
+    """
+
+    def __init__(self, env, images: BeliefImages, **kwargs):
+        super().__init__(env, images, **kwargs)
+        self._images = images
+        self._pixel_keys = [(agent, "pixels") for agent in images.agents]
+
+    def _reset_proc_data(self, tensordict, tensordict_reset):
+        if tensordict is not None:
+            tensordict = tensordict.exclude(*self._pixel_keys)
+        merged = super()._reset_proc_data(tensordict, tensordict_reset.exclude(*self._pixel_keys))
+        return self._images.render(merged)

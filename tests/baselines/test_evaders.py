@@ -25,7 +25,7 @@ from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.pursuit_evasion import make_env
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-V = 0.03  # the env's default step length
+V = EnvConfig().step_length  # the env's default step length
 # float32 observations and actions: a player told to stay may drift this much
 STILL = 1e-6
 
@@ -162,7 +162,9 @@ def test_greedy_evader_step_is_best_against_the_pursuers_best_reply():
             stay = after_reply(own[None])[0]
             assert chosen >= stay - 1e-6
             ends = np.array([move_point(paths.vertices, own[0], own[1], x, y, V) for x, y in greedy.candidates(own)])
-            assert chosen >= after_reply(ends).max() - 1e-6
+            # 1e-5: a step stopped at a wall keeps 1e-6 off it perpendicular to the wall, so on a
+            # grazing heading the evader's and this test's stop points differ by a few 1e-6
+            assert chosen >= after_reply(ends).max() - 1e-5
             checked += 1
     assert checked > 100
 

@@ -31,7 +31,7 @@ from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.pursuit_evasion import make_env
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-V = 0.03  # the env's default step length
+V = EnvConfig().step_length  # the env's default step length
 
 U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])
 # shortest paths in the comb run along walls between reflex corners on y = 0.3

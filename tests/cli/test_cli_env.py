@@ -16,7 +16,8 @@ def run(app, *overrides, cwd):
 
 
 def test_demo_writes_the_image_channels_figure(tmp_path):
-    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "env.resolution=64", "demo.steps=5", cwd=tmp_path)
+    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "env.resolution=64", "demo.steps=5", "demo.train=false",
+              cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert (tmp_path / "fig3_images.png").stat().st_size > 10_000
 

@@ -1,6 +1,7 @@
 """The batched env: specs, rules of SPEC §2, the contaminated-region invariant of §3."""
 import numpy as np
 import pytest
+import shapely
 import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -102,6 +103,12 @@ def test_players_never_leave_w_and_step_at_most_v():
                 assert geometry.point_in_polygon(vertices, x, y)
                 # never through a wall: the step's segment stays in W
                 assert geometry.segment_in_polygon(vertices, before[b, k, 0], before[b, k, 1], x, y)
+                # the float32 observation of a player at a wall is still inside W
+                ox, oy = td[AGENTS[k], "observation"][b, 0:2].tolist()
+                assert geometry.point_in_polygon(vertices, ox, oy)
+                # a stopped player keeps WALL_CLEARANCE from the walls (perpendicular)
+                gap = shapely.Polygon(vertices).exterior.distance(shapely.Point(x, y))
+                assert gap >= 0.999e-6 or np.allclose((x, y), before[b, k])
         if td["done"].any():
             td["_reset"] = td["done"].clone()
             td = env.reset(td)

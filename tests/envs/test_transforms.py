@@ -62,3 +62,24 @@ def test_replay_buffer_stores_compact_state_and_renders_at_sample_time():
     assert sample["pursuer", "pixels"].shape == (16, 3, 64, 64)
     for key in [(a, "pixels") for a in AGENTS] + [("next", a, "pixels") for a in AGENTS]:
         assert torch.equal(sample[key], data[index][key])  # rendered now == rendered in the env
+
+
+def test_partial_reset_images_equal_a_fresh_render():
+    env = make_env(batch_size=6, pool_size=3, resolution=64, n_reflex=6)
+    td = env.reset()
+    td = rollout_step(env, td)
+    mask = torch.tensor([True, False, True, False, False, True]).unsqueeze(-1)
+    td["_reset"] = mask
+    out = env.reset(td)
+    fresh = BeliefImages(env.base_env.bank).render(out.exclude(*[(a, "pixels") for a in AGENTS]).clone())
+    for agent in AGENTS:
+        assert torch.equal(out[agent, "pixels"], fresh[agent, "pixels"])
+        # kept sub-envs keep their images
+        assert torch.equal(out[agent, "pixels"][~mask.squeeze(-1)], td[agent, "pixels"][~mask.squeeze(-1)])
+
+
+def rollout_step(env, td):
+    generator = torch.Generator().manual_seed(7)
+    for agent in AGENTS:
+        td[agent, "action"] = torch.rand(td.batch_size[0], 2, generator=generator) * 2 - 1
+    return env.step(td)["next"]

@@ -102,3 +102,4 @@ def test_learned_players_load_into_pebs_eval(trained, tmp_path):
         assert out.returncode == 0, out.stderr
         result = json.loads((tmp_path / side / "eval.json").read_text())
         assert result["episodes"] == 3 and result[side] == "learned"
+        assert 0.0 <= result[f"{side}_belief_iou"] <= 1.0

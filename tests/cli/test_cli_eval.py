@@ -1,0 +1,48 @@
+"""pebs-eval as a user types it: bad names and values, determinism, one W&B run per job."""
+import json
+
+from test_cli_env import run
+
+from pebs.cli.eval import wandb_run
+
+
+def test_unknown_player_lists_the_valid_names(tmp_path):
+    out = run("pebs-eval", "pursuer=lion", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert out.returncode != 0
+    assert "lion" in out.stderr and "rls" in out.stderr and "greedy" in out.stderr
+    assert "Traceback" not in out.stderr
+
+
+def test_non_positive_episodes_is_a_clear_error(tmp_path):
+    out = run("pebs-eval", "eval.episodes=0", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip() == "error: eval.episodes=0 must be a positive number of episodes"
+
+
+def test_same_seed_same_numbers(tmp_path):
+    results = []
+    for k in range(2):
+        out = run("pebs-eval", "pursuer=random", "evader=static", "eval.episodes=6", "env.batch_size=3",
+                  "eval.progress=false", f"eval.out={tmp_path}/r{k}.json", f"hydra.run.dir={tmp_path}/{k}",
+                  cwd=tmp_path)
+        assert out.returncode == 0, out.stderr
+        results.append(json.loads((tmp_path / f"r{k}.json").read_text()))
+    assert results[0]["episodes_detail"] == results[1]["episodes_detail"]
+    for key in ("success_rate", "capture_time", "capture_time_std", "success_rate_ci95", "capture_time_ci95"):
+        assert results[0][key] == results[1][key]
+
+
+def test_each_job_gets_its_own_wandb_run(tmp_path):
+    import wandb
+    from omegaconf import OmegaConf
+
+    ids = []
+    for job in range(2):
+        cfg = OmegaConf.create({"eval": {"wandb": True, "wandb_project": "pebs-test", "wandb_mode": "offline"},
+                                "job": job})
+        with wandb_run(cfg, tmp_path, f"job{job}") as active:
+            active.log({"metric": job})
+            ids.append(active.id)
+            assert dict(active.config)["job"] == job
+        assert wandb.run is None  # finished: nothing leaks into the next job
+    assert ids[0] != ids[1]
