@@ -40,6 +40,7 @@ class EnvConfig:
     growth_margin_px: float = 1.0  # extra growth per step beyond v*R, keeps the region conservative (pixels)
     capture_reward: float = 1.0  # pursuer reward on capture (the evader gets its negative)
     time_penalty: float = 0.006666666666666667  # pursuer reward per step without capture is -time_penalty (1/T)
+    clearing_reward: float = 0.0  # pursuer reward per share of the free space its region shrank by this step
     seed: int = 0  # seed of the polygon stream and of the start positions
     device: str = "cpu"  # device of the env's output tensors ("cpu" or "cuda")
 

@@ -26,5 +26,6 @@ window_halo_px: 1.0         # pixels along sight lines past reflex corners kept 
 growth_margin_px: 1.0       # growth per step beyond v*R that keeps the region conservative (pixels)
 capture_reward: 1.0         # pursuer reward on the capture step (evader: the negative)
 time_penalty: 0.006666666666666667  # pursuer reward -time_penalty on every other step (1/T)
+clearing_reward: 0.0        # pursuer reward per share of the free space its contaminated region shrank (0: off)
 seed: 0                     # polygon stream and start-position seed
 device: cpu                 # device of the output tensors: cpu | cuda

@@ -6,6 +6,7 @@ env:
   batch_size: 32            # sub-envs collecting
   resolution: 64            # 64x64 images
   pool_size: 64             # training polygons per curriculum stage
+  clearing_reward: 1.0      # dense pursuer reward for shrinking its contaminated region
 device: cpu                 # models and updates on the CPU
 train:
   epochs: 200               # 4 curriculum stages of 50 epochs

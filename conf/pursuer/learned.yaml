@@ -4,3 +4,4 @@ _target_: pebs.baselines.learned.LearnedPlayer
 name: learned
 checkpoint: null            # checkpoint dir or pebs-train run dir (eval: required; train: initial weights)
 frozen: false               # train: act but do not learn (the expert schedule's fixed opponent)
+deterministic: true         # eval: act with the mean action (false: sample as in training)

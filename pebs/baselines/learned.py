@@ -3,7 +3,8 @@
 ``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
 (``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). The networks
 are rebuilt from the checkpoint's own metadata (algo config, resolution), so a player
-needs no training config; acting is deterministic (the tanh of the Gaussian's mean).
+needs no training config; acting is deterministic (the tanh of the Gaussian's mean) unless
+``deterministic=false`` samples the policy as in training.
 """
 from __future__ import annotations
 
@@ -72,7 +73,7 @@ class LearnedPlayer(TensorDictModuleBase):
     needs_full_visibility = False
 
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
-                 checkpoint: str | None = None, frozen: bool = True):
+                 checkpoint: str | None = None, frozen: bool = True, deterministic: bool = True):
         super().__init__()
         if not checkpoint:
             raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
@@ -85,6 +86,7 @@ class LearnedPlayer(TensorDictModuleBase):
             raise ValueError(f"checkpoint '{path}' was trained at resolution {meta['resolution']} but "
                              f"env.resolution={env_config.resolution}; set env.resolution={meta['resolution']}.")
         self.agent = agent
+        self.exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
         self.learner = build_learner(meta["algo"], agent, env_config.resolution)
         self.load_into(self.learner, path, agent)
         self.learner.eval()
@@ -116,7 +118,7 @@ class LearnedPlayer(TensorDictModuleBase):
         learner.load_state_dict(saved)
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
-        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        with set_exploration_type(self.exploration), torch.no_grad():
             td = self.policy(td)
             # the belief on every state it acts in: rendered, thresholded at 0.5, against the
             # true contaminated region (held-out states when the env plays test polygons)

@@ -41,6 +41,7 @@ class PolygonBank:
         self.free = np.zeros((capacity, resolution, w), dtype=np.uint64)
         self.passable = np.zeros((capacity, 4, resolution, w), dtype=np.uint64)
         self.y_range = np.zeros((capacity, 2), dtype=np.float64)
+        self.free_pixels = np.zeros(capacity, dtype=np.int64)
         self.info: list[PolygonInfo] = []
         self.polygons: list[shapely.Polygon] = []
         self._torch_free: dict[tuple[str, int], torch.Tensor] = {}
@@ -64,6 +65,7 @@ class PolygonBank:
         self.free[index] = free_bits_kernel(vertices, self.resolution)
         self.passable[index] = passable_bits_kernel(vertices, self.free[index], self.resolution)
         self.y_range[index] = (vertices[:, 1].min(), vertices[:, 1].max())
+        self.free_pixels[index] = int(np.bitwise_count(self.free[index]).sum(dtype=np.int64))
         self.info.append(
             PolygonInfo(name or f"polygon_{index}", len(vertices), int(reflex_vertex_mask(vertices).sum()))
         )
@@ -84,7 +86,7 @@ class PolygonBank:
         return self._torch_free[key]
 
     def _grow(self) -> None:
-        for name in ("vertices", "n_vertices", "free", "passable", "y_range"):
+        for name in ("vertices", "n_vertices", "free", "passable", "y_range", "free_pixels"):
             old = getattr(self, name)
             new = np.zeros((2 * old.shape[0],) + old.shape[1:], dtype=old.dtype)
             new[: old.shape[0]] = old

@@ -12,7 +12,10 @@ Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer
   ``[0, 1]^2``; the player steps ``min(v, distance)`` towards it.
 - ``(agent, "reward")`` float32 ``[B, 1]``: zero-sum. The pursuer gets ``capture_reward``
   on the capture step and ``-time_penalty`` on every other step; the evader the negative.
-  With the defaults a pursuer's return lies in [-1, 1]: -1 for a timeout.
+  With the defaults a pursuer's return lies in [-1, 1]: -1 for a timeout. Optional
+  shaping: ``clearing_reward`` times the share of the free space by which the pursuer's
+  contaminated region shrank this step (it telescopes over an episode, so it adds at most
+  ``clearing_reward`` in total).
 - ``(agent, "done" | "terminated" | "truncated")`` bool ``[B, 1]``, equal for both agents and
   the root: terminated on capture, truncated at ``max_steps``.
 - ``"polygon_index"`` int64 ``[B]``: the sub-env's polygon in :attr:`PursuitEvasionEnv.bank`.
@@ -43,6 +46,11 @@ AGENTS = ("pursuer", "evader")
 _START_CANDIDATES = 256
 # Seed offsets keep the train and test polygon streams disjoint (index < 2**32).
 _SPLIT_SEED_OFFSET = {"train": 0, "test": 1 << 40}
+
+
+def region_pixels(bits: np.ndarray) -> np.ndarray:
+    """Pixels set in each bit-packed region ``(B, R, W)`` -> ``(B,)`` int64 (signed: differences)."""
+    return np.bitwise_count(bits).sum(axis=(1, 2), dtype=np.int64)
 
 
 def polygon_seed(split: str, seed: int, index: int) -> int:
@@ -212,6 +220,8 @@ class PursuitEvasionEnv(EnvBase):
         captured = np.zeros(self.batch_size[0], dtype=np.bool_)
         bank = self.bank
         cfg = self.config
+        if cfg.clearing_reward:
+            region_before = region_pixels(self._contaminated[:, 0])
         step_kernel(bank.vertices, bank.n_vertices, bank.free, bank.passable, bank.y_range,
                     self._polygon_index, self._positions, np.clip(actions, -1.0, 1.0), self._contaminated,
                     cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
@@ -219,7 +229,11 @@ class PursuitEvasionEnv(EnvBase):
         self._steps += 1
         terminated = torch.from_numpy(captured).unsqueeze(-1)
         truncated = torch.from_numpy(self._steps >= cfg.max_steps).unsqueeze(-1) & ~terminated
-        pursuer_reward = np.where(captured, cfg.capture_reward, -cfg.time_penalty).astype(np.float32)
+        pursuer_reward = np.where(captured, cfg.capture_reward, -cfg.time_penalty)
+        if cfg.clearing_reward:
+            cleared = region_before - region_pixels(self._contaminated[:, 0])
+            pursuer_reward = pursuer_reward + cfg.clearing_reward * cleared / bank.free_pixels[self._polygon_index]
+        pursuer_reward = pursuer_reward.astype(np.float32)
         is_init = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
         return self._observation_td(terminated | truncated, terminated, truncated, pursuer_reward, is_init)
 

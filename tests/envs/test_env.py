@@ -219,3 +219,23 @@ def test_same_seed_same_games_and_disjoint_streams():
 def test_unknown_config_key_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown env config keys"):
         make_env(batch_sise=4)
+
+
+def test_clearing_reward_is_the_share_of_free_space_cleared():
+    env = small_env(batch_size=16, clearing_reward=0.5)
+    base = env.base_env
+    td = env.reset()
+    generator = torch.Generator().manual_seed(4)
+    for _ in range(5):
+        before = unpack_bits(base._contaminated[:, 0], base.resolution).sum(axis=(1, 2)).astype(np.int64)
+        td = env.step(random_actions(td, generator))
+        nxt = td["next"]
+        after = unpack_bits(base._contaminated[:, 0], base.resolution).sum(axis=(1, 2)).astype(np.int64)
+        free = base.bank.free_pixels[base._polygon_index]
+        captured = nxt["terminated"].squeeze(-1).numpy()
+        plain = np.where(captured, 1.0, -base.config.time_penalty)
+        expected = plain + 0.5 * (before - after) / free
+        assert (np.abs(expected - plain) <= 0.5).all()  # a share of the free space, at most the weight
+        assert np.allclose(nxt["pursuer", "reward"].squeeze(-1).numpy(), expected, atol=1e-6)
+        assert torch.equal(nxt["evader", "reward"], -nxt["pursuer", "reward"])
+        td = nxt
