@@ -10,22 +10,18 @@ from pathlib import Path
 import hydra
 import numpy as np
 import pytest
-import shapely
-import torch
+from player_helpers import V, env_move, hand_bank, observe
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from tensordict import TensorDict
 
 from pebs.baselines.evaders import GreedyEvader, RandomEvader, RashEvader
 from pebs.baselines.scripted import EVADERS, RootedTree, make_player
 from pebs.config import EnvConfig
 from pebs.envs.dynamics import move_point
 from pebs.envs.geodesic import PolygonPaths
-from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.pursuit_evasion import make_env
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-V = EnvConfig().step_length  # the env's default step length
 # float32 observations and actions: a player told to stay may drift this much
 STILL = 1e-6
 
@@ -60,26 +56,6 @@ def play(env, pursuer, evader, steps):
             td["_reset"] = nxt["done"].clone()
             td = env.reset(td)
     return log
-
-
-def hand_bank(*polygons):
-    bank = PolygonBank(64)
-    return bank, [bank.add(shapely.Polygon(p)) for p in polygons]
-
-
-def observe(own, opponent, visible, index, first):
-    obs = np.zeros((1, 5), dtype=np.float32)
-    obs[0, 0:2] = own
-    if visible:
-        obs[0, 2] = 1.0
-        obs[0, 3:5] = opponent
-    return TensorDict({("evader", "observation"): torch.from_numpy(obs),
-                       "polygon_index": torch.tensor([index]), "is_init": torch.tensor([[first]])}, batch_size=[1])
-
-
-def env_move(vertices, position, action, step_length=V):
-    target = (np.asarray(action, dtype=np.float64) + 1.0) * 0.5
-    return np.array(move_point(vertices, float(position[0]), float(position[1]), target[0], target[1], step_length))
 
 
 def test_static_evader_never_moves():
@@ -123,7 +99,7 @@ def test_rash_evader_runs_down_the_tree_away_from_the_pursuer():
     depth, track = [], [evader]
     for t in range(60):
         assert paths.sees(pursuer, evader[None])[0]
-        td = evader_player(observe(evader, pursuer, True, index, t == 0))
+        td = evader_player(observe("evader", evader, True, pursuer, index, t == 0))
         new = env_move(paths.vertices, evader, td["evader", "action"][0].numpy())
         depth.append(hops(int(paths.locate(evader[None])[0])))
         assert paths.geodesic_distance(pursuer, new) >= paths.geodesic_distance(pursuer, evader) - 1e-9
@@ -137,7 +113,7 @@ def test_rash_evader_runs_down_the_tree_away_from_the_pursuer():
     pursuer = np.array([0.9, 0.15])
     assert not paths.sees(pursuer, evader[None])[0]
     for _ in range(5):
-        td = evader_player(observe(evader, pursuer, False, index, False))
+        td = evader_player(observe("evader", evader, False, pursuer, index, False))
         assert np.hypot(*(env_move(paths.vertices, evader, td["evader", "action"][0].numpy()) - evader)) <= STILL
 
 
@@ -176,7 +152,7 @@ def test_greedy_evader_ties_go_out_of_the_pursuers_sight():
     config = EnvConfig(full_visibility=True)
     # every candidate tied: the choice must be one the pursuer cannot see
     everything_ties = GreedyEvader("evader", bank, config, tie_tolerance=1.0)
-    td = everything_ties(observe(evader, pursuer, True, index, True))
+    td = everything_ties(observe("evader", evader, True, pursuer, index, True))
     end = env_move(paths.vertices, evader, td["evader", "action"][0].numpy())
     assert not paths.sees(pursuer, end[None])[0]
     assert np.hypot(*(end - evader)) > 0.25 * V

@@ -13,12 +13,12 @@ from pathlib import Path
 import hydra
 import numpy as np
 import pytest
+from player_helpers import V, env_move, hand_bank, observe
 import shapely
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from scipy.stats import chisquare
-from tensordict import TensorDict
 from tensordict.nn import TensorDictSequential
 
 from pebs.baselines.pursuers import GreedyPursuer, RandomPursuer, RLSPursuer
@@ -27,11 +27,9 @@ from pebs.config import EnvConfig
 from pebs.envs.dynamics import move_point
 from pebs.envs.geodesic import PolygonPaths
 from pebs.envs.geometry import point_in_polygon
-from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.pursuit_evasion import make_env
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
-V = EnvConfig().step_length  # the env's default step length
 
 U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])
 # shortest paths in the comb run along walls between reflex corners on y = 0.3
@@ -83,27 +81,6 @@ def first_episodes(log):
     return out
 
 
-def hand_bank(*polygons):
-    bank = PolygonBank(64)
-    return bank, [bank.add(shapely.Polygon(p)) for p in polygons]
-
-
-def observe(own, visible, opponent, index, first):
-    obs = np.zeros((1, 5), dtype=np.float32)
-    obs[0, 0:2] = own
-    if visible:
-        obs[0, 2] = 1.0
-        obs[0, 3:5] = opponent
-    return TensorDict({("pursuer", "observation"): torch.from_numpy(obs),
-                       "polygon_index": torch.tensor([index]), "is_init": torch.tensor([[first]])}, batch_size=[1])
-
-
-def env_move(vertices, position, action, step_length=V):
-    """The env's step for a float32 action ``[-1, 1]^2``."""
-    target = (np.asarray(action, dtype=np.float64) + 1.0) * 0.5
-    return np.array(move_point(vertices, float(position[0]), float(position[1]), target[0], target[1], step_length))
-
-
 # --------------------------------------------------------------------------------------
 # RLS: search
 # --------------------------------------------------------------------------------------
@@ -153,7 +130,7 @@ def test_search_walks_leaf_to_leaf_at_full_speed():
     position = np.array([0.5, 0.1])
     rounds, started = [], None
     for t in range(300):
-        td = player(observe(position, False, None, index, t == 0))
+        td = player(observe("pursuer", position, False, None, index, t == 0))
         memory = player._memory[0]
         if started is None or memory.root_leaf != rounds[-1][0]:
             if started is not None:
@@ -207,7 +184,7 @@ def test_lion_chase_stays_on_the_roots_path_and_never_backs_off(polygon, start, 
     root = pursuer.astype(np.float32).astype(np.float64)  # r: the position at the first sighting
     from_root = [0.0]
     for t in range(200):
-        td = player(observe(pursuer, True, evader, index, t == 0))
+        td = player(observe("pursuer", pursuer, True, evader, index, t == 0))
         action = td["pursuer", "action"][0].numpy()
         target = (action.astype(np.float64) + 1.0) * 0.5
         assert player._memory[0].mode == "chase"
@@ -234,9 +211,9 @@ def test_lost_sight_walks_to_the_last_seen_position_then_searches():
     player = RLSPursuer("pursuer", bank, EnvConfig())
     paths = PolygonPaths(U_SHAPE)
     pursuer, last_seen = np.array([0.2, 0.8]), np.array([0.2, 0.2])
-    player(observe(pursuer, True, last_seen, index, True))
+    player(observe("pursuer", pursuer, True, last_seen, index, True))
     for t in range(40):
-        td = player(observe(pursuer, False, None, index, False))
+        td = player(observe("pursuer", pursuer, False, None, index, False))
         mode = player._memory[0].mode
         if mode == "search":
             break

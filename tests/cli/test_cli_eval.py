@@ -46,3 +46,11 @@ def test_each_job_gets_its_own_wandb_run(tmp_path):
             assert dict(active.config)["job"] == job
         assert wandb.run is None  # finished: nothing leaks into the next job
     assert ids[0] != ids[1]
+
+
+def test_missing_checkpoint_is_one_sentence(tmp_path):
+    out = run("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path}/nope", f"hydra.run.dir={tmp_path}",
+              cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip().startswith("error: checkpoint") and "nope" in out.stderr
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1

@@ -1,0 +1,33 @@
+"""Helpers shared by the scripted-player tests: hand-made banks, observations, the env's step."""
+import numpy as np
+import shapely
+import torch
+from tensordict import TensorDict
+
+from pebs.config import EnvConfig
+from pebs.envs.dynamics import move_point
+from pebs.envs.polygon_bank import PolygonBank
+
+V = EnvConfig().step_length  # the env's default step length
+
+
+def hand_bank(*polygons):
+    bank = PolygonBank(64)
+    return bank, [bank.add(shapely.Polygon(p)) for p in polygons]
+
+
+def observe(agent, own, visible, opponent, index, first):
+    """One sub-env's tensordict as a player sees it (the opponent only when visible)."""
+    obs = np.zeros((1, 5), dtype=np.float32)
+    obs[0, 0:2] = own
+    if visible:
+        obs[0, 2] = 1.0
+        obs[0, 3:5] = opponent
+    return TensorDict({(agent, "observation"): torch.from_numpy(obs),
+                       "polygon_index": torch.tensor([index]), "is_init": torch.tensor([[first]])}, batch_size=[1])
+
+
+def env_move(vertices, position, action, step_length=V):
+    """The env's step for a float32 action ``[-1, 1]^2``."""
+    target = (np.asarray(action, dtype=np.float64) + 1.0) * 0.5
+    return np.array(move_point(vertices, float(position[0]), float(position[1]), target[0], target[1], step_length))
