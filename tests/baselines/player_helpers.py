@@ -10,6 +10,12 @@ from pebs.envs.polygon_bank import PolygonBank
 
 V = EnvConfig().step_length  # the env's default step length
 
+# a comb of five teeth; shortest paths run along walls between reflex corners on y = 0.3
+COMB = np.array([
+    (0.05, 0.05), (0.95, 0.05), (0.95, 0.9), (0.85, 0.9), (0.85, 0.3), (0.7, 0.3), (0.7, 0.8), (0.6, 0.8),
+    (0.6, 0.3), (0.45, 0.3), (0.45, 0.95), (0.35, 0.95), (0.35, 0.3), (0.2, 0.3), (0.2, 0.7), (0.05, 0.7),
+])
+
 
 def hand_bank(*polygons):
     bank = PolygonBank(64)

@@ -10,7 +10,7 @@ from pathlib import Path
 import hydra
 import numpy as np
 import pytest
-from player_helpers import V, env_move, hand_bank, observe
+from player_helpers import COMB, V, env_move, hand_bank, observe
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
@@ -26,10 +26,6 @@ CONF = Path(__file__).resolve().parents[2] / "conf"
 STILL = 1e-6
 
 L_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.4), (0.4, 0.4), (0.4, 0.9), (0.1, 0.9)])
-COMB = np.array([
-    (0.05, 0.05), (0.95, 0.05), (0.95, 0.9), (0.85, 0.9), (0.85, 0.3), (0.7, 0.3), (0.7, 0.8), (0.6, 0.8),
-    (0.6, 0.3), (0.45, 0.3), (0.45, 0.95), (0.35, 0.95), (0.35, 0.3), (0.2, 0.3), (0.2, 0.7), (0.05, 0.7),
-])
 
 
 def small_env(**overrides):

@@ -13,7 +13,7 @@ from pathlib import Path
 import hydra
 import numpy as np
 import pytest
-from player_helpers import V, env_move, hand_bank, observe
+from player_helpers import COMB, V, env_move, hand_bank, observe
 import shapely
 import torch
 from hydra import compose, initialize_config_dir
@@ -32,11 +32,6 @@ from pebs.envs.pursuit_evasion import make_env
 CONF = Path(__file__).resolve().parents[2] / "conf"
 
 U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])
-# shortest paths in the comb run along walls between reflex corners on y = 0.3
-COMB = np.array([
-    (0.05, 0.05), (0.95, 0.05), (0.95, 0.9), (0.85, 0.9), (0.85, 0.3), (0.7, 0.3), (0.7, 0.8), (0.6, 0.8),
-    (0.6, 0.3), (0.45, 0.3), (0.45, 0.95), (0.35, 0.95), (0.35, 0.3), (0.2, 0.3), (0.2, 0.7), (0.05, 0.7),
-])
 
 
 def small_env(**overrides):
