@@ -92,6 +92,9 @@ class BeliefImages(Transform):
         self.bank = bank
         self.self_radius_px = self_radius_px
         self.agents = tuple(agents)
+        # False when the env renders after merging a partial reset (ImageEnv): rendering the
+        # reset output first would be thrown away
+        self.render_on_reset = True
 
     def render(self, td: TensorDictBase) -> TensorDictBase:
         index = td.get("polygon_index")
@@ -105,7 +108,7 @@ class BeliefImages(Transform):
         return self.render(next_tensordict)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
-        return self.render(tensordict_reset)
+        return self.render(tensordict_reset) if self.render_on_reset else tensordict_reset
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Render a stored batch (e.g. a replay-buffer sample): the root and ``"next"``."""
@@ -130,18 +133,48 @@ class ImageEnv(TransformedEnv):
     """The env with its :class:`BeliefImages` transform, cheaper on partial resets.
 
     TorchRL merges a partial reset's output with the running state key by key
-    (``torch.where``); on the two uint8 ``[B, 3, R, R]`` image stacks that costs more than
-    the whole step. Here the images are left out of the merge and rendered afresh from the
-    merged compact state, which gives the same pixels.
+    (``torch.where`` over every key, the two uint8 ``[B, 3, R, R]`` image stacks included),
+    which cost more than a step. The base env's reset output already holds the current state
+    of *every* sub-env (its tensors are built from the env's own state arrays), so here:
+
+    - keys the env writes are taken from the reset output as they are, except the done
+      flags, which keep the running values of the sub-envs not reset;
+    - keys only the caller has (actions, policy outputs) are zeroed on the reset rows, as
+      TorchRL's merge (``pad=0``) does;
+    - the images are rendered once, from the merged compact state.
+
+    A test pins the result to TorchRL's generic merge, key by key.
     """
+
+    _DONE_LEAVES = ("done", "terminated", "truncated")
 
     def __init__(self, env, images: BeliefImages, **kwargs):
         super().__init__(env, images, **kwargs)
         self._images = images
+        images.render_on_reset = False  # rendered once, after the merge (below)
         self._pixel_keys = [(agent, "pixels") for agent in images.agents]
 
     def _reset_proc_data(self, tensordict, tensordict_reset):
-        if tensordict is not None:
-            tensordict = tensordict.exclude(*self._pixel_keys)
-        merged = super()._reset_proc_data(tensordict, tensordict_reset.exclude(*self._pixel_keys))
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        if reset is None:  # no root reset signal: TorchRL's generic merge
+            if tensordict is not None:
+                tensordict = tensordict.exclude(*self._pixel_keys)
+            merged = super()._reset_proc_data(tensordict, tensordict_reset.exclude(*self._pixel_keys))
+            return self._images.render(merged)
+        self._reset_check_done(tensordict, tensordict_reset)
+        reset = reset.reshape(-1)
+        merged = tensordict_reset.exclude(*self._pixel_keys)
+        for key in tensordict.keys(include_nested=True, leaves_only=True):
+            name = key if isinstance(key, str) else key[-1]
+            if name == "_reset" or key in self._pixel_keys:
+                continue  # the root signal covers the groups' (they are equal by the done spec)
+            old = tensordict.get(key)
+            if key in merged.keys(include_nested=True, leaves_only=True):
+                if name in self._DONE_LEAVES:
+                    rows = reset.reshape(-1, *([1] * (old.ndim - 1)))
+                    merged.set(key, torch.where(rows, merged.get(key), old))
+                continue
+            value = old.clone()
+            value[reset] = 0
+            merged.set(key, value)
         return self._images.render(merged)

@@ -83,3 +83,39 @@ def rollout_step(env, td):
     for agent in AGENTS:
         td[agent, "action"] = torch.rand(td.batch_size[0], 2, generator=generator) * 2 - 1
     return env.step(td)["next"]
+
+
+def test_image_env_partial_reset_equals_torchrl_generic_merge():
+    # ImageEnv's shortcut merge must give what TorchRL's key-by-key merge gives
+    from torchrl.envs import TransformedEnv
+
+    kwargs = dict(batch_size=16, pool_size=3, resolution=64, n_reflex=6, max_steps=9, capture_radius=0.1)
+    fast = make_env(**kwargs)
+    generic = TransformedEnv(make_env(transform=False, **kwargs), BeliefImages(fast.base_env.bank))
+    generic.base_env.bank = fast.base_env.bank
+    td_fast, td_generic = fast.reset(), generic.reset()
+    generator = torch.Generator().manual_seed(3)
+    partial = 0
+    for t in range(20):
+        if t == 3:  # a partial reset by hand, which also staggers the timeouts
+            mask = (torch.arange(16) % 3 == 0).unsqueeze(-1)
+            td_fast = fast.reset(td_fast.set("_reset", mask.clone()))
+            td_generic = generic.reset(td_generic.set("_reset", mask.clone()))
+            for key in td_generic.keys(True, True):
+                assert torch.equal(td_fast[key], td_generic[key]), key
+        for agent in AGENTS:
+            action = torch.rand(16, 2, generator=generator) * 2 - 1
+            td_fast[agent, "action"] = action
+            td_generic[agent, "action"] = action.clone()
+            td_fast[agent, "extra"] = torch.ones(16, 3)  # a policy output the env does not write
+            td_generic[agent, "extra"] = torch.ones(16, 3)
+        step_fast, td_fast = fast.step_and_maybe_reset(td_fast)
+        step_generic, td_generic = generic.step_and_maybe_reset(td_generic)
+        done = step_fast["next", "done"].squeeze(-1)
+        partial += int(done.any() and not done.all())
+        assert set(td_fast.keys(True, True)) == set(td_generic.keys(True, True))
+        for key in td_generic.keys(True, True):
+            assert torch.equal(td_fast[key], td_generic[key]), key
+        for key in step_generic.keys(True, True):
+            assert torch.equal(step_fast[key], step_generic[key]), key
+    assert partial  # partial resets happened
