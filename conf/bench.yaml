@@ -8,6 +8,8 @@ defaults:
   - algo: sac_pebs
   - pursuer: learned
   - evader: learned
+  - pursuer@expert_pursuer: rls   # as in pebs-train (train.expert_share)
+  - evader@expert_evader: rash
   - train: default
   - _self_
   - experiment: null        # a training preset, for bench.target=train

@@ -2,6 +2,7 @@
 #   pebs-train experiment=pebs_quick            (CPU, 64x64, < 45 min)
 #   pebs-train experiment=pebs_paper            (128x128, the paper's schedule, device=cuda)
 #   pebs-train pursuer=rls                      (expert step 1: the evader learns against RLS)
+#   pebs-train train.expert_share=0.25 evader@expert_evader=static   (a quarter of the games vs experts)
 #   pebs-train resume=true hydra.run.dir=RUN    (continue a killed run)
 defaults:
   - train_app_schema
@@ -9,6 +10,8 @@ defaults:
   - algo: sac_pebs
   - pursuer: learned
   - evader: learned
+  - pursuer@expert_pursuer: rls   # the evader learner's expert opponent (train.expert_share > 0)
+  - evader@expert_evader: rash    # the pursuer learner's expert opponent
   - train: default
   - _self_
   - experiment: null        # a preset from conf/experiment/

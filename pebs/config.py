@@ -31,6 +31,7 @@ class EnvConfig:
     step_length: float = 0.025  # maximum step v per time step (unit-square units); calibrated, see README
     capture_radius: float = 0.03  # capture distance c (unit-square units), c >= v
     max_steps: int = 150  # episode timeout T (steps)
+    action_repeat: int = 1  # moves per env.step: each action (a target point) is held this many moves
     full_visibility: bool = False  # each player always observes the other (Table I rows 2, 4)
     hidden_start: bool = True  # players start out of each other's sight
     min_start_distance: float = 0.2  # minimum start distance (Euclidean, so geodesic too), units
@@ -41,6 +42,7 @@ class EnvConfig:
     capture_reward: float = 1.0  # pursuer reward on capture (the evader gets its negative)
     time_penalty: float = 0.006666666666666667  # pursuer reward per step without capture is -time_penalty (1/T)
     clearing_reward: float = 0.0  # pursuer reward per share of the free space its region shrank by this step
+    exploration_reward: float = 0.0  # pursuer reward per share of the free space out of its region for the first time this episode
     seed: int = 0  # seed of the polygon stream and of the start positions
     device: str = "cpu"  # device of the env's output tensors ("cpu" or "cuda")
 
@@ -121,9 +123,12 @@ class AlgoConfig:
     alpha_lr: float = 3e-4
     belief_lr: float = 3e-4
     belief_loss_weight: float = 1.0  # weight of the belief image loss
-    alpha_init: float = 0.2  # initial SAC temperature
+    alpha_init: float = 0.01  # initial SAC temperature (rewards per step are ~1/T, so 0.2 would drown them)
     max_grad_norm: float = 10.0  # gradient clipping (global norm)
     rl_into_belief: bool = False  # let the critic loss train the belief encoder too
+    belief_mask_free: bool = True  # multiply the rendered belief by the free space I(W) (walls hold no opponent)
+    imitation_weight: float = 0.0  # weight of -log pi(expert action) on expert-played transitions (train.expert_share > 0)
+    actor_relative: bool = False  # centre the policy's target on the own position (the action stays absolute)
 
 
 @dataclass
@@ -144,6 +149,7 @@ class TrainConfig:
     eval_episodes: int = 50  # episodes per evaluation (learned vs learned, test polygons)
     checkpoint_every: int = 20  # epochs between checkpoints
     keep_checkpoints: int = 3  # newest checkpoints kept
+    expert_share: float = 0.0  # share of the sub-envs where each learner plays the scripted expert_* opponent (0: pure self-play)
     seed: int = 0  # seed of torch, numpy and the env
     csv: bool = True  # CSV logger (always on in presets)
     wandb: bool = True  # W&B logger (offline by default: no network)
@@ -165,6 +171,8 @@ class TrainAppConfig:
     pursuer: Any = MISSING
     evader: Any = MISSING
     train: TrainConfig = field(default_factory=TrainConfig)
+    expert_pursuer: Any = None  # scripted pursuer the evader learner meets in train.expert_share of the sub-envs
+    expert_evader: Any = None  # scripted evader the pursuer learner meets in train.expert_share of the sub-envs
     device: str = "cpu"  # device of the models and updates: cpu | cuda
     resume: bool = False  # continue from the latest checkpoint in the run dir
     start_fresh_if_missing: bool = False  # with resume=true and no checkpoint: start fresh instead of failing

@@ -135,6 +135,9 @@ def learning_curves(history: list[dict], path: str | Path) -> Path:
     for agent in ("pursuer", "evader"):
         x, y = series(f"{agent}/average_return")
         axes[0].plot(x, y, color=PLAYER_COLOURS[agent], label=agent)
+        x, y = series(f"{agent}/average_return_vs_expert")
+        if len(x):  # train.expert_share > 0: its games against the scripted expert
+            axes[0].plot(x, y, ":", color=PLAYER_COLOURS[agent], label=f"{agent} vs expert")
         x, y = series(f"{agent}/belief_iou")
         axes[2].plot(x, y, color=PLAYER_COLOURS[agent], label=agent)
     axes[0].set_title("average return per episode")

@@ -8,7 +8,12 @@ then ``train.updates_per_epoch`` gradient updates per learner.
 A side is *learned* (``pursuer=learned``, optionally initialised from a checkpoint and
 optionally ``frozen``) or *scripted* (``pursuer=rls``, ...): scripted and frozen sides act
 but do not learn, which is how the two-step expert schedule trains one player against a
-fixed opponent.
+fixed opponent. ``train.expert_share`` > 0 mixes experts into self-play instead: in that share of
+the sub-envs the pursuer learner meets the scripted ``expert_evader`` (rash by default) and,
+in another block of the same size, the evader learner meets ``expert_pursuer`` (RLS); each
+learner stores only the transitions its own policy played, and those games are logged as
+``<player>/average_return_vs_expert`` and ``<player>/capture_rate_vs_expert`` (share ending
+in a capture).
 
 Everything lives in the Hydra run dir: ``checkpoints/`` (TorchRL ``Checkpoint`` +
 ``CheckpointRotation``, atomic), ``progress.json``, CSV / W&B (offline) / TensorBoard logs,
@@ -29,7 +34,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictSequential
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
@@ -108,8 +113,17 @@ class Trainer:
                 policies[agent] = build_player(player_cfg, agent, self.env, cfg.train.seed + AGENTS.index(agent))
         if not self.learners:
             raise ValueError("nothing to train: set pursuer=learned and/or evader=learned (not frozen)")
-        self.policies = policies
-        self.policy = TensorDictSequential(policies["pursuer"], policies["evader"])
+        self.policies = policies  # the players themselves (periodic evaluation)
+        self.expert_games = self._expert_games()
+        collecting = dict(policies)
+        for learner_agent, rows in self.expert_games.items():
+            opponent = other_agent(learner_agent)
+            if cfg.get(f"expert_{opponent}") is None:
+                raise ValueError(f"train.expert_share={cfg.train.expert_share} needs an expert_{opponent} config; "
+                                 f"add '{opponent}@expert_{opponent}: <player>' to the config's defaults.")
+            expert = build_player(cfg[f"expert_{opponent}"], opponent, self.env, cfg.train.seed + 10)
+            collecting[opponent] = ExpertMix(opponent, policies[opponent], expert, rows)
+        self.policy = TensorDictSequential(collecting["pursuer"], collecting["evader"])
         self.buffers = {
             agent: TensorDictReplayBuffer(
                 storage=LazyTensorStorage(cfg.train.buffer_size, device="cpu"),
@@ -122,7 +136,7 @@ class Trainer:
         self.updates = {agent: 0 for agent in self.learners}
         self.history: list[dict] = []
         self._running_return = np.zeros((cfg.env.batch_size, 2))
-        self._finished_returns: dict[str, list] = defaultdict(list)
+        self._episode_scalars: dict[str, list] = defaultdict(list)
         self.rotation = CheckpointRotation(self.run_dir / "checkpoints", keep_last=cfg.train.keep_checkpoints,
                                            prefix=CHECKPOINT_PREFIX)
         self._eval_env = None
@@ -152,7 +166,8 @@ class Trainer:
     def metadata(self) -> dict:
         """What a loader needs to rebuild the players without the run's config."""
         return {"algo": OmegaConf.to_container(self.cfg.algo, resolve=True), "resolution": self.resolution,
-                "agents": sorted(self.learners), "epoch": self.epoch, "env_steps": self.env_steps}
+                "agents": sorted(self.learners), "epoch": self.epoch, "env_steps": self.env_steps,
+                "action_repeat": int(self.cfg.env.action_repeat)}
 
     def save(self) -> Path:
         return self.rotation.save(self._checkpoint(), step=self.epoch, metadata=self.metadata())
@@ -199,14 +214,25 @@ class Trainer:
 
     # ------------------------------------------------------------------ loop
     def _track_returns(self, data: TensorDictBase) -> None:
-        """Episode returns of both players from a collected batch ``[B, T]``."""
+        """Per-episode scalars (returns, captures vs experts) from a collected batch ``[B, T]``."""
         rewards = np.stack([data["next", a, "reward"].squeeze(-1).numpy() for a in AGENTS], axis=-1)
         done = data["next", "done"].squeeze(-1).numpy()
+        captured = data["next", "terminated"].squeeze(-1).numpy()
+        # returns are logged per learner: self-play rows as "average_return", a learner's rows
+        # against its expert as "average_return_vs_expert" (the expert's own are not logged)
+        vs_expert = self.expert_games
+        in_expert_game = np.zeros(rewards.shape[0], dtype=bool)
+        for rows in vs_expert.values():
+            in_expert_game |= rows
         for t in range(rewards.shape[1]):
             self._running_return += rewards[:, t]
             for b in np.nonzero(done[:, t])[0]:
                 for k, agent in enumerate(AGENTS):
-                    self._finished_returns[agent].append(self._running_return[b, k])
+                    if not in_expert_game[b]:
+                        self._episode_scalars[f"{agent}/average_return"].append(self._running_return[b, k])
+                    elif agent in vs_expert and vs_expert[agent][b]:
+                        self._episode_scalars[f"{agent}/average_return_vs_expert"].append(self._running_return[b, k])
+                        self._episode_scalars[f"{agent}/capture_rate_vs_expert"].append(float(captured[b, t]))
                 self._running_return[b] = 0.0
 
     def evaluate(self) -> dict:
@@ -223,6 +249,35 @@ class Trainer:
         summary = summarize(episodes)
         return {"eval/success_rate": summary["success_rate"], "eval/capture_time": summary["capture_time"]}
 
+    def _expert_games(self) -> dict[str, np.ndarray]:
+        """Rows ``(B,)`` of the sub-envs where each learner meets its scripted expert.
+
+        ``train.expert_share`` of the batch per learner, in fixed blocks (the pursuer's
+        first, then the evader's); the rest is self-play (or the configured opponent).
+        """
+        share = float(self.cfg.train.expert_share)
+        b = self.cfg.env.batch_size
+        if not share:
+            return {}
+        n = int(round(share * b))
+        if share < 0 or n < 1 or n * len(self.learners) > b:
+            raise ValueError(f"train.expert_share={share} must give 1 to {b // len(self.learners)} of the "
+                             f"{b} sub-envs per learner; pick a share in (0, {1 / len(self.learners):g}].")
+        games = {}
+        for k, agent in enumerate(sorted(self.learners, key=AGENTS.index)):
+            rows = np.zeros(b, dtype=bool)
+            rows[k * n:(k + 1) * n] = True
+            games[agent] = rows
+        return games
+
+    def _own_rows(self, agent: str) -> np.ndarray:
+        """Rows ``(B,)`` where ``agent``'s own policy acts (not replaced by an expert)."""
+        rows = np.ones(self.cfg.env.batch_size, dtype=bool)
+        opponent_games = self.expert_games.get(other_agent(agent))
+        if opponent_games is not None:
+            rows &= ~opponent_games
+        return rows
+
     def make_collector(self) -> Collector:
         t = self.cfg.train
         return Collector(self.env, self.policy, frames_per_batch=t.frames_per_epoch, total_frames=-1,
@@ -232,9 +287,17 @@ class Trainer:
         """Count a collected batch ``[B, T]``, track returns, extend the learners' buffers."""
         self.env_steps += data.numel()
         self._track_returns(data)
-        flat = data.reshape(-1)
         for agent, buffer in self.buffers.items():
-            buffer.extend(flat.select(*compact_keys(agent)).clone())
+            rows = self._own_rows(agent)  # transitions where its own policy acted
+            keys = compact_keys(agent)
+            if getattr(getattr(self.learners[agent], "params", None), "imitation_weight", 0.0):
+                # plus the demonstrations: its side played by the scripted expert, flagged
+                demos = self.expert_games.get(other_agent(agent), np.zeros_like(rows))
+                flags = torch.from_numpy(demos).reshape(-1, 1, 1).expand(*data.shape, 1)
+                data.set((agent, "expert"), flags.clone())
+                rows = rows | demos
+                keys = [*keys, (agent, "expert")]
+            buffer.extend(data[torch.from_numpy(rows)].reshape(-1).select(*keys).clone())
 
     def update_learners(self) -> list[tuple[str, dict]]:
         """``updates_per_epoch`` updates of every learner whose buffer is full enough."""
@@ -274,11 +337,10 @@ class Trainer:
                     for key, value in values.items():
                         metrics[f"{agent}/{key}"].append(value)
                 scalars = {key: float(np.mean(values)) for key, values in metrics.items()}
-                for agent in AGENTS:
-                    finished = self._finished_returns[agent]
+                for name, finished in self._episode_scalars.items():
                     if finished:
-                        scalars[f"{agent}/average_return"] = float(np.mean(finished))
-                    self._finished_returns[agent] = []
+                        scalars[name] = float(np.mean(finished))
+                self._episode_scalars = defaultdict(list)
                 scalars["curriculum/n_reflex"] = float(reflex)
                 scalars["throughput/env_steps_per_s"] = data.numel() / max(collect_time, 1e-9)
                 if updates:
@@ -316,6 +378,36 @@ class Trainer:
                 learner.belief(sample)
             belief_figure(sample[agent, "pixels"].cpu().numpy(), sample[agent, "belief_image"].cpu().numpy(),
                           self.run_dir / f"belief_{agent}.png", title=f"{agent}: rendered belief vs true region")
+
+
+def other_agent(agent: str) -> str:
+    return AGENTS[1 - AGENTS.index(agent)]
+
+
+class ExpertMix(TensorDictModuleBase):
+    """One side of a batch: a scripted expert's action in ``rows``, the policy's elsewhere.
+
+    Both act on the whole batch tensordict (the expert computes only its own rows, see
+    ``ScriptedPlayer.active_rows``); ``(agent, "action")`` is taken row by row.
+    """
+
+    def __init__(self, agent: str, policy, expert, rows: np.ndarray):
+        super().__init__()
+        self.agent = agent
+        self.policy = policy
+        self.expert = expert
+        expert.active_rows = rows
+        self.register_buffer("rows", torch.from_numpy(rows).unsqueeze(-1), persistent=False)
+        self.in_keys = list(dict.fromkeys([*policy.in_keys, *expert.in_keys]))
+        self.out_keys = list(policy.out_keys)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        key = (self.agent, "action")
+        td = self.policy(td)
+        learned = td.get(key)
+        td = self.expert(td)
+        td.set(key, torch.where(self.rows.to(learned.device), td.get(key).to(learned.device), learned))
+        return td
 
 
 def run_training(cfg: DictConfig, run_dir: Path) -> Trainer:

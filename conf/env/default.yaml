@@ -17,6 +17,7 @@ resolution: 128             # raster size R, pixels per side
 step_length: 0.025          # maximum step v per time step (units); calibrated on RLS, see README
 capture_radius: 0.03        # capture distance c (units), c >= v
 max_steps: 150              # episode timeout T (steps)
+action_repeat: 1            # moves per env.step, each action held that long (training: decision interval)
 full_visibility: false      # each player always observes the other
 hidden_start: true          # players start out of each other's sight
 min_start_distance: 0.2     # minimum start distance (units; Euclidean, hence geodesic too)
@@ -27,5 +28,6 @@ growth_margin_px: 1.0       # growth per step beyond v*R that keeps the region c
 capture_reward: 1.0         # pursuer reward on the capture step (evader: the negative)
 time_penalty: 0.006666666666666667  # pursuer reward -time_penalty on every other step (1/T)
 clearing_reward: 0.0        # pursuer reward per share of the free space its contaminated region shrank (0: off)
+exploration_reward: 0.0     # pursuer reward per share of the free space cleared for the first time in an episode (0: off)
 seed: 0                     # polygon stream and start-position seed
 device: cpu                 # device of the output tensors: cpu | cuda

@@ -5,12 +5,15 @@
 env:
   batch_size: 32            # sub-envs collecting
   resolution: 64            # 64x64 images
-  pool_size: 64             # training polygons per curriculum stage
-  clearing_reward: 1.0      # dense pursuer reward for shrinking its contaminated region
+  pool_size: 256            # training polygons per curriculum stage
+  action_repeat: 6          # players decide every 6 moves (README: why); T still counts moves
+  exploration_reward: 1.0   # pursuer shaping: share of W cleared for the first time in an episode
+algo:
+  imitation_weight: 1.0     # behaviour cloning of the experts' actions (the RLS pursuer's, the rash evader's)
 device: cpu                 # models and updates on the CPU
 train:
   epochs: 200               # 4 curriculum stages of 50 epochs
-  frames_per_epoch: 1024    # env-steps per epoch (32 sub-envs x 32 steps)
+  frames_per_epoch: 1024    # decisions per epoch (32 sub-envs x 32), 6 moves each
   updates_per_epoch: 64     # updates per learner per epoch
   batch_size: 64            # replay batch
   buffer_size: 100000       # replay capacity per learner
@@ -19,3 +22,4 @@ train:
   eval_every: 10            # epochs between evaluations
   eval_episodes: 30         # episodes per evaluation (learned vs learned)
   checkpoint_every: 10      # epochs between checkpoints
+  expert_share: 0.25        # a quarter of the games vs a scripted expert per learner (rash evader / RLS pursuer)

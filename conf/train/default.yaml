@@ -17,6 +17,7 @@ eval_every: 20              # epochs between evaluations (0: never)
 eval_episodes: 50           # episodes per evaluation
 checkpoint_every: 20        # epochs between checkpoints
 keep_checkpoints: 3         # newest checkpoints kept
+expert_share: 0.0           # share of sub-envs where each learner meets its scripted expert (expert_pursuer / expert_evader)
 seed: 0                     # torch / numpy / env seed
 csv: true                   # CSV logger
 wandb: true                 # W&B logger

@@ -5,6 +5,11 @@
 are rebuilt from the checkpoint's own metadata (algo config, resolution), so a player
 needs no training config; acting is deterministic (the tanh of the Gaussian's mean) unless
 ``deterministic=false`` samples the policy as in training.
+
+A player trained with ``env.action_repeat=k`` decided every k moves; it keeps that decision
+interval here (it holds its target point for k moves, restarting at each episode's first
+step), so a k = 1 evaluation env plays it exactly as it was trained. ``action_repeat``
+overrides the interval saved in the checkpoint.
 """
 from __future__ import annotations
 
@@ -73,7 +78,8 @@ class LearnedPlayer(TensorDictModuleBase):
     needs_full_visibility = False
 
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
-                 checkpoint: str | None = None, frozen: bool = True, deterministic: bool = True):
+                 checkpoint: str | None = None, frozen: bool = True, deterministic: bool = True,
+                 action_repeat: int | None = None):
         super().__init__()
         if not checkpoint:
             raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
@@ -95,6 +101,11 @@ class LearnedPlayer(TensorDictModuleBase):
         self.out_keys = list(self.policy.out_keys)
         self._iou_sum = 0.0
         self._iou_count = 0
+        self.action_repeat = int(action_repeat or meta.get("action_repeat", 1))
+        if self.action_repeat < 1:
+            raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
+        self._held_action: torch.Tensor | None = None
+        self._moves_since_decision: torch.Tensor | None = None
 
     @staticmethod
     def load_into(learner, checkpoint: str | Path, agent: str) -> None:
@@ -120,13 +131,29 @@ class LearnedPlayer(TensorDictModuleBase):
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(self.exploration), torch.no_grad():
             td = self.policy(td)
+            if self.action_repeat > 1:
+                self._hold(td)
             # the belief on every state it acts in: rendered, thresholded at 0.5, against the
             # true contaminated region (held-out states when the env plays test polygons)
-            decoded = self.learner.belief[1:](td.select((self.agent, "belief")).clone())
+            decoded = self.learner.belief[1:](td.select((self.agent, "belief"), (self.agent, "pixels")).clone())
             iou = belief_iou(decoded[self.agent, "belief_image"], td[self.agent, "pixels"][..., 2, :, :].bool())
             self._iou_sum += float(iou.sum())
             self._iou_count += iou.numel()
         return td
+
+    def _hold(self, td: TensorDictBase) -> None:
+        """Keep the previous target where the decision interval has not run out."""
+        key = (self.agent, "action")
+        action = td.get(key)
+        first = td.get("is_init").reshape(-1)
+        if self._held_action is None or self._held_action.shape != action.shape:
+            self._held_action = action.clone()
+            self._moves_since_decision = torch.zeros(action.shape[0], dtype=torch.long, device=action.device)
+            first = torch.ones_like(first)
+        decide = first | (self._moves_since_decision % self.action_repeat == 0)
+        self._held_action = torch.where(decide.unsqueeze(-1), action, self._held_action)
+        self._moves_since_decision = torch.where(decide, 1, self._moves_since_decision + 1)
+        td.set(key, self._held_action.clone())
 
     @property
     def belief_iou(self) -> float | None:

@@ -425,7 +425,9 @@ class ScriptedPlayer(TensorDictModuleBase):
         self.agent = agent
         self.bank = bank
         self.env_config = env_config if isinstance(env_config, EnvConfig) else as_env_config(env_config)
-        self.step_length = float(self.env_config.step_length)
+        # the distance covered per decision: with env.action_repeat = k a target is held for k
+        # moves, so the player plans k steps ahead
+        self.step_length = float(self.env_config.step_length) * int(self.env_config.action_repeat)
         self.seed = int(seed)
         valid = [f.name for f in fields(self.Params)]
         unknown = sorted(set(params) - set(valid))
@@ -444,6 +446,9 @@ class ScriptedPlayer(TensorDictModuleBase):
         self.in_keys = [(agent, "observation"), "polygon_index", "is_init"]
         self.out_keys = [(agent, "action")]
         self._memory: list[EpisodeMemory | None] = []
+        # None: act in every sub-env; a bool array (B,): act only there (others: stay put),
+        # for a trainer that lets this player play some sub-envs of a batch
+        self.active_rows: np.ndarray | None = None
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in vars(self.params).items())
@@ -465,8 +470,9 @@ class ScriptedPlayer(TensorDictModuleBase):
         fresh = np.zeros(n, bool) if is_init is None else is_init.cpu().numpy().reshape(n).astype(bool)
         if len(self._memory) != n:
             self._memory = [None] * n
-        targets = np.empty((n, 2))
-        for b in range(n):
+        targets = obs[:, 0:2].copy()  # rows not played stay put
+        rows = range(n) if self.active_rows is None else np.flatnonzero(self.active_rows)
+        for b in rows:
             memory = self._memory[b]
             if memory is None or fresh[b] or memory.polygon_index != index[b]:
                 memory = self._memory[b] = self.Memory(int(index[b]))

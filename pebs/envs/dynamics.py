@@ -74,15 +74,18 @@ def _update_region(region, work, vertices, free, passable, y_lo, y_hi,
 def step_kernel(bank_vertices, bank_n_vertices, bank_free, bank_passable, bank_y_range,
                 polygon_index, positions, actions, contaminated,
                 step_length, capture_radius, full_visibility, n_grow, reveal_radius_px, halo_px,
-                sight_out, captured_out):
-    """Advance every sub-env by one simultaneous step, in place.
+                active, sight_out, captured_out):
+    """Advance every sub-env with ``active[b]`` by one simultaneous step, in place.
 
     Writes ``positions``, ``contaminated``, ``sight_out (B,)`` (players see each other after
-    the move) and ``captured_out (B,)`` (distance <= capture radius and in sight).
+    the move) and ``captured_out (B,)`` (distance <= capture radius and in sight); inactive
+    sub-envs are left untouched, outputs included.
     """
     n_envs = positions.shape[0]
     n_w = contaminated.shape[3]
     for b in numba.prange(n_envs):
+        if not active[b]:
+            continue
         p = polygon_index[b]
         vertices = bank_vertices[p, : bank_n_vertices[p]]
         for k in range(2):

@@ -15,7 +15,13 @@ Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer
   With the defaults a pursuer's return lies in [-1, 1]: -1 for a timeout. Optional
   shaping: ``clearing_reward`` times the share of the free space by which the pursuer's
   contaminated region shrank this step (it telescopes over an episode, so it adds at most
-  ``clearing_reward`` in total).
+  ``clearing_reward`` in total). ``exploration_reward`` instead pays only for pixels of W
+  that leave the pursuer's region for the first time in the episode (at most
+  ``exploration_reward`` an episode, never negative: leaving a place costs nothing).
+- ``action_repeat`` k > 1: one ``env.step`` holds the actions for k moves (each move is a
+  full SPEC §2 time step: sight, capture, regions), stopping early at capture or timeout;
+  the reward is the sum over those moves and T still counts moves. Learned players decide
+  every k moves (their decision interval); k = 1 is the game of the SPEC.
 - ``(agent, "done" | "terminated" | "truncated")`` bool ``[B, 1]``, equal for both agents and
   the root: terminated on capture, truncated at ``max_steps``.
 - ``"polygon_index"`` int64 ``[B]``: the sub-env's polygon in :attr:`PursuitEvasionEnv.bank`.
@@ -76,12 +82,16 @@ class PursuitEvasionEnv(EnvBase):
         self.bank = bank if bank is not None else PolygonBank(config.resolution)
         if self.bank.resolution != config.resolution:
             raise ValueError("the polygon bank's resolution differs from env.resolution")
+        if config.action_repeat < 1:
+            raise ValueError(f"env.action_repeat={config.action_repeat} must be at least 1 (moves per env.step).")
         self.resolution = config.resolution
         b = config.batch_size
         self._rng = np.random.default_rng(config.seed)
         self._positions = np.zeros((b, 2, 2), dtype=np.float64)
         self._contaminated = np.zeros((b, 2, self.resolution, n_words(self.resolution)), dtype=np.uint64)
         self._sight = np.zeros(b, dtype=np.bool_)
+        # pixels of W the pursuer has had out of its region at some step of this episode
+        self._explored = np.zeros((b, self.resolution, n_words(self.resolution)), dtype=np.uint64)
         self._steps = np.zeros(b, dtype=np.int64)
         self._polygon_index = np.zeros(b, dtype=np.int64)
         self._next_sequential = 0
@@ -197,6 +207,8 @@ class PursuitEvasionEnv(EnvBase):
                          self.config.full_visibility, self.config.reveal_radius_px,
                          self.config.window_halo_px, self._positions, self._contaminated, self._sight)
             self._steps[mask] = 0
+            if self.config.exploration_reward:
+                self._explored[mask] = bank.free[self._polygon_index[mask]] & ~self._contaminated[mask, 0]
         done = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
         return self._observation_td(done, done, done, rewards=None, is_init=torch.from_numpy(mask).unsqueeze(-1))
 
@@ -217,22 +229,40 @@ class PursuitEvasionEnv(EnvBase):
         )
         if not np.isfinite(actions).all():
             raise ValueError("an action contains NaN or inf; the policy must output finite target points")
-        captured = np.zeros(self.batch_size[0], dtype=np.bool_)
         bank = self.bank
         cfg = self.config
-        if cfg.clearing_reward:
-            region_before = region_pixels(self._contaminated[:, 0])
-        step_kernel(bank.vertices, bank.n_vertices, bank.free, bank.passable, bank.y_range,
-                    self._polygon_index, self._positions, np.clip(actions, -1.0, 1.0), self._contaminated,
-                    cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
-                    cfg.reveal_radius_px, cfg.window_halo_px, self._sight, captured)
-        self._steps += 1
+        actions = np.clip(actions, -1.0, 1.0)
+        n_envs = self.batch_size[0]
+        captured = np.zeros(n_envs, dtype=np.bool_)
+        pursuer_reward = np.zeros(n_envs, dtype=np.float64)
+        active = np.ones(n_envs, dtype=np.bool_)
+        moved = np.zeros(n_envs, dtype=np.bool_)
+        # action_repeat moves with the same target; a sub-env that ends stops moving
+        for _ in range(cfg.action_repeat):
+            if cfg.clearing_reward:
+                region_before = region_pixels(self._contaminated[:, 0])
+            moved[:] = False
+            step_kernel(bank.vertices, bank.n_vertices, bank.free, bank.passable, bank.y_range,
+                        self._polygon_index, self._positions, actions, self._contaminated,
+                        cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
+                        cfg.reveal_radius_px, cfg.window_halo_px, active, self._sight, moved)
+            captured |= moved  # the kernel writes captures of active sub-envs only
+            self._steps[active] += 1
+            move_reward = np.where(moved, cfg.capture_reward, -cfg.time_penalty)
+            if cfg.clearing_reward:
+                cleared = region_before - region_pixels(self._contaminated[:, 0])
+                move_reward = move_reward + cfg.clearing_reward * cleared / bank.free_pixels[self._polygon_index]
+            if cfg.exploration_reward:
+                first_time = bank.free[self._polygon_index] & ~self._contaminated[:, 0] & ~self._explored
+                self._explored |= first_time
+                move_reward = move_reward + (cfg.exploration_reward * region_pixels(first_time)
+                                             / bank.free_pixels[self._polygon_index])
+            pursuer_reward[active] += move_reward[active]
+            active &= ~captured & (self._steps < cfg.max_steps)
+            if not active.any():
+                break
         terminated = torch.from_numpy(captured).unsqueeze(-1)
         truncated = torch.from_numpy(self._steps >= cfg.max_steps).unsqueeze(-1) & ~terminated
-        pursuer_reward = np.where(captured, cfg.capture_reward, -cfg.time_penalty)
-        if cfg.clearing_reward:
-            cleared = region_before - region_pixels(self._contaminated[:, 0])
-            pursuer_reward = pursuer_reward + cfg.clearing_reward * cleared / bank.free_pixels[self._polygon_index]
         pursuer_reward = pursuer_reward.astype(np.float32)
         is_init = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
         return self._observation_td(terminated | truncated, terminated, truncated, pursuer_reward, is_init)

@@ -13,6 +13,11 @@ Design choice: SAC reads the belief *detached*: the encoder learns only from the
 loss, as a supervised state estimate, and the RL losses train the MLPs on top of it.
 This keeps the critic's bootstrapped targets from reshaping the belief (``rl_into_belief``
 switches the critic's gradient into the encoder on).
+
+Optional imitation (``imitation_weight`` > 0): on transitions a scripted expert played on
+this player's side (see :mod:`pebs.trainer`, ``train.expert_share``), the actor also
+maximises the log-likelihood of the expert's action -- behaviour cloning next to SAC, whose
+critic learns from the same transitions.
 """
 from __future__ import annotations
 
@@ -45,9 +50,12 @@ class SACPEBSParams:
     alpha_lr: float = 3e-4
     belief_lr: float = 3e-4
     belief_loss_weight: float = 1.0
-    alpha_init: float = 0.2
+    alpha_init: float = 0.01
     max_grad_norm: float = 10.0
     rl_into_belief: bool = False
+    belief_mask_free: bool = True
+    imitation_weight: float = 0.0
+    actor_relative: bool = False
 
 
 class _Detach(nn.Module):
@@ -72,13 +80,15 @@ class SACPEBSLearner(nn.Module):
         self.resolution = resolution
         self.params = params
         self.belief = make_belief_module(agent, resolution, belief_dim=params.belief_dim,
-                                         n_points=params.n_points, channels=params.encoder_channels)
+                                         n_points=params.n_points, channels=params.encoder_channels,
+                                         mask_free=params.belief_mask_free)
         self.encoder = self.belief[0]  # pixels -> belief only, for acting
         belief_key = (agent, "belief") if params.rl_into_belief else (agent, "belief_sg")
         self._stop_gradient = TensorDictModule(_Detach(), in_keys=[(agent, "belief")], out_keys=[(agent, "belief_sg")])
         in_keys = [belief_key, (agent, "observation")]
         in_features = params.belief_dim + OBSERVATION_DIM
-        self.actor = make_actor(agent, in_keys, in_features=in_features, hidden=params.hidden)
+        self.actor = make_actor(agent, in_keys, in_features=in_features, hidden=params.hidden,
+                                relative_to_self=params.actor_relative)
         self.qvalue = make_qvalue(agent, in_keys, in_features=in_features, hidden=params.hidden)
         self.sac = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=params.alpha_init,
                            fixed_alpha=False)
@@ -111,8 +121,9 @@ class SACPEBSLearner(nn.Module):
         target = batch[agent, "pixels"][:, 2].float()
         belief_loss = belief_image_loss(batch[agent, "belief_image"], target)
         sac_losses = self.sac(batch)
+        imitation = self.imitation_loss(batch)
         total = (sac_losses["loss_actor"] + sac_losses["loss_qvalue"] + sac_losses["loss_alpha"]
-                 + self.params.belief_loss_weight * belief_loss)
+                 + self.params.belief_loss_weight * belief_loss + self.params.imitation_weight * imitation)
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
         total.backward()
@@ -130,7 +141,26 @@ class SACPEBSLearner(nn.Module):
             "entropy": float(sac_losses["entropy"].detach()),
             "belief_loss": float(belief_loss.detach()),
             "belief_iou": float(iou),
+            **({"loss_imitation": float(imitation.detach())} if self.params.imitation_weight else {}),
         }
+
+    def imitation_loss(self, batch: TensorDictBase) -> torch.Tensor:
+        """-log pi(a_expert | s), averaged over the batch's demonstration rows (0 if none).
+
+        Demonstrations are transitions a scripted expert played on this player's side,
+        flagged ``(agent, "expert")`` by the trainer (``train.expert_share`` > 0 and
+        ``algo.imitation_weight`` > 0). The expert's target point is clamped just inside
+        (-1, 1), where the TanhNormal's density is finite.
+        """
+        key = (self.agent, "expert")
+        flags = batch.get(key, None)
+        if not self.params.imitation_weight or flags is None or not bool(flags.any()):
+            return torch.zeros((), device=batch.device)
+        demos = batch[flags.reshape(-1)]
+        with self.sac.actor_network_params.to_module(self.sac.actor_network, preserve_module_state=False):
+            dist = self.sac.actor_network.get_dist(demos.clone(False))
+        action = demos.get((self.agent, "action")).clamp(-1 + 1e-3, 1 - 1e-3)
+        return -dist.log_prob(action).mean()
 
     # ------------------------------------------------------------------ checkpoints
     def full_state_dict(self) -> dict:

@@ -45,15 +45,26 @@ def _mlp(in_features: int | None, out_features: int, hidden: int, n_layers: int)
 
 
 class _GaussianHead(nn.Module):
-    """MLP on the concatenated inputs -> (loc, scale), each [.., action_dim]; scale > 0."""
+    """MLP on the concatenated inputs -> (loc, scale), each [.., action_dim]; scale > 0.
 
-    def __init__(self, mlp: MLP) -> None:
+    ``relative_to_self``: the last input is the observation vector, and loc is offset by
+    atanh(2 * own position - 1), so a zero MLP output puts the TanhNormal's median at the
+    player's own position: the network learns where to go *from where it stands* (the
+    action itself stays an absolute target point in [-1, 1]^2, SPEC §2).
+    """
+
+    def __init__(self, mlp: MLP, relative_to_self: bool = False) -> None:
         super().__init__()
         self.mlp = mlp
+        self.relative_to_self = relative_to_self
         self.extractor = NormalParamExtractor()  # scale = biased softplus, >= 1e-4
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        return self.extractor(self.mlp(*inputs))
+        loc, scale = self.extractor(self.mlp(*inputs))
+        if self.relative_to_self:
+            own = (2.0 * inputs[-1][..., 0:2] - 1.0).clamp(-0.999, 0.999)
+            loc = loc + torch.atanh(own)
+        return loc, scale
 
 
 def _action_spec(agent: str, action_spec: TensorSpec | None) -> Composite:
@@ -87,6 +98,7 @@ def make_actor(
     hidden: int = 256,
     n_layers: int = 3,
     action_spec: TensorSpec | None = None,
+    relative_to_self: bool = False,
 ) -> ProbabilisticActor:
     """SAC policy for ``agent``: TanhNormal on the bounds of ``(agent, "action")``.
 
@@ -99,6 +111,8 @@ def make_actor(
         n_layers: number of linear layers (3: two hidden layers and the output layer).
         action_spec: spec of the action (leaf or Composite, see :func:`_action_spec`);
             default Bounded(-1, 1, [2]). Its low/high are the TanhNormal bounds.
+        relative_to_self: centre the policy on the own position (the last in_key must be
+            ``(agent, "observation")``); see :class:`_GaussianHead`.
 
     Writes ``(agent, "loc")``, ``(agent, "scale")`` [.., 2], ``(agent, "action")`` [.., 2] in
     [low, high] and ``(agent, "action_log_prob")`` [..]. The default interaction type is
@@ -109,7 +123,7 @@ def make_actor(
     leaf = spec[(agent, "action")]
     action_dim = leaf.shape[-1]
     head = TensorDictModule(
-        _GaussianHead(_mlp(in_features, 2 * action_dim, hidden, n_layers)),
+        _GaussianHead(_mlp(in_features, 2 * action_dim, hidden, n_layers), relative_to_self=relative_to_self),
         in_keys=list(in_keys),
         out_keys=[(agent, "loc"), (agent, "scale")],
     )

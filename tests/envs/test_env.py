@@ -239,3 +239,73 @@ def test_clearing_reward_is_the_share_of_free_space_cleared():
         assert np.allclose(nxt["pursuer", "reward"].squeeze(-1).numpy(), expected, atol=1e-6)
         assert torch.equal(nxt["evader", "reward"], -nxt["pursuer", "reward"])
         td = nxt
+
+
+def test_action_repeat_is_k_moves_with_the_same_target():
+    # one env.step with action_repeat=3 == three steps of the plain env with the held actions,
+    # stopping at capture or timeout; rewards add up; T counts moves
+    k, b = 3, 16
+    kwargs = dict(batch_size=b, max_steps=20, clearing_reward=0.25, capture_radius=0.08)
+    repeated, plain = small_env(action_repeat=k, **kwargs), small_env(**kwargs)
+    td_r, td_p = repeated.reset(), plain.reset()
+    assert torch.equal(td_r["state"], td_p["state"])
+    generator = torch.Generator().manual_seed(7)
+    ended = 0
+    for _ in range(8):
+        random_actions(td_r, generator)
+        total = torch.zeros(b, 1)
+        live = torch.ones(b, dtype=torch.bool)
+        for _ in range(k):
+            for agent in AGENTS:
+                td_p[agent, "action"] = td_r[agent, "action"]
+            nxt_p = plain.step(td_p)["next"]
+            total += torch.where(live.unsqueeze(-1), nxt_p["pursuer", "reward"], 0.0)
+            # a finished plain sub-env must not move on: freeze it by restoring its state
+            if (~live).any():
+                frozen = ~live.numpy()
+                for name in ("_positions", "_contaminated", "_sight", "_steps"):
+                    getattr(plain.base_env, name)[frozen] = saved[name][frozen]
+            live &= ~nxt_p["done"].squeeze(-1)
+            saved = {name: getattr(plain.base_env, name).copy()
+                     for name in ("_positions", "_contaminated", "_sight", "_steps")}
+            td_p = nxt_p
+        nxt_r = repeated.step(td_r)["next"]
+        for name in ("_positions", "_contaminated", "_sight", "_steps"):
+            assert np.array_equal(getattr(repeated.base_env, name), getattr(plain.base_env, name)), name
+        assert torch.allclose(nxt_r["pursuer", "reward"], total, atol=1e-5)
+        assert torch.equal(nxt_r["done"].squeeze(-1), ~live)
+        ended += int((~live).sum())
+        if (~live).any():
+            break
+        td_r, td_p = nxt_r, td_p
+    assert ended  # the rollout reached a capture or the timeout
+
+
+def test_action_repeat_below_one_is_a_clear_error():
+    with pytest.raises(ValueError, match="action_repeat=0 must be at least 1"):
+        small_env(action_repeat=0)
+
+
+def test_exploration_reward_pays_once_per_pixel_and_never_takes_back():
+    env = small_env(batch_size=16, exploration_reward=0.5, max_steps=40)
+    base = env.base_env
+    td = env.reset()
+    free = unpack_bits(base.bank.free[base._polygon_index], base.resolution)
+    explored = free & ~unpack_bits(base._contaminated[:, 0], base.resolution)
+    total = np.zeros(16)
+    generator = torch.Generator().manual_seed(5)
+    for _ in range(40):
+        nxt = env.step(random_actions(td, generator))["next"]
+        region = unpack_bits(base._contaminated[:, 0], base.resolution)
+        first_time = free & ~region & ~explored
+        explored |= first_time
+        plain = np.where(nxt["terminated"].squeeze(-1).numpy(), 1.0, -base.config.time_penalty)
+        bonus = nxt["pursuer", "reward"].squeeze(-1).numpy() - plain
+        expected = 0.5 * first_time.sum(axis=(1, 2)) / base.bank.free_pixels[base._polygon_index]
+        assert np.allclose(bonus, expected, atol=1e-6)
+        assert (bonus >= -1e-7).all()
+        total += bonus
+        if nxt["done"].any():
+            break
+        td = nxt
+    assert (total <= 0.5 + 1e-6).all() and total.max() > 0

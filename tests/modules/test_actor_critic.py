@@ -141,3 +141,19 @@ def test_sac_loss_on_nested_keys_backward_is_finite():
         assert grads, f"no gradient reached {type(module).__name__}"
         assert all(torch.isfinite(g).all() for g in grads)
     target_updater.step()
+
+
+def test_relative_actor_is_centred_on_the_own_position():
+    from tensordict import TensorDict
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    actor = make_actor("pursuer", [("pursuer", "belief"), ("pursuer", "observation")], in_features=8 + 5,
+                       hidden=16, relative_to_self=True)
+    last = actor.module[0].module.mlp[-1]
+    torch.nn.init.zeros_(last.weight)
+    torch.nn.init.zeros_(last.bias)
+    obs = torch.rand(6, 5)
+    td = TensorDict({"pursuer": TensorDict({"belief": torch.randn(6, 8), "observation": obs}, [6])}, [6])
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        action = actor(td)["pursuer", "action"]
+    assert torch.allclose(action, 2 * obs[:, :2] - 1, atol=1e-5)  # a zero offset: stay where you are

@@ -82,6 +82,22 @@ def test_belief_module_keys_and_shapes(resolution, batch):
     assert module[0].out_keys == [(AGENT, "belief")]  # the encoder alone, for acting
 
 
+def test_free_space_mask_zeroes_walls_and_keeps_the_free_space():
+    torch.manual_seed(0)
+    masked = make_belief_module(AGENT, 64, belief_dim=16, channels=4)
+    plain = make_belief_module(AGENT, 64, belief_dim=16, channels=4, mask_free=False)
+    plain.load_state_dict(masked.state_dict())
+    pixels = torch.randint(0, 2, (3, 3, 64, 64), dtype=torch.uint8)
+    td = TensorDict({AGENT: TensorDict({"pixels": pixels}, [3])}, [3])
+    with torch.no_grad():
+        a = masked(td.clone())[AGENT, "belief_image"]
+        b = plain(td.clone())[AGENT, "belief_image"]
+    free = pixels[:, 0].bool()
+    assert (a[~free] == 0).all()
+    assert torch.equal(a[free], b[free])
+    assert (b[~free] > 0).any()  # the splats do spill over walls unmasked
+
+
 def test_decoder_ranges_and_spread_initial_layout():
     decoder = PointDecoder(belief_dim=16, n_points=32, max_weight=2.0)
     points, weights = decoder(torch.randn(5, 4, 16) * 10)

@@ -15,6 +15,7 @@ import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401
 from pebs.baselines.learned import LearnedPlayer, build_learner
 from pebs.cli.common import CONFIG_PATH
+from pebs.envs.pursuit_evasion import make_env
 from pebs.trainer import Trainer, run_training, stage_reflex
 
 
@@ -103,3 +104,72 @@ def test_learned_players_load_into_pebs_eval(trained, tmp_path):
         result = json.loads((tmp_path / side / "eval.json").read_text())
         assert result["episodes"] == 3 and result[side] == "learned"
         assert 0.0 <= result[f"{side}_belief_iou"] <= 1.0
+
+
+def collect_and_store(trainer):
+    """One epoch collected by the trainer's own collector and stored; returns the batch [B, T]."""
+    collector = trainer.make_collector()
+    with torch.no_grad():
+        data = next(iter(collector))
+    collector.shutdown()
+    trainer.store(data)
+    return data
+
+
+def test_expert_share_mixes_scripted_opponents_into_collection(tmp_path):
+    cfg = smoke_config("train.expert_share=0.25", "env.action_repeat=2")
+    trainer = Trainer(cfg, tmp_path)
+    games = trainer.expert_games
+    assert games["pursuer"].tolist() == [True, True] + [False] * 6  # vs the expert (rash) evader
+    assert games["evader"].tolist() == [False, False, True, True] + [False] * 4  # vs the RLS pursuer
+    data = collect_and_store(trainer)
+    # a learner stores only the transitions its own policy played: 6 of 8 rows each
+    rows = data.shape[1]
+    assert len(trainer.buffers["pursuer"]) == len(trainer.buffers["evader"]) == 6 * rows
+    # the rash evader freezes while hidden: in the pursuer's expert games the evader's target
+    # is its own position whenever it is not seen
+    evader_obs = data["evader", "observation"][:2]
+    hidden = evader_obs[..., 2] == 0
+    assert hidden.any()
+    assert torch.allclose(data["evader", "action"][:2][hidden], evader_obs[hidden][:, :2] * 2 - 1, atol=1e-5)
+    trainer.close()
+
+
+def test_expert_share_too_large_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match=r"train.expert_share=0.75 must give 1 to 4 of the 8 sub-envs"):
+        Trainer(smoke_config("train.expert_share=0.75"), tmp_path)
+
+
+def test_learned_player_holds_its_target_for_the_trained_decision_interval(trained):
+    _, run_dir, _ = trained
+    env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=5)
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir),
+                           deterministic=False, action_repeat=3)
+    td = env.reset()
+    actions = []
+    for t in range(5):
+        td["is_init"] = torch.tensor([t == 0 or (t == 4 and b == 0) for b in range(4)]).unsqueeze(-1)
+        actions.append(player(td)[("pursuer", "action")].clone())
+    assert torch.equal(actions[0], actions[1]) and torch.equal(actions[0], actions[2])  # held 3 moves
+    assert not torch.equal(actions[3], actions[0])  # a new (sampled) decision
+    assert torch.equal(actions[4][1:], actions[3][1:])  # still held
+    assert not torch.equal(actions[4][0], actions[3][0])  # a new episode decides at once
+
+
+def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path):
+    cfg = smoke_config("train.expert_share=0.25", "algo.imitation_weight=1.0")
+    trainer = Trainer(cfg, tmp_path)
+    data = collect_and_store(trainer)
+    rows = data.shape[1]
+    # with imitation a learner also keeps the transitions its expert played for it, flagged
+    buffer = trainer.buffers["pursuer"]
+    assert len(buffer) == 8 * rows
+    flags = buffer[:]["pursuer", "expert"].reshape(8, rows)  # stored row-major, sub-env by sub-env
+    assert flags[2:4].all() and not flags[:2].any() and not flags[4:].any()  # the RLS rows
+    learner = trainer.learners["pursuer"]
+    demos = buffer[:][buffer[:]["pursuer", "expert"].reshape(-1)]
+    from pebs.envs.transforms import BeliefImages
+    batch = BeliefImages(trainer.bank, agents=("pursuer",))(demos.clone())
+    losses = [learner.update(batch.clone())["loss_imitation"] for _ in range(15)]
+    assert losses[-1] < losses[0]  # the actor moves towards the expert's targets
+    trainer.close()
