@@ -222,7 +222,7 @@ class Trainer:
         # against its expert as "average_return_vs_expert" (the expert's own are not logged)
         vs_expert = self.expert_games
         in_expert_game = np.zeros(rewards.shape[0], dtype=bool)
-        for rows in vs_expert.values():
+        for rows in self.expert_games.values():
             in_expert_game |= rows
         for t in range(rewards.shape[1]):
             self._running_return += rewards[:, t]

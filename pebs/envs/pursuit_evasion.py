@@ -236,27 +236,28 @@ class PursuitEvasionEnv(EnvBase):
         captured = np.zeros(n_envs, dtype=np.bool_)
         pursuer_reward = np.zeros(n_envs, dtype=np.float64)
         active = np.ones(n_envs, dtype=np.bool_)
-        moved = np.zeros(n_envs, dtype=np.bool_)
+        captured_now = np.zeros(n_envs, dtype=np.bool_)
+        free_pixels = bank.free_pixels[self._polygon_index]
+        free_bits = bank.free[self._polygon_index] if cfg.exploration_reward else None
         # action_repeat moves with the same target; a sub-env that ends stops moving
         for _ in range(cfg.action_repeat):
             if cfg.clearing_reward:
                 region_before = region_pixels(self._contaminated[:, 0])
-            moved[:] = False
+            captured_now[:] = False
             step_kernel(bank.vertices, bank.n_vertices, bank.free, bank.passable, bank.y_range,
                         self._polygon_index, self._positions, actions, self._contaminated,
                         cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
-                        cfg.reveal_radius_px, cfg.window_halo_px, active, self._sight, moved)
-            captured |= moved  # the kernel writes captures of active sub-envs only
+                        cfg.reveal_radius_px, cfg.window_halo_px, active, self._sight, captured_now)
+            captured |= captured_now  # the kernel writes captures of active sub-envs only
             self._steps[active] += 1
-            move_reward = np.where(moved, cfg.capture_reward, -cfg.time_penalty)
+            move_reward = np.where(captured_now, cfg.capture_reward, -cfg.time_penalty)
             if cfg.clearing_reward:
                 cleared = region_before - region_pixels(self._contaminated[:, 0])
-                move_reward = move_reward + cfg.clearing_reward * cleared / bank.free_pixels[self._polygon_index]
+                move_reward = move_reward + cfg.clearing_reward * cleared / free_pixels
             if cfg.exploration_reward:
-                first_time = bank.free[self._polygon_index] & ~self._contaminated[:, 0] & ~self._explored
+                first_time = free_bits & ~self._contaminated[:, 0] & ~self._explored
                 self._explored |= first_time
-                move_reward = move_reward + (cfg.exploration_reward * region_pixels(first_time)
-                                             / bank.free_pixels[self._polygon_index])
+                move_reward = move_reward + cfg.exploration_reward * region_pixels(first_time) / free_pixels
             pursuer_reward[active] += move_reward[active]
             active &= ~captured & (self._steps < cfg.max_steps)
             if not active.any():

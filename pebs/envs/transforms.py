@@ -164,12 +164,13 @@ class ImageEnv(TransformedEnv):
         self._reset_check_done(tensordict, tensordict_reset)
         reset = reset.reshape(-1)
         merged = tensordict_reset.exclude(*self._pixel_keys)
+        env_keys = set(merged.keys(include_nested=True, leaves_only=True))
         for key in tensordict.keys(include_nested=True, leaves_only=True):
             name = key if isinstance(key, str) else key[-1]
             if name == "_reset" or key in self._pixel_keys:
                 continue  # the root signal covers the groups' (they are equal by the done spec)
             old = tensordict.get(key)
-            if key in merged.keys(include_nested=True, leaves_only=True):
+            if key in env_keys:
                 if name in self._DONE_LEAVES:
                     rows = reset.reshape(-1, *([1] * (old.ndim - 1)))
                     merged.set(key, torch.where(rows, merged.get(key), old))
