@@ -1,6 +1,7 @@
 # @package _global_
 # SAC-PEBS on the CPU: 64x64 images, the curriculum compressed (5 -> 20 reflex vertices in
-# 4 stages), about 30 minutes on a 2-core machine.
+# 4 stages), with decisions every 6 moves, scripted experts in half the games and imitation
+# of them; about 35 minutes on a 2-core machine (README: why each).
 #   pebs-train experiment=pebs_quick
 env:
   batch_size: 32            # sub-envs collecting
