@@ -220,7 +220,6 @@ class Trainer:
         captured = data["next", "terminated"].squeeze(-1).numpy()
         # returns are logged per learner: self-play rows as "average_return", a learner's rows
         # against its expert as "average_return_vs_expert" (the expert's own are not logged)
-        vs_expert = self.expert_games
         in_expert_game = np.zeros(rewards.shape[0], dtype=bool)
         for rows in self.expert_games.values():
             in_expert_game |= rows
@@ -230,7 +229,7 @@ class Trainer:
                 for k, agent in enumerate(AGENTS):
                     if not in_expert_game[b]:
                         self._episode_scalars[f"{agent}/average_return"].append(self._running_return[b, k])
-                    elif agent in vs_expert and vs_expert[agent][b]:
+                    elif agent in self.expert_games and self.expert_games[agent][b]:
                         self._episode_scalars[f"{agent}/average_return_vs_expert"].append(self._running_return[b, k])
                         self._episode_scalars[f"{agent}/capture_rate_vs_expert"].append(float(captured[b, t]))
                 self._running_return[b] = 0.0
@@ -291,11 +290,12 @@ class Trainer:
             rows = self._own_rows(agent)  # transitions where its own policy acted
             keys = compact_keys(agent)
             if getattr(getattr(self.learners[agent], "params", None), "imitation_weight", 0.0):
-                # plus the demonstrations: its side played by the scripted expert, flagged
-                demos = self.expert_games.get(other_agent(agent), np.zeros_like(rows))
+                # plus the demonstrations: wherever its own policy did not act, the expert played
+                # its side; flagged
+                demos = ~rows
                 flags = torch.from_numpy(demos).reshape(-1, 1, 1).expand(*data.shape, 1)
                 data.set((agent, "expert"), flags.clone())
-                rows = rows | demos
+                rows = np.ones_like(rows)
                 keys = [*keys, (agent, "expert")]
             buffer.extend(data[torch.from_numpy(rows)].reshape(-1).select(*keys).clone())
 

@@ -101,7 +101,7 @@ class LearnedPlayer(TensorDictModuleBase):
         self.out_keys = list(self.policy.out_keys)
         self._iou_sum = 0.0
         self._iou_count = 0
-        self.action_repeat = int(action_repeat or meta.get("action_repeat", 1))
+        self.action_repeat = int(meta.get("action_repeat", 1) if action_repeat is None else action_repeat)
         if self.action_repeat < 1:
             raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
         self._held_action: torch.Tensor | None = None
