@@ -128,6 +128,7 @@ class AlgoConfig:
     rl_into_belief: bool = False  # let the critic loss train the belief encoder too
     belief_mask_free: bool = True  # multiply the rendered belief by the free space I(W) (walls hold no opponent)
     imitation_weight: float = 0.0  # weight of -log pi(expert action) on expert-played transitions (train.expert_share > 0)
+    imitation_into_belief: bool = True  # the cloning gradient also trains the belief encoder (it learns the walls)
     actor_relative: bool = False  # centre the policy's target on the own position (the action stays absolute)
 
 

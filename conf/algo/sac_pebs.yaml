@@ -21,4 +21,5 @@ max_grad_norm: 10.0         # gradient clipping (global norm)
 rl_into_belief: false       # true: the critic loss also trains the belief encoder
 belief_mask_free: true      # rendered belief times the free space I(W); see pebs.modules.belief.FreeSpaceMask
 imitation_weight: 0.0       # behaviour cloning of the scripted experts' actions (needs train.expert_share > 0)
+imitation_into_belief: true # the cloning gradient also trains the belief encoder (so the belief sees walls)
 actor_relative: false       # true: the policy's target is centred on the own position (action still absolute)

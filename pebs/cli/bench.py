@@ -20,7 +20,7 @@ from tqdm import tqdm
 import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
 import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401  (registers the schemas)
-from pebs.cli.common import CONFIG_PATH, user_errors_are_one_line
+from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, user_errors_are_one_line
 from pebs.envs.naive_loop import NaiveLoop
 from pebs.io import atomic_write_text
 from pebs.envs.pursuit_evasion import AGENTS, make_env
@@ -103,6 +103,7 @@ def bench_train(cfg: DictConfig) -> dict:
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="bench")
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
+    reuse_freed_image_buffers()
     if cfg.bench.target == "env":
         result = bench_env(cfg)
     elif cfg.bench.target == "train":

@@ -36,3 +36,33 @@ def run_dir() -> Path:
     from hydra.core.hydra_config import HydraConfig
 
     return Path(HydraConfig.get().runtime.output_dir)
+
+
+# glibc mallopt parameters (malloc.h)
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+_MMAP_THRESHOLD_BYTES = 32 << 20  # glibc's maximum: blocks below it come from the heap
+_TRIM_THRESHOLD_BYTES = 1 << 30  # freed heap memory kept for reuse before returning it to the OS
+
+
+def reuse_freed_image_buffers() -> bool:
+    """Let glibc reuse freed image stacks instead of mapping fresh pages for each one.
+
+    Every env-step allocates new ``[B, 3, R, R]`` uint8 image tensors (12.6 MB a player at
+    B = 256, R = 128). By default glibc serves blocks that large with ``mmap`` and unmaps
+    them when freed, so each step pays ~600 page faults and the kernel zeroing the pages;
+    with these settings the freed blocks stay in the heap and the next step reuses them.
+    Process-wide, so only the command-line apps call it. Returns False where it does not
+    apply (not glibc).
+    """
+    import ctypes
+    import ctypes.util
+
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name)
+        mallopt = libc.mallopt
+    except (OSError, AttributeError, TypeError):
+        return False
+    return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
+        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))

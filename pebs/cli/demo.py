@@ -8,7 +8,7 @@ from omegaconf import DictConfig
 import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
 import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401  (registers the schemas)
-from pebs.cli.common import CONFIG_PATH, run_dir, user_errors_are_one_line
+from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 from pebs.plots import image_channels_figure
 
@@ -16,6 +16,7 @@ from pebs.plots import image_channels_figure
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="demo")
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
+    reuse_freed_image_buffers()
     env = make_env(cfg.env)
     generator = torch.Generator().manual_seed(cfg.env.seed)
     td = env.reset()

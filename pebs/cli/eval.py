@@ -22,7 +22,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
 import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401  (registers the schemas)
-from pebs.cli.common import CONFIG_PATH, run_dir, user_errors_are_one_line
+from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes, summarize
 from pebs.io import atomic_write_json, atomic_write_text
@@ -130,6 +130,7 @@ class MultirunSummary(Callback):
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="eval")
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
+    reuse_freed_image_buffers()
     evaluate(cfg)
 
 

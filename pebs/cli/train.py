@@ -7,7 +7,7 @@ from omegaconf import DictConfig
 import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
 import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401  (registers the schemas)
-from pebs.cli.common import CONFIG_PATH, run_dir, user_errors_are_one_line
+from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 
 
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="train")
@@ -15,6 +15,7 @@ from pebs.cli.common import CONFIG_PATH, run_dir, user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
     from pebs.trainer import run_training
 
+    reuse_freed_image_buffers()
     directory = run_dir()
     trainer = run_training(cfg, directory)
     print(f"trained {trainer.epoch} epochs, {trainer.env_steps} env-steps; results in {directory}")

@@ -200,7 +200,9 @@ class PursuitEvasionEnv(EnvBase):
                     f"env.polygon_order={self.config.polygon_order!r} is unknown; use 'random' or 'sequential'."
                 )
             self._polygon_index[mask] = picks
-            candidates = self._rng.random((self.batch_size[0], _START_CANDIDATES, 2))
+            # drawn for the reset rows only (a partial reset usually restarts one or two)
+            candidates = np.empty((self.batch_size[0], _START_CANDIDATES, 2))
+            candidates[mask] = self._rng.random((n, _START_CANDIDATES, 2))
             bank = self.bank
             reset_kernel(bank.vertices, bank.n_vertices, bank.free, bank.y_range, self._polygon_index,
                          mask, candidates, self.config.hidden_start, self.config.min_start_distance,
@@ -288,16 +290,17 @@ class PursuitEvasionEnv(EnvBase):
             if rewards is not None:
                 sign = 1.0 if agent == "pursuer" else -1.0
                 entry["reward"] = torch.from_numpy(sign * rewards).unsqueeze(-1)
-            out[agent] = TensorDict(entry, batch_size=[b])
+            out[agent] = TensorDict(entry, batch_size=[b], device=self.device)
         state = np.concatenate(
             [pos.reshape(b, 4), (self._steps / self.config.max_steps)[:, None]], axis=1
         ).astype(np.float32)
-        td = TensorDict(
+        # built on the env's device (moving there if needed): TorchRL would otherwise call
+        # .to(device) on every step and reset output, a walk over every key
+        return TensorDict(
             {**out, "polygon_index": torch.from_numpy(self._polygon_index.copy()),
              "state": torch.from_numpy(state), "is_init": is_init, "done": done, "terminated": terminated, "truncated": truncated},
-            batch_size=[b],
+            batch_size=[b], device=self.device,
         )
-        return td.to(self.device) if self.device is not None and self.device.type != "cpu" else td
 
 
 def make_env(config: EnvConfig | None = None, bank: PolygonBank | None = None, transform: bool = True,

@@ -17,7 +17,11 @@ switches the critic's gradient into the encoder on).
 Optional imitation (``imitation_weight`` > 0): on transitions a scripted expert played on
 this player's side (see :mod:`pebs.trainer`, ``train.expert_share``), the actor also
 maximises the log-likelihood of the expert's action -- behaviour cloning next to SAC, whose
-critic learns from the same transitions.
+critic learns from the same transitions. With ``imitation_into_belief`` (default) the
+cloning gradient also reaches the belief encoder: the image loss alone teaches the belief
+the contaminated region but nothing of the walls, and a policy that cannot see walls walks
+into them (offline, 3,000 cloning updates on RLS: SR against rash 0.12 detached, 0.33 with
+the gradient in; README).
 """
 from __future__ import annotations
 
@@ -55,6 +59,7 @@ class SACPEBSParams:
     rl_into_belief: bool = False
     belief_mask_free: bool = True
     imitation_weight: float = 0.0
+    imitation_into_belief: bool = True
     actor_relative: bool = False
 
 
@@ -157,6 +162,9 @@ class SACPEBSLearner(nn.Module):
         if not self.params.imitation_weight or flags is None or not bool(flags.any()):
             return torch.zeros((), device=batch.device)
         demos = batch[flags.reshape(-1)]
+        if self.params.imitation_into_belief and not self.params.rl_into_belief:
+            # the actor reads the detached copy; give it the belief with its graph instead
+            demos.set((self.agent, "belief_sg"), demos.get((self.agent, "belief")))
         with self.sac.actor_network_params.to_module(self.sac.actor_network, preserve_module_state=False):
             dist = self.sac.actor_network.get_dist(demos.clone(False))
         action = demos.get((self.agent, "action")).clamp(-1 + 1e-3, 1 - 1e-3)

@@ -173,3 +173,25 @@ def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path):
     losses = [learner.update(batch.clone())["loss_imitation"] for _ in range(15)]
     assert losses[-1] < losses[0]  # the actor moves towards the expert's targets
     trainer.close()
+
+
+@pytest.mark.parametrize("into_belief", [True, False])
+def test_imitation_gradient_reaches_the_encoder_only_when_asked(into_belief):
+    from pebs.losses.sac_pebs import SACPEBSLearner
+
+    torch.manual_seed(0)
+    learner = SACPEBSLearner("pursuer", 64, imitation_weight=1.0, imitation_into_belief=into_belief)
+    env = make_env(batch_size=6, pool_size=2, resolution=64, n_reflex=5)
+    batch = env.reset()
+    batch["pursuer", "action"] = torch.rand(6, 2) * 2 - 1
+    batch["pursuer", "expert"] = torch.tensor([True, False, True, True, False, False]).unsqueeze(-1)
+    learner.belief(batch)
+    learner._stop_gradient(batch)
+    learner.imitation_loss(batch).backward()
+    encoder_grads = [p.grad for p in learner.encoder.parameters()]
+    actor_grads = [p.grad for p in learner.actor.parameters()]
+    assert all(g is not None and g.abs().sum() > 0 for g in actor_grads)
+    if into_belief:  # every encoder weight gets a cloning gradient
+        assert all(g is not None and g.abs().sum() > 0 for g in encoder_grads)
+    else:  # the belief stays the image loss's alone
+        assert all(g is None for g in encoder_grads)
