@@ -3,8 +3,10 @@
 ``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
 (``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). The networks
 are rebuilt from the checkpoint's own metadata (algo config, resolution), so a player
-needs no training config; acting is deterministic (the tanh of the Gaussian's mean) unless
-``deterministic=false`` samples the policy as in training.
+needs no training config. It samples its SAC policy as in training (``pebs-eval`` seeds
+torch's generator with ``eval.seed``, so the numbers repeat); ``deterministic=true`` acts with
+the tanh of the Gaussian's mean instead, which plays worse: the mean target of a broad
+policy often lies behind a wall, and a step towards it stops there (README).
 
 A player trained with ``env.action_repeat=k`` decided every k moves; it keeps that decision
 interval here (it holds its target point for k moves, restarting at each episode's first
@@ -78,7 +80,7 @@ class LearnedPlayer(TensorDictModuleBase):
     needs_full_visibility = False
 
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
-                 checkpoint: str | None = None, frozen: bool = True, deterministic: bool = True,
+                 checkpoint: str | None = None, frozen: bool = True, deterministic: bool = False,
                  action_repeat: int | None = None):
         super().__init__()
         if not checkpoint:

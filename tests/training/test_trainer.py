@@ -106,6 +106,23 @@ def test_learned_players_load_into_pebs_eval(trained, tmp_path):
         assert 0.0 <= result[f"{side}_belief_iou"] <= 1.0
 
 
+def test_sampling_learned_player_repeats_per_eval_seed(trained, tmp_path):
+    _, run_dir, _ = trained
+    bin_dir = Path(sys.executable).parent
+    details = []
+    for k in range(2):  # the default samples the policy; the seed fixes the samples
+        out = subprocess.run(
+            [str(bin_dir / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=random",
+             "env.resolution=64", "eval.episodes=4", "eval.progress=false", "eval.seed=3",
+             f"hydra.run.dir={tmp_path / str(k)}"],
+            capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        result = json.loads((tmp_path / str(k) / "eval.json").read_text())
+        assert result["config"]["pursuer"]["deterministic"] is False
+        details.append((result["episodes_detail"], result["pursuer_belief_iou"]))
+    assert details[0] == details[1]
+
+
 def collect_and_store(trainer):
     """One epoch collected by the trainer's own collector and stored; returns the batch [B, T]."""
     collector = trainer.make_collector()
