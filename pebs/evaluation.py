@@ -79,9 +79,22 @@ def summarize(episodes: list[EpisodeRecord]) -> dict:
     }
 
 
-@torch.no_grad()
 def play_episodes(env, pursuer, evader, episodes: int, seed: int, record: int = 0,
                   progress: bool = True) -> tuple[list[EpisodeRecord], list[Recording]]:
+    """Play ``episodes`` games of ``pursuer`` against ``evader`` in ``env`` (see :func:`_play`).
+
+    Torch's generator is seeded with ``seed`` for the games (learned players sample their
+    actions from it) and restored afterwards, so the caller's random stream is untouched.
+    """
+    devices = list(range(torch.cuda.device_count())) if torch.cuda.is_initialized() else []
+    with torch.random.fork_rng(devices=devices):
+        torch.manual_seed(seed)
+        return _play(env, pursuer, evader, episodes, seed, record, progress)
+
+
+@torch.no_grad()
+def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
+          progress: bool) -> tuple[list[EpisodeRecord], list[Recording]]:
     """Play ``episodes`` games of ``pursuer`` against ``evader`` in ``env``.
 
     ``env`` is the transformed env of :func:`pebs.envs.pursuit_evasion.make_env` with

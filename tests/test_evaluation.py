@@ -1,6 +1,7 @@
 """Metrics of SPEC §6 on hand-made episodes, and the evaluator's determinism."""
 import math
 
+import numpy as np
 import pytest
 
 from pebs.evaluation import EpisodeRecord, summarize, wilson_interval
@@ -38,3 +39,29 @@ def test_wilson_interval_known_values():
 def test_no_episodes_is_an_error():
     with pytest.raises(ValueError, match="eval.episodes"):
         summarize([])
+
+
+def test_play_episodes_seeds_sampling_and_leaves_the_callers_stream_alone():
+    import torch
+
+    from pebs.envs.pursuit_evasion import make_env
+    from pebs.evaluation import play_episodes
+
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5, polygon_order="sequential", max_steps=5)
+
+    def sampler(agent):  # a player drawing its targets from torch's global generator
+        def act(td):
+            td[agent, "action"] = torch.rand(2, 2) * 2 - 1
+            return td
+        return act
+
+    torch.manual_seed(123)
+    expected_next = torch.rand(3)
+    torch.manual_seed(123)
+    _, first = play_episodes(env, sampler("pursuer"), sampler("evader"), 2, seed=7, record=2, progress=False)
+    assert torch.equal(torch.rand(3), expected_next)  # the caller's stream is untouched
+    _, second = play_episodes(env, sampler("pursuer"), sampler("evader"), 2, seed=7, record=2, progress=False)
+    _, other = play_episodes(env, sampler("pursuer"), sampler("evader"), 2, seed=8, record=2, progress=False)
+    paths = [np.stack(r.positions) for r in first]
+    assert all(np.array_equal(a, np.stack(b.positions)) for a, b in zip(paths, second))  # same seed, same moves
+    assert not all(np.array_equal(a[1:], np.stack(b.positions)[1:]) for a, b in zip(paths, other))

@@ -3,8 +3,8 @@
 ``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
 (``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). The networks
 are rebuilt from the checkpoint's own metadata (algo config, resolution), so a player
-needs no training config. It samples its SAC policy as in training (``pebs-eval`` seeds
-torch's generator with ``eval.seed``, so the numbers repeat); ``deterministic=true`` acts with
+needs no training config. It samples its SAC policy as in training (``play_episodes`` seeds
+torch's generator with the evaluation seed, so the numbers repeat); ``deterministic=true`` acts with
 the tanh of the Gaussian's mean instead, which plays worse: the mean target of a broad
 policy often lies behind a wall, and a step towards it stops there (README).
 

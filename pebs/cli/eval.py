@@ -16,7 +16,6 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-import torch
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
@@ -82,7 +81,6 @@ def evaluate(cfg: DictConfig) -> dict:
     env = make_env(cfg.env, batch_size=min(cfg.env.batch_size, cfg.eval.episodes))
     pursuer = build_player(cfg.pursuer, "pursuer", env, cfg.eval.seed)
     evader = build_player(cfg.evader, "evader", env, cfg.eval.seed + 1)
-    torch.manual_seed(cfg.eval.seed)  # learned players sample their actions from torch's stream
     episodes, recordings = play_episodes(env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed,
                                          record=cfg.eval.record, progress=cfg.eval.progress)
     summary = summarize(episodes)
