@@ -2,7 +2,7 @@
 # SAC-PEBS on the CPU: 64x64 images, the curriculum compressed (5 -> 20 reflex vertices in
 # 4 stages), with decisions every 6 moves, scripted experts in half the games and imitation
 # of them (the cloning gradient also trains the belief, algo.imitation_into_belief); about
-# 36 minutes on a 2-core machine (README: why each).
+# 32-36 minutes on a 2-core machine (README: why each).
 #   pebs-train experiment=pebs_quick
 env:
   batch_size: 32            # sub-envs collecting
