@@ -50,7 +50,7 @@ def reuse_freed_image_buffers() -> bool:
 
     Every env-step allocates new ``[B, 3, R, R]`` uint8 image tensors (12.6 MB a player at
     B = 256, R = 128). By default glibc serves blocks that large with ``mmap`` and unmaps
-    them when freed, so each step pays ~600 page faults and the kernel zeroing the pages;
+    them when freed, so a step can pay ~700 page faults and the kernel zeroing the pages;
     with these settings the freed blocks stay in the heap and the next step reuses them.
     Process-wide, so only the command-line apps call it. Returns False where it does not
     apply (not glibc).
