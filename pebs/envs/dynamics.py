@@ -14,7 +14,9 @@ import numba
 import numpy as np
 
 from pebs.envs.geometry import first_wall_hit_edge, line_of_sight, point_in_polygon
-from pebs.envs.raster import clip_to_hidden, disk_bits, grow_bits, hidden_bits
+from pebs.envs.raster import (clip_to_hidden, disk_bits, disk_row_span, disk_rows, grow_bits, hidden_bits,
+                              own_pixel)
+from pebs.envs.streaming import store_fence, store_streaming
 
 # How far from a wall a blocked step stops, perpendicular to the wall, in unit-square units
 # (SPEC: "just inside"). Well above float32 resolution (~6e-8 near 1), so an observed
@@ -66,7 +68,7 @@ def _update_region(region, work, vertices, free, passable, y_lo, y_hi,
     if sees_opponent:
         disk_bits(region, opp_x, opp_y, reveal_radius_px, free)
         return
-    grow_bits(region, passable, n_grow, work, resolution)
+    grow_bits(region, passable, free, n_grow, work, resolution)
     clip_to_hidden(region, vertices, own_x, own_y, free, y_lo, y_hi, halo_px, work)  # work is free again
 
 
@@ -182,33 +184,55 @@ BYTE_TO_PIXELS = np.array(
 
 
 @numba.njit(cache=True, inline="always")
-def _unpack_row(words, out_row64, n_pixel_words):
-    """Write one bit-packed row as bytes {0, 1}: ``out_row64`` is the row viewed as uint64."""
-    for q in range(n_pixel_words):
-        byte = (words[q >> 3] >> np.uint64((q & 7) * 8)) & np.uint64(0xFF)
-        out_row64[q] = BYTE_TO_PIXELS[byte]
+def _stream_rows(bits, flat64, start):
+    """Write bit-packed rows ``(R, W)`` as bytes {0, 1} into one image channel: ``flat64``
+    is the image stack viewed as flat uint64 (8 pixels a word), the channel starting at
+    word ``start``; streaming stores."""
+    n_pixel_words = bits.shape[0] // 8
+    for i in range(bits.shape[0]):
+        row = start + i * n_pixel_words
+        for q in range(n_pixel_words):
+            byte = (bits[i, q >> 3] >> np.uint64((q & 7) * 8)) & np.uint64(0xFF)
+            store_streaming(flat64, row + q, BYTE_TO_PIXELS[byte])
 
 
-@numba.njit(cache=True, parallel=True)
-def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_radius_px, out64):
-    """Images of one player, viewed as ``out64 (B, 3, R, R // 8)`` uint64 (R a multiple of 8).
+@numba.njit(cache=True, parallel=True, boundscheck=False)
+def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_radius_px, out):
+    """Images of one player into ``out`` uint8 ``(B, 3, R, R)`` in {0, 1} (R a multiple of 8):
+    [free space, own disk, contaminated]. ``contaminated``: ``(B, R, W)`` bits;
+    ``own_positions``: ``(B, 2)``. The own disk is :func:`~pebs.envs.raster.disk_bits`'s
+    disk, drawn even where it overlaps a wall pixel.
 
-    As uint8 ``(B, 3, R, R)`` in {0, 1}: [free space, own disk, contaminated].
-    ``contaminated``: ``(B, R, W)`` bits; ``own_positions``: ``(B, 2)``.
+    Written with streaming stores (:mod:`pebs.envs.streaming`), one channel after the
+    other: interleaving the three channels row by row was 1.5x slower (three write streams
+    16 KB apart). The own-disk channel's words are zero except on the disk's few rows.
     """
-    n_envs = out64.shape[0]
-    resolution = out64.shape[2]
-    n_pixel_words = out64.shape[3]
-    everywhere = np.full(bank_free.shape[2], np.uint64(0xFFFFFFFFFFFFFFFF))
+    n_envs = out.shape[0]
+    resolution = out.shape[2]
+    n_pixel_words = resolution // 8
+    channel_words = resolution * n_pixel_words
+    flat64 = out.reshape(-1).view(np.uint64)
     for b in numba.prange(n_envs):
-        free = bank_free[polygon_index[b]]
-        own = np.zeros_like(free)
-        full = np.empty_like(free)
+        start = 3 * b * channel_words
+        _stream_rows(bank_free[polygon_index[b]], flat64, start)
+        _stream_rows(contaminated[b], flat64, start + 2 * channel_words)
+        cx, cy = own_positions[b, 0], own_positions[b, 1]
+        i0, i1 = disk_rows(cy, self_radius_px, resolution)
+        own_i, own_j = own_pixel(cx, cy, resolution)
+        start += channel_words
         for i in range(resolution):
-            full[i] = everywhere
-        # the own-position disk is drawn even where it overlaps a wall pixel
-        disk_bits(own, own_positions[b, 0], own_positions[b, 1], self_radius_px, full)
-        for i in range(resolution):
-            _unpack_row(free[i], out64[b, 0, i], n_pixel_words)
-            _unpack_row(own[i], out64[b, 1, i], n_pixel_words)
-            _unpack_row(contaminated[b, i], out64[b, 2, i], n_pixel_words)
+            row = start + i * n_pixel_words
+            if i0 <= i <= i1 or i == own_i:
+                j0, j1 = disk_row_span(i, cx, cy, self_radius_px, resolution)
+                for q in range(n_pixel_words):
+                    # the pixels 8q..8q+7 of the disk's span, as a byte
+                    lo = max(j0 - 8 * q, 0)
+                    hi = min(j1 - 8 * q, 7)
+                    byte = ((1 << (hi + 1)) - (1 << lo)) if lo <= hi else 0
+                    if i == own_i and own_j >> 3 == q:
+                        byte |= 1 << (own_j & 7)
+                    store_streaming(flat64, row + q, BYTE_TO_PIXELS[byte])
+            else:
+                for q in range(n_pixel_words):
+                    store_streaming(flat64, row + q, np.uint64(0))
+        store_fence()

@@ -159,39 +159,34 @@ def _orient_constraint(kinds, alphas, betas, c, ux, uy, vx, vy, sign):
     _set_constraint(kinds, alphas, betas, c, (vy - uy) * ux - (vx - ux) * uy, vx - ux, -(vy - uy), sign)
 
 
-@numba.njit(cache=True, inline="always")
-def _ones_from(j):
-    """uint64 with bits j..63 set (all for j <= 0, none for j >= 64)."""
-    if j <= 0:
-        return np.uint64(0xFFFFFFFFFFFFFFFF)
-    if j >= 64:
-        return np.uint64(0)
-    return np.uint64(0xFFFFFFFFFFFFFFFF) << np.uint64(j)
-
-
-@numba.njit(cache=True, inline="always")
-def _ones_upto(j):
-    """uint64 with bits 0..j set (none for j < 0, all for j >= 63)."""
-    if j < 0:
-        return np.uint64(0)
-    if j >= 63:
-        return np.uint64(0xFFFFFFFFFFFFFFFF)
-    return np.uint64(0xFFFFFFFFFFFFFFFF) >> np.uint64(63 - j)
-
-
 @numba.njit(cache=True)
-def _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, closed):
+def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
     """OR the pixel centres of rows i0..i1 satisfying all three constraints into ``out``.
 
     ``closed`` takes the interval ends as inside (halos) rather than outside (shadows).
-
-    At two words a row (R = 128) the interval's bits are built with two masks instead of
-    the loop over words of :func:`_fill_columns` (a few per cent of a region update; the
-    same bits). Sorting the constraints into branch-free lower/upper/row-only slots was
-    tried and was slower than this loop, whose branches on ``kinds`` are the same on every
-    row and so predicted.
+    ``spans`` is a ``(2, R)`` uint64 scratch array. Two words a row (R = 128, the hot path) go to :func:`_fill_convex_w2`, whose row loop
+    has no branches and compiles to SIMD code; other widths use the loop below. Both make
+    the same floating-point operations, so the same bits.
     """
-    two_words = out.shape[1] == 2
+    if out.shape[1] == 2:
+        # each constraint in its kind's slot; a padding slot never binds (x > -1e30,
+        # x < 1e30, 1 > 0), so the max/min over the slots is the same number
+        k0, k1, k2 = kinds[0], kinds[1], kinds[2]
+        a0, a1, a2 = alphas[0], alphas[1], alphas[2]
+        b0, b1, b2 = betas[0], betas[1], betas[2]
+        _fill_convex_w2(
+            out, spans, i0, i1, resolution, closed,
+            a0 if k0 == _LOWER else -1e30, b0 if k0 == _LOWER else 0.0,
+            a1 if k1 == _LOWER else -1e30, b1 if k1 == _LOWER else 0.0,
+            a2 if k2 == _LOWER else -1e30, b2 if k2 == _LOWER else 0.0,
+            a0 if k0 == _UPPER else 1e30, b0 if k0 == _UPPER else 0.0,
+            a1 if k1 == _UPPER else 1e30, b1 if k1 == _UPPER else 0.0,
+            a2 if k2 == _UPPER else 1e30, b2 if k2 == _UPPER else 0.0,
+            a0 if k0 == _ROW_ONLY else 1.0, b0 if k0 == _ROW_ONLY else 0.0,
+            a1 if k1 == _ROW_ONLY else 1.0, b1 if k1 == _ROW_ONLY else 0.0,
+            a2 if k2 == _ROW_ONLY else 1.0, b2 if k2 == _ROW_ONLY else 0.0,
+        )
+        return
     inv = 1.0 / resolution
     for i in range(i0, i1 + 1):
         y = (i + 0.5) * inv
@@ -217,13 +212,57 @@ def _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, closed):
         j0f = max(j0f, 0.0)
         j1f = min(j1f, resolution - 1.0)
         if j1f >= j0f:
-            j0 = int(j0f)
-            j1 = int(j1f)
-            if two_words:
-                out[i, 0] |= _ones_from(j0) & _ones_upto(j1)
-                out[i, 1] |= _ones_from(j0 - 64) & _ones_upto(j1 - 64)
-            else:
-                _fill_columns(out[i], j0, j1)
+            _fill_columns(out[i], int(j0f), int(j1f))
+
+
+@numba.njit(cache=True, inline="always")
+def _span_word(j0, j1):
+    """uint64 with bits max(j0, 0)..min(j1, 63) set (none when that is empty); no branches."""
+    all_ones = np.uint64(0xFFFFFFFFFFFFFFFF)
+    from_j0 = all_ones << np.uint64(min(max(j0, 0), 63))
+    upto_j1 = all_ones >> np.uint64(63 - min(max(j1, 0), 63))
+    keep = (j0 <= 63) & (j1 >= 0) & (j0 <= j1)
+    return (from_j0 & upto_j1) if keep else np.uint64(0)
+
+
+@numba.njit(cache=True, boundscheck=False, inline="always")
+def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, la2, lb2,
+                    ua0, ub0, ua1, ub1, ua2, ub2, ra0, rb0, ra1, rb1, ra2, rb2):
+    """:func:`_fill_convex` for ``(R, 2)`` masks, the constraints in fixed slots: x above
+    ``la + lb * y``, x below ``ua + ub * y``, and ``ra + rb * y > 0`` (three of each).
+
+    Every row's two words are computed without a branch (selects instead) and stored into
+    ``spans`` (2, R), so LLVM vectorises that loop (several rows per instruction; it does not
+    vectorise a read-modify-write of ``out``'s interleaved words); a second loop ORs them
+    in. The floating-point values are those of the general loop.
+    """
+    inv = 1.0 / resolution
+    last = resolution - 1.0
+    n_rows = i1 - i0 + 1
+    word0 = spans[0]
+    word1 = spans[1]
+    for t in range(n_rows):
+        y = (i0 + t + 0.5) * inv
+        lo = max(max(max(-1e30, la0 + lb0 * y), la1 + lb1 * y), la2 + lb2 * y)
+        hi = min(min(min(1e30, ua0 + ub0 * y), ua1 + ub1 * y), ua2 + ub2 * y)
+        row_ok = min(min(ra0 + rb0 * y, ra1 + rb1 * y), ra2 + rb2 * y) > 0.0
+        if closed:
+            j0f = np.ceil(lo * resolution - 0.5)
+            j1f = np.floor(hi * resolution - 0.5)
+        else:  # open interval: lo < (j + 0.5) / R < hi
+            j0f = np.floor(lo * resolution - 0.5) + 1.0
+            j1f = np.ceil(hi * resolution - 0.5) - 1.0
+        # clamped into [-1, R] before the int conversion (no overflow); empty stays empty
+        j0f = min(max(j0f, 0.0), last + 1.0)
+        j1f = max(min(j1f, last), -1.0)
+        ok = row_ok & (hi > lo)
+        j0 = int(j0f) if ok else 1
+        j1 = int(j1f) if ok else 0
+        word0[t] = _span_word(j0, j1)
+        word1[t] = _span_word(j0 - 64, j1 - 64)
+    for t in range(n_rows):
+        out[i0 + t, 0] |= word0[t]
+        out[i0 + t, 1] |= word1[t]
 
 
 @numba.njit(cache=True, inline="always")
@@ -245,11 +284,11 @@ def _ray_exit_y(vx, vy, dx, dy, y_lo, y_hi):
 
 @numba.njit(cache=True)
 def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
-                kinds, alphas, betas):
+                kinds, alphas, betas, spans):
     """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py).
 
     The shadow of edge ab is the open convex region beyond ab between the rays p->a and
-    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4. Only rows
+    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` (2, R) uint64. Only rows
     ``row_lo..row_hi`` are written.
     """
     n = vertices.shape[0]
@@ -260,24 +299,12 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
         # front-facing: viewer strictly on the interior (left) side of a->b
         if (bx - ax) * (py - ay) - (by - ay) * (px - ax) <= 0.0:
             continue
-        # rows: bounded by a, b, where the rays leave the bounding box, and the box
-        # corners inside the wedge beyond ab
-        s_lo = min(ay, by)
-        s_hi = max(ay, by)
-        ey = _ray_exit_y(ax, ay, ax - px, ay - py, y_lo, y_hi)
-        s_lo = min(s_lo, ey)
-        s_hi = max(s_hi, ey)
-        ey = _ray_exit_y(bx, by, bx - px, by - py, y_lo, y_hi)
-        s_lo = min(s_lo, ey)
-        s_hi = max(s_hi, ey)
-        for corner in range(4):
-            cx = 0.0 if (corner & 1) == 0 else 1.0
-            cy = y_lo if (corner & 2) == 0 else y_hi
-            if ((ax - px) * (cy - py) - (ay - py) * (cx - px) > 0.0
-                    and (bx - px) * (cy - py) - (by - py) * (cx - px) < 0.0
-                    and (bx - ax) * (cy - ay) - (by - ay) * (cx - ax) < 0.0):
-                s_lo = min(s_lo, cy)
-                s_hi = max(s_hi, cy)
+        # rows: the shadow lies beyond ab along the rays from p through ab, so it stays at
+        # or above min(ay, by) when both rays point up (every direction between them does),
+        # at or below max(ay, by) when both point down, and within the polygon's rows. A
+        # superset of its rows is enough: a row it misses gets an empty interval.
+        s_lo = min(ay, by) if (ay >= py and by >= py) else y_lo
+        s_hi = max(ay, by) if (ay <= py and by <= py) else y_hi
         i0 = max(int(np.floor(max(s_lo, y_lo) * resolution - 0.5)), row_lo)
         i1 = min(int(np.ceil(min(s_hi, y_hi) * resolution - 0.5)), row_hi)
         if i1 < i0:
@@ -285,12 +312,12 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
         _orient_constraint(kinds, alphas, betas, 0, ax, ay, bx, by, -1.0)  # beyond ab
         _orient_constraint(kinds, alphas, betas, 1, px, py, ax, ay, 1.0)  # left of p->a
         _orient_constraint(kinds, alphas, betas, 2, px, py, bx, by, -1.0)  # right of p->b
-        _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, False)
+        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, False)
 
 
 @numba.njit(cache=True)
 def _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
-                     kinds, alphas, betas):
+                     kinds, alphas, betas, spans):
     """OR into ``out`` the pixel centres within ``halo_px`` of a window seen from (px, py).
 
     A window is where sight past a reflex vertex a continues into W, along the ray from a
@@ -332,7 +359,7 @@ def _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_
         k0 = ty * ax - tx * ay
         _set_constraint(kinds, alphas, betas, 1, half - k0, -tx, ty, 1.0)
         _set_constraint(kinds, alphas, betas, 2, half + k0, tx, -ty, 1.0)
-        _fill_convex(out, kinds, alphas, betas, i0, i1, resolution, True)
+        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, True)
 
 
 @numba.njit(cache=True, inline="always")
@@ -354,17 +381,18 @@ def _row_range(bits):
 
 @numba.njit(cache=True)
 def _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, out):
-    """``out`` (R, W) <- shadows plus window halos of the viewer on rows row_lo..row_hi,
-    zero elsewhere."""
+    """Rows row_lo..row_hi of ``out`` (R, W) <- shadows plus window halos of the viewer;
+    the other rows are left as they are."""
     resolution = out.shape[0]
-    out[:, :] = 0
+    out[row_lo:row_hi + 1, :] = 0
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
-    _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas)
+    spans = np.empty((2, resolution), dtype=np.uint64)
+    _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas, spans)
     if halo_px > 0.0:
         _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
-                         kinds, alphas, betas)
+                         kinds, alphas, betas, spans)
 
 
 @numba.njit(cache=True)
@@ -390,7 +418,7 @@ def clip_to_hidden(region, vertices, px, py, free_bits, y_lo, y_hi, halo_px, wor
     if row_hi < row_lo:
         return  # an empty region stays empty
     _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, work)
-    for i in range(region.shape[0]):
+    for i in range(row_lo, row_hi + 1):
         for w in range(region.shape[1]):
             region[i, w] &= work[i, w] & free_bits[i, w]
 
@@ -404,7 +432,8 @@ def visibility_bits(vertices, px, py, free_bits):
     alphas = np.empty(4)
     betas = np.empty(4)
     _or_shadows(vertices, px, py, shadow, 0, resolution - 1, resolution,
-                vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas)
+                vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas,
+                np.empty((2, resolution), dtype=np.uint64))
     return free_bits & ~shadow
 
 
@@ -414,19 +443,21 @@ def visibility_bits(vertices, px, py, free_bits):
 
 
 @numba.njit(cache=True)
-def grow_bits(region, passable, n_steps, work, resolution):
+def grow_bits(region, passable, free_bits, n_steps, work, resolution):
     """Grow ``region`` (R, W) in place by ``n_steps`` pixel steps along passable links.
 
     Steps alternate square (8-neighbour) and cross (4-neighbour), starting with a square.
-    ``passable`` is ``(4, R, W)`` from :func:`passable_bits_kernel`; ``work`` is an
-    ``(R, W)`` uint64 buffer. The result stays inside the free space.
+    ``passable`` is ``(4, R, W)`` from :func:`passable_bits_kernel`; ``free_bits`` (R, W) is
+    the free space, which holds every pixel a passable link touches (a row equal to its free
+    row cannot grow); ``work`` is an ``(R, W)`` uint64 buffer. The result stays inside the
+    free space.
 
     Two implementations of the same bit operations: :func:`_grow_bits_w2` for two words a
     row (65 <= R <= 128, the default R = 128), the hot path; :func:`_grow_bits_generic` for
     any W. A test pins them to each other on random masks.
     """
     if region.shape[1] == 2:
-        _grow_bits_w2(region, passable, n_steps, resolution)
+        _grow_bits_w2(region, passable, free_bits, n_steps, resolution)
     else:
         _grow_bits_generic(region, passable, n_steps, work, resolution)
 
@@ -444,7 +475,7 @@ def _shr1(lo, hi):
 
 
 @numba.njit(cache=True, boundscheck=False)
-def _grow_bits_w2(region, passable, n_steps, resolution):
+def _grow_bits_w2(region, passable, free_bits, n_steps, resolution):
     """:func:`grow_bits` for ``(R, 2)`` regions: one pass per step, rows kept in registers.
 
     Each new row is gathered ("pulled") from the old rows i-1, i, i+1 and written once, in
@@ -452,7 +483,9 @@ def _grow_bits_w2(region, passable, n_steps, resolution):
     pass and no copy-back (the generic kernel makes ~12 read-modify-write passes a step).
     Rows outside [first non-empty - s, last non-empty + s] after s steps are empty and stay
     so (a step grows by one row at most), so the row range is found once and widened by one
-    row a step instead of rescanning the region.
+    row a step instead of rescanning the region. A row already equal to its free row is
+    left as it is: growth only adds free pixels (about half of a region's rows, the inside
+    of a hidden room, are full).
     """
     last_mask = _last_word_mask(resolution)
     n_rows = region.shape[0]
@@ -483,6 +516,10 @@ def _grow_bits_w2(region, passable, n_steps, resolution):
             # old row i+1 (zero above the last row); read before row i is overwritten
             d_lo = region[i + 1, 0] if i + 1 < n_rows else zero
             d_hi = region[i + 1, 1] if i + 1 < n_rows else zero
+            if c_lo == free_bits[i, 0] and c_hi == free_bits[i, 1]:
+                a_lo, a_hi = c_lo, c_hi
+                c_lo, c_hi = d_lo, d_hi
+                continue
             e_lo = p_e[i, 0]
             e_hi = p_e[i, 1]
             # stay, E (from column j-1), W (from column j+1)
@@ -575,29 +612,48 @@ def _grow_bits_generic(region, passable, n_steps, work, resolution):
             reg[k] = new[k]
 
 
+@numba.njit(cache=True, inline="always")
+def disk_rows(cy, radius_px, resolution):
+    """First and last pixel row that a disk of ``radius_px`` pixels about y = ``cy`` can meet
+    (clipped to the raster; empty when the first exceeds the last)."""
+    ci = cy * resolution - 0.5
+    return (max(int(np.floor(ci - radius_px)), 0),
+            min(int(np.ceil(ci + radius_px)), resolution - 1))
+
+
+@numba.njit(cache=True, inline="always")
+def disk_row_span(i, cx, cy, radius_px, resolution):
+    """Columns ``j0..j1`` of row ``i`` whose pixel centres lie within ``radius_px`` pixels
+    of (cx, cy); ``j1 < j0`` when none do. The own-pixel rule is the caller's."""
+    di = i - (cy * resolution - 0.5)
+    rem = radius_px * radius_px - di * di
+    if rem < 0.0:
+        return 0, -1
+    half = np.sqrt(rem)
+    cj = cx * resolution - 0.5
+    return (max(int(np.ceil(cj - half)), 0),
+            min(int(np.floor(cj + half)), resolution - 1))
+
+
+@numba.njit(cache=True, inline="always")
+def own_pixel(cx, cy, resolution):
+    """(row, column) of the pixel holding the point (cx, cy), clipped to the raster."""
+    return (min(max(int(cy * resolution), 0), resolution - 1),
+            min(max(int(cx * resolution), 0), resolution - 1))
+
+
 @numba.njit(cache=True)
 def disk_bits(out, cx, cy, radius_px, free_bits):
     """Overwrite ``out`` (R, W) with the free pixels whose centres lie within ``radius_px``
     pixels of (cx, cy); the pixel holding (cx, cy) is always included if free."""
     resolution = out.shape[0]
     out[:, :] = 0
-    ci = cy * resolution - 0.5
-    cj = cx * resolution - 0.5
-    r2 = radius_px * radius_px
-    i0 = max(int(np.floor(ci - radius_px)), 0)
-    i1 = min(int(np.ceil(ci + radius_px)), resolution - 1)
+    i0, i1 = disk_rows(cy, radius_px, resolution)
     for i in range(i0, i1 + 1):
-        di = i - ci
-        rem = r2 - di * di
-        if rem < 0.0:
-            continue
-        half = np.sqrt(rem)
-        j0 = max(int(np.ceil(cj - half)), 0)
-        j1 = min(int(np.floor(cj + half)), resolution - 1)
+        j0, j1 = disk_row_span(i, cx, cy, radius_px, resolution)
         if j1 >= j0:
             _fill_columns(out[i], j0, j1)
-    own_i = min(max(int(cy * resolution), 0), resolution - 1)
-    own_j = min(max(int(cx * resolution), 0), resolution - 1)
+    own_i, own_j = own_pixel(cx, cy, resolution)
     out[own_i, own_j >> 6] |= np.uint64(1) << np.uint64(own_j & 63)
     for i in range(resolution):
         for w in range(out.shape[1]):

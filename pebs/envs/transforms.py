@@ -75,7 +75,7 @@ def render_images(bank: PolygonBank, polygon_index, contaminated, own_positions,
     if flat_region.device.type == "cpu" and resolution % 8 == 0:
         out = np.empty((flat_index.shape[0], 3, resolution, resolution), dtype=np.uint8)
         render_kernel(bank.free, flat_index.cpu().numpy(), flat_region.contiguous().numpy().view(np.uint64),
-                      flat_pos.double().numpy(), float(self_radius_px), out.view(np.uint64))
+                      flat_pos.double().numpy(), float(self_radius_px), out)
         images = torch.from_numpy(out)
     else:
         free = bank.free_bits_torch(flat_region.device)[flat_index.to(flat_region.device)]

@@ -114,7 +114,7 @@ def test_passable_links_never_cross_walls():
     assert not east[row, column_left_of_wall]
     region = np.zeros_like(free)
     region[row, column_left_of_wall >> 6] |= np.uint64(1) << np.uint64(column_left_of_wall & 63)
-    raster.grow_bits(region, passable, 6, np.zeros((64, 1), np.uint64), 64)
+    raster.grow_bits(region, passable, free, 6, np.zeros((64, 1), np.uint64), 64)
     grown = raster.unpack_bits(region, 64)
     assert grown[row, column_left_of_wall - 3]
     assert not grown[:, column_left_of_wall + 1:].any()  # nothing leaked through the wall
@@ -126,7 +126,7 @@ def test_growth_alternates_square_and_cross_steps():
     passable = raster.passable_bits_kernel(square, free, 64)
     region = np.zeros_like(free)
     region[32, 0] |= np.uint64(1) << np.uint64(32)
-    raster.grow_bits(region, passable, 2, np.zeros((64, 1), np.uint64), 64)
+    raster.grow_bits(region, passable, free, 2, np.zeros((64, 1), np.uint64), 64)
     grown = raster.unpack_bits(region, 64)
     rows, cols = np.nonzero(grown)
     di, dj = np.abs(rows - 32), np.abs(cols - 32)
@@ -144,21 +144,27 @@ def test_two_word_growth_equals_generic_growth(resolution):
     vertices = geometry.polygon_vertices(random_polygon(40, 15, seed=resolution))
     free = raster.free_bits_kernel(vertices, resolution)
     real_passable = raster.passable_bits_kernel(vertices, free, resolution)
+    everywhere = raster.pack_bits(np.ones((resolution, resolution), bool))
     for trial in range(40):
         if trial % 2:  # arbitrary bits, also where no real passable mask has any
             passable = rng.integers(0, 2**63, size=(4, resolution, w), dtype=np.int64).view(np.uint64)
             passable |= rng.integers(0, 2**63, size=passable.shape, dtype=np.int64).view(np.uint64) << np.uint64(1)
+            reach = everywhere  # links may touch any pixel
         else:
             passable = real_passable
+            reach = free
         density = rng.choice([0.0005, 0.01, 0.3])
-        region = raster.pack_bits(rng.random((resolution, resolution)) < density) & (free if trial % 2 == 0 else ~np.uint64(0))
+        region = raster.pack_bits(rng.random((resolution, resolution)) < density) & reach
+        if trial % 4 >= 2:  # full rows (the shortcut that skips them) between partial ones
+            full_rows = rng.random(resolution) < 0.5
+            region[full_rows] = reach[full_rows]
         if trial % 5 == 0:  # a few extreme row ranges: the first and last row only, and empty
             region[:] = 0
             region[0, 0] = region[-1, 1] = np.uint64(trial + 1) if trial % 10 else np.uint64(0)
         for n_steps in (1, 2, 5):
             fast = region.copy()
             slow = region.copy()
-            raster._grow_bits_w2(fast, passable, n_steps, resolution)
+            raster._grow_bits_w2(fast, passable, reach, n_steps, resolution)
             raster._grow_bits_generic(slow, passable, n_steps, np.zeros_like(slow), resolution)
             assert (fast == slow).all(), (trial, n_steps)
 
