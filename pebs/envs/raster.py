@@ -160,15 +160,25 @@ def _orient_constraint(kinds, alphas, betas, c, ux, uy, vx, vy, sign):
 
 
 @numba.njit(cache=True)
-def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
+def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed, rows_bound_only):
     """OR the pixel centres of rows i0..i1 satisfying all three constraints into ``out``.
 
     ``closed`` takes the interval ends as inside (halos) rather than outside (shadows).
-    ``spans`` is a ``(2, R)`` uint64 scratch array. Two words a row (R = 128, the hot path) go to :func:`_fill_convex_w2`, whose row loop
+    ``rows_bound_only``: the constraints alone give the region (a shadow), rows i0..i1 only
+    bound where it meets W, so more rows may be filled (their pixels outside W are cleared
+    by the caller); a halo is also cut by its rows. ``spans`` is a ``(2, R)`` uint64
+    scratch array.
+
+    Two words a row (R = 128, the hot path) go to :func:`_fill_convex_w2`, whose row loop
     has no branches and compiles to SIMD code; other widths use the loop below. Both make
     the same floating-point operations, so the same bits.
     """
     if out.shape[1] == 2:
+        if rows_bound_only:
+            # whole SIMD blocks of 8 rows: no scalar remainder loop (a shadow meets ~25 rows)
+            n_rows = min((i1 - i0 + 8) & ~7, resolution)
+            i1 = min(i0 + n_rows, resolution) - 1
+            i0 = i1 - n_rows + 1
         # each constraint in its kind's slot; a padding slot never binds (x > -1e30,
         # x < 1e30, 1 > 0), so the max/min over the slots is the same number
         k0, k1, k2 = kinds[0], kinds[1], kinds[2]
@@ -288,8 +298,9 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
     """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py).
 
     The shadow of edge ab is the open convex region beyond ab between the rays p->a and
-    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` (2, R) uint64. Only rows
-    ``row_lo..row_hi`` are written.
+    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` (2, R)
+    uint64. Rows ``row_lo..row_hi`` get every shadow pixel; rows near them may get some too
+    (whole SIMD blocks), which callers do not read.
     """
     n = vertices.shape[0]
     for k in range(n):
@@ -312,7 +323,7 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
         _orient_constraint(kinds, alphas, betas, 0, ax, ay, bx, by, -1.0)  # beyond ab
         _orient_constraint(kinds, alphas, betas, 1, px, py, ax, ay, 1.0)  # left of p->a
         _orient_constraint(kinds, alphas, betas, 2, px, py, bx, by, -1.0)  # right of p->b
-        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, False)
+        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, False, True)
 
 
 @numba.njit(cache=True)
@@ -359,7 +370,7 @@ def _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_
         k0 = ty * ax - tx * ay
         _set_constraint(kinds, alphas, betas, 1, half - k0, -tx, ty, 1.0)
         _set_constraint(kinds, alphas, betas, 2, half + k0, tx, -ty, 1.0)
-        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, True)
+        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, True, False)
 
 
 @numba.njit(cache=True, inline="always")
@@ -382,7 +393,7 @@ def _row_range(bits):
 @numba.njit(cache=True)
 def _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, out):
     """Rows row_lo..row_hi of ``out`` (R, W) <- shadows plus window halos of the viewer;
-    the other rows are left as they are."""
+    other rows are left as they are or get shadow bits: read only rows row_lo..row_hi."""
     resolution = out.shape[0]
     out[row_lo:row_hi + 1, :] = 0
     kinds = np.empty(4, dtype=np.int64)
