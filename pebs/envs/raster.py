@@ -160,25 +160,17 @@ def _orient_constraint(kinds, alphas, betas, c, ux, uy, vx, vy, sign):
 
 
 @numba.njit(cache=True)
-def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed, rows_bound_only):
+def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
     """OR the pixel centres of rows i0..i1 satisfying all three constraints into ``out``.
 
     ``closed`` takes the interval ends as inside (halos) rather than outside (shadows).
-    ``rows_bound_only``: the constraints alone give the region (a shadow), rows i0..i1 only
-    bound where it meets W, so more rows may be filled (their pixels outside W are cleared
-    by the caller); a halo is also cut by its rows. ``spans`` is a ``(2, R)`` uint64
-    scratch array.
+    ``spans`` is a ``(2, R + 8)`` uint64 scratch array.
 
     Two words a row (R = 128, the hot path) go to :func:`_fill_convex_w2`, whose row loop
     has no branches and compiles to SIMD code; other widths use the loop below. Both make
     the same floating-point operations, so the same bits.
     """
     if out.shape[1] == 2:
-        if rows_bound_only:
-            # whole SIMD blocks of 8 rows: no scalar remainder loop (a shadow meets ~25 rows)
-            n_rows = min((i1 - i0 + 8) & ~7, resolution)
-            i1 = min(i0 + n_rows, resolution) - 1
-            i0 = i1 - n_rows + 1
         # each constraint in its kind's slot; a padding slot never binds (x > -1e30,
         # x < 1e30, 1 > 0), so the max/min over the slots is the same number
         k0, k1, k2 = kinds[0], kinds[1], kinds[2]
@@ -242,7 +234,7 @@ def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, 
     ``la + lb * y``, x below ``ua + ub * y``, and ``ra + rb * y > 0`` (three of each).
 
     Every row's two words are computed without a branch (selects instead) and stored into
-    ``spans`` (2, R), so LLVM vectorises that loop (several rows per instruction; it does not
+    ``spans`` (2, R + 8), so LLVM vectorises that loop (several rows per instruction; it does not
     vectorise a read-modify-write of ``out``'s interleaved words); a second loop ORs them
     in. The floating-point values are those of the general loop.
     """
@@ -251,7 +243,9 @@ def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, 
     n_rows = i1 - i0 + 1
     word0 = spans[0]
     word1 = spans[1]
-    for t in range(n_rows):
+    # whole blocks of 8 rows (the extra rows' words are computed, never used): no scalar
+    # remainder loop after the SIMD one, which cost more than the blocks (~25 rows a call)
+    for t in range((n_rows + 7) & ~7):
         y = (i0 + t + 0.5) * inv
         lo = max(max(max(-1e30, la0 + lb0 * y), la1 + lb1 * y), la2 + lb2 * y)
         hi = min(min(min(1e30, ua0 + ub0 * y), ua1 + ub1 * y), ua2 + ub2 * y)
@@ -298,9 +292,8 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
     """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py).
 
     The shadow of edge ab is the open convex region beyond ab between the rays p->a and
-    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` (2, R)
-    uint64. Rows ``row_lo..row_hi`` get every shadow pixel; rows near them may get some too
-    (whole SIMD blocks), which callers do not read.
+    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` is
+    (2, R + 8) uint64. Only rows ``row_lo..row_hi`` are written.
     """
     n = vertices.shape[0]
     for k in range(n):
@@ -323,7 +316,7 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
         _orient_constraint(kinds, alphas, betas, 0, ax, ay, bx, by, -1.0)  # beyond ab
         _orient_constraint(kinds, alphas, betas, 1, px, py, ax, ay, 1.0)  # left of p->a
         _orient_constraint(kinds, alphas, betas, 2, px, py, bx, by, -1.0)  # right of p->b
-        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, False, True)
+        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, False)
 
 
 @numba.njit(cache=True)
@@ -370,7 +363,7 @@ def _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_
         k0 = ty * ax - tx * ay
         _set_constraint(kinds, alphas, betas, 1, half - k0, -tx, ty, 1.0)
         _set_constraint(kinds, alphas, betas, 2, half + k0, tx, -ty, 1.0)
-        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, True, False)
+        _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, True)
 
 
 @numba.njit(cache=True, inline="always")
@@ -393,13 +386,13 @@ def _row_range(bits):
 @numba.njit(cache=True)
 def _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, out):
     """Rows row_lo..row_hi of ``out`` (R, W) <- shadows plus window halos of the viewer;
-    other rows are left as they are or get shadow bits: read only rows row_lo..row_hi."""
+    the other rows are left as they are."""
     resolution = out.shape[0]
     out[row_lo:row_hi + 1, :] = 0
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
-    spans = np.empty((2, resolution), dtype=np.uint64)
+    spans = np.empty((2, resolution + 8), dtype=np.uint64)
     _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas, spans)
     if halo_px > 0.0:
         _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
@@ -444,7 +437,7 @@ def visibility_bits(vertices, px, py, free_bits):
     betas = np.empty(4)
     _or_shadows(vertices, px, py, shadow, 0, resolution - 1, resolution,
                 vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas,
-                np.empty((2, resolution), dtype=np.uint64))
+                np.empty((2, resolution + 8), dtype=np.uint64))
     return free_bits & ~shadow
 
 
