@@ -119,3 +119,24 @@ def test_image_env_partial_reset_equals_torchrl_generic_merge():
         for key in step_generic.keys(True, True):
             assert torch.equal(step_fast[key], step_generic[key]), key
     assert partial  # partial resets happened
+
+
+def test_numba_render_equals_torch_render_for_any_position_and_radius():
+    """The streaming-store kernel against the torch backend: own disks cut by the raster's
+    borders, the own pixel outside a radius-0 disk, arbitrary region bits."""
+    from pebs.envs.transforms import render_images
+
+    rng = np.random.default_rng(3)
+    for resolution in (64, 128):
+        env = make_env(batch_size=2, pool_size=4, resolution=resolution, n_reflex=6)
+        bank = env.base_env.bank
+        n = 40
+        index = torch.from_numpy(rng.integers(0, len(bank.polygons), size=n))
+        words = bank.free.shape[-1]
+        region = torch.from_numpy(rng.integers(-2**63, 2**63 - 1, size=(n, resolution, words), dtype=np.int64))
+        positions = torch.from_numpy(rng.uniform(-0.03, 1.03, size=(n, 2)))
+        positions[:4] = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.999, 0.001], [0.5, 0.5]], dtype=torch.float64)
+        for radius in (0.0, 2.0, 3.7):
+            fast = render_images(bank, index, region, positions, radius)
+            slow = render_images_torch(bank.free_bits_torch("cpu")[index], region, positions, radius, resolution)
+            assert torch.equal(fast, slow), (resolution, radius)

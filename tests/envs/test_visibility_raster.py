@@ -188,3 +188,29 @@ def test_clip_to_hidden_equals_region_and_hidden_bits(resolution):
                 raster.clip_to_hidden(region, vertices, point[0], point[1], free, y_lo, y_hi, 1.0,
                                       np.zeros_like(region))
                 assert (region == expected).all()
+
+
+@pytest.mark.parametrize("closed", [False, True])
+def test_simd_two_word_fill_equals_the_general_fill(closed):
+    """The branch-free SIMD row loop for R = 128 sets the same bits as the general loop
+    (reached here through a three-word mask), for random constraints of every kind."""
+    rng = np.random.default_rng(int(closed))
+    resolution = 128
+    kinds = np.empty(4, dtype=np.int64)
+    alphas = np.empty(4)
+    betas = np.empty(4)
+    spans = np.empty((2, resolution + 8), dtype=np.uint64)
+    for trial in range(2000):
+        kinds[:3] = rng.integers(0, 3, size=3)
+        alphas[:3] = rng.uniform(-1.5, 2.5, size=3)
+        betas[:3] = rng.uniform(-3.0, 3.0, size=3) * (rng.random(3) < 0.8)
+        if trial % 7 == 0:  # interval ends exactly on pixel centres
+            alphas[:3] = (rng.integers(-4, 132, size=3) + 0.5) / resolution
+            betas[:3] = 0.0
+        i0 = int(rng.integers(0, resolution))
+        i1 = int(rng.integers(i0, resolution))
+        two = np.zeros((resolution, 2), dtype=np.uint64)
+        three = np.zeros((resolution, 3), dtype=np.uint64)
+        raster._fill_convex(two, kinds, alphas, betas, spans, i0, i1, resolution, closed)
+        raster._fill_convex(three, kinds, alphas, betas, spans, i0, i1, resolution, closed)
+        assert (three[:, :2] == two).all() and not three[:, 2].any(), trial
