@@ -274,15 +274,18 @@ class PursuitEvasionEnv(EnvBase):
         b = self.batch_size[0]
         pos = self._positions
         seen = self._sight | self.config.full_visibility
+        # both players at once, [player, env, ...]: fewer array operations a step
+        obs = np.zeros((len(AGENTS), b, 5), dtype=np.float32)
+        obs[:, :, 0:2] = pos.transpose(1, 0, 2)
+        obs[:, :, 2] = seen
+        obs[:, :, 3:5] = np.where(seen[None, :, None], pos[:, ::-1].transpose(1, 0, 2), 0.0)
+        obs = torch.from_numpy(obs)
+        regions = torch.from_numpy(np.ascontiguousarray(self._contaminated.transpose(1, 0, 2, 3)).view(np.int64))
         out = {}
         for k, agent in enumerate(AGENTS):
-            obs = np.zeros((b, 5), dtype=np.float32)
-            obs[:, 0:2] = pos[:, k]
-            obs[:, 2] = seen
-            obs[:, 3:5] = np.where(seen[:, None], pos[:, 1 - k], 0.0)
             entry = {
-                "observation": torch.from_numpy(obs),
-                "contaminated": torch.from_numpy(self._contaminated[:, k].view(np.int64).copy()),
+                "observation": obs[k],
+                "contaminated": regions[k],
                 "done": done.clone(),
                 "terminated": terminated.clone(),
                 "truncated": truncated.clone(),

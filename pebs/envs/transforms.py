@@ -169,13 +169,13 @@ class ImageEnv(TransformedEnv):
             name = key if isinstance(key, str) else key[-1]
             if name == "_reset" or key in self._pixel_keys:
                 continue  # the root signal covers the groups' (they are equal by the done spec)
-            old = tensordict.get(key)
             if key in env_keys:
                 if name in self._DONE_LEAVES:
+                    old = tensordict.get(key)
                     rows = reset.reshape(-1, *([1] * (old.ndim - 1)))
                     merged.set(key, torch.where(rows, merged.get(key), old))
                 continue
-            value = old.clone()
+            value = tensordict.get(key).clone()
             value[reset] = 0
             merged.set(key, value)
         return self._images.render(merged)
