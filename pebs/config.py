@@ -55,8 +55,8 @@ class BenchConfig:
     train_epochs: int = 3  # target=train: timed epochs (after filling the buffer to train.min_buffer)
     steps: int = 200  # batched env steps timed (after warm-up)
     warmup: int = 10  # batched steps run before timing (numba compilation, caches)
-    repeats: int = 3  # timed repeats; the median is reported
-    naive_env_steps: int = 256  # env-steps of the naive shapely/skimage/scipy loop (0: skip)
+    repeats: int = 3  # timed repeats (env and naive loop in turn); medians are reported
+    naive_env_steps: int = 256  # naive-loop env-steps per repeat, timed in turn with the env (0: skip)
     out: Optional[str] = None  # also write the JSON result to this file
 
 

@@ -3,7 +3,9 @@
     pebs-bench env.batch_size=256 env.n_vertices=40 bench.steps=200
 
 One env-step = both players moved, sight, capture, both contaminated regions and both
-3 x R x R images. The last stdout line is one JSON object.
+3 x R x R images. The env and the naive loop are timed in turn, ``bench.repeats`` times;
+``speedup_vs_naive`` is the median of the per-repeat ratios. The last stdout line is one
+JSON object.
 """
 from __future__ import annotations
 
@@ -43,24 +45,37 @@ def bench_env(cfg: DictConfig) -> dict:
             td = env.step_and_maybe_reset(td)[1]
         return time.perf_counter() - start
 
-    run(cfg.bench.warmup, "warm-up")
-    rates = [cfg.bench.steps * b / run(cfg.bench.steps, f"timing {r + 1}/{cfg.bench.repeats}")
-             for r in range(cfg.bench.repeats)]
-    result = {"env_steps_per_s": statistics.median(rates), "env_steps_per_s_repeats": rates}
-
+    naive = None
     if cfg.bench.naive_env_steps > 0:
         base = env.base_env
         n_naive = min(b, 16)
-        polygons = [base.polygon(i) for i in range(n_naive)]
-        naive = NaiveLoop(polygons, cfg.env.resolution, cfg.env.step_length, cfg.env.capture_radius)
-        steps = max(1, cfg.bench.naive_env_steps // n_naive)
-        rng = np.random.default_rng(0)
+        naive = NaiveLoop([base.polygon(i) for i in range(n_naive)], cfg.env.resolution,
+                          cfg.env.step_length, cfg.env.capture_radius)
+        naive_steps = max(1, cfg.bench.naive_env_steps // n_naive)
+        naive_rng = np.random.default_rng(0)
+        naive.step(naive_rng.uniform(-1, 1, size=(n_naive, 2, 2)))  # warm-up, like the env's
+
+    def run_naive(desc: str) -> float:
         start = time.perf_counter()
-        for _ in tqdm(range(steps), desc="naive loop", leave=False):
-            naive.step(rng.uniform(-1, 1, size=(n_naive, 2, 2)))
-        naive_rate = steps * n_naive / (time.perf_counter() - start)
-        result["naive_env_steps_per_s"] = naive_rate
-        result["speedup_vs_naive"] = result["env_steps_per_s"] / naive_rate
+        for _ in tqdm(range(naive_steps), desc=desc, leave=False):
+            naive.step(naive_rng.uniform(-1, 1, size=(n_naive, 2, 2)))
+        return naive_steps * n_naive / (time.perf_counter() - start)
+
+    run(cfg.bench.warmup, "warm-up")
+    # the env and the naive loop take turns, so that each ratio compares the two on the
+    # machine as it was in the same few seconds (this machine's speed drifts by +-15 %)
+    rates, naive_rates = [], []
+    for r in range(cfg.bench.repeats):
+        rates.append(cfg.bench.steps * b / run(cfg.bench.steps, f"timing {r + 1}/{cfg.bench.repeats}"))
+        if naive is not None:
+            naive_rates.append(run_naive(f"naive loop {r + 1}/{cfg.bench.repeats}"))
+    result = {"env_steps_per_s": statistics.median(rates), "env_steps_per_s_repeats": rates}
+    if naive is not None:
+        result["naive_env_steps_per_s"] = statistics.median(naive_rates)
+        result["naive_env_steps_per_s_repeats"] = naive_rates
+        ratios = [rate / naive_rate for rate, naive_rate in zip(rates, naive_rates)]
+        result["speedup_vs_naive"] = statistics.median(ratios)
+        result["speedup_vs_naive_repeats"] = ratios
     result.update(batch_size=b, n_vertices=cfg.env.n_vertices, resolution=cfg.env.resolution,
                   torch_threads=torch.get_num_threads())
     return result

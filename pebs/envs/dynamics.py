@@ -16,7 +16,7 @@ import numpy as np
 from pebs.envs.geometry import first_wall_hit_edge, line_of_sight, point_in_polygon
 from pebs.envs.raster import (clip_to_hidden, disk_bits, disk_row_span, disk_rows, grow_bits, hidden_bits,
                               own_pixel)
-from pebs.envs.streaming import store_fence, store_streaming
+from pebs.envs.streaming import store_bits_as_pixels, store_fence
 
 # How far from a wall a blocked step stops, perpendicular to the wall, in unit-square units
 # (SPEC: "just inside"). Well above float32 resolution (~6e-8 near 1), so an observed
@@ -176,63 +176,49 @@ def reset_kernel(bank_vertices, bank_n_vertices, bank_free, bank_y_range, polygo
                             bank_y_range[p, 1], halo_px, region)
 
 
-# BYTE_TO_PIXELS[v] holds the 8 pixels of byte v as 8 bytes in {0, 1}, little-endian, so
-# one uint64 store writes 8 pixels of an image row.
-BYTE_TO_PIXELS = np.array(
-    [sum(((v >> k) & 1) << (8 * k) for k in range(8)) for v in range(256)], dtype=np.uint64
-)
-
-
 @numba.njit(cache=True, inline="always")
-def _stream_rows(bits, flat64, start):
-    """Write bit-packed rows ``(R, W)`` as bytes {0, 1} into one image channel: ``flat64``
-    is the image stack viewed as flat uint64 (8 pixels a word), the channel starting at
-    word ``start``; streaming stores."""
-    n_pixel_words = bits.shape[0] // 8
-    for i in range(bits.shape[0]):
-        row = start + i * n_pixel_words
-        for q in range(n_pixel_words):
-            byte = (bits[i, q >> 3] >> np.uint64((q & 7) * 8)) & np.uint64(0xFF)
-            store_streaming(flat64, row + q, BYTE_TO_PIXELS[byte])
+def _stream_rows(bits, flat, start):
+    """Write bit-packed rows ``(R, W)`` as bytes {0, 1} into one image channel starting at
+    byte ``start`` of the flat image stack ``flat`` (R a multiple of 64: 64 pixels a word)."""
+    resolution = bits.shape[0]
+    for i in range(resolution):
+        for w in range(bits.shape[1]):
+            store_bits_as_pixels(flat, start + i * resolution + 64 * w, bits[i, w])
 
 
 @numba.njit(cache=True, parallel=True, boundscheck=False)
 def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_radius_px, out):
-    """Images of one player into ``out`` uint8 ``(B, 3, R, R)`` in {0, 1} (R a multiple of 8):
-    [free space, own disk, contaminated]. ``contaminated``: ``(B, R, W)`` bits;
-    ``own_positions``: ``(B, 2)``. The own disk is :func:`~pebs.envs.raster.disk_bits`'s
-    disk, drawn even where it overlaps a wall pixel.
+    """Images of one player into ``out`` uint8 ``(B, 3, R, R)`` in {0, 1}: [free space, own
+    disk, contaminated]. R must be a multiple of 64 and ``out`` 64-byte aligned (the caller,
+    :func:`pebs.envs.transforms.render_images`, checks both). ``contaminated``:
+    ``(B, R, W)`` bits; ``own_positions``: ``(B, 2)``. The own disk is
+    :func:`~pebs.envs.raster.disk_bits`'s disk, drawn even where it overlaps a wall pixel.
 
-    Written with streaming stores (:mod:`pebs.envs.streaming`), one channel after the
-    other: interleaving the three channels row by row was 1.5x slower (three write streams
-    16 KB apart). The own-disk channel's words are zero except on the disk's few rows.
+    Written with streaming 64-pixel stores (:mod:`pebs.envs.streaming`), one channel after
+    the other: interleaving the three channels row by row was 1.5x slower (three write
+    streams 16 KB apart). The own-disk words are zero except on the disk's few rows.
     """
     n_envs = out.shape[0]
     resolution = out.shape[2]
-    n_pixel_words = resolution // 8
-    channel_words = resolution * n_pixel_words
-    flat64 = out.reshape(-1).view(np.uint64)
+    n_w = resolution // 64
+    channel = resolution * resolution
+    flat = out.reshape(-1)
+    all_ones = np.uint64(0xFFFFFFFFFFFFFFFF)
     for b in numba.prange(n_envs):
-        start = 3 * b * channel_words
-        _stream_rows(bank_free[polygon_index[b]], flat64, start)
-        _stream_rows(contaminated[b], flat64, start + 2 * channel_words)
+        start = 3 * b * channel
+        _stream_rows(bank_free[polygon_index[b]], flat, start)
+        _stream_rows(contaminated[b], flat, start + 2 * channel)
         cx, cy = own_positions[b, 0], own_positions[b, 1]
         i0, i1 = disk_rows(cy, self_radius_px, resolution)
         own_i, own_j = own_pixel(cx, cy, resolution)
-        start += channel_words
+        start += channel
         for i in range(resolution):
-            row = start + i * n_pixel_words
-            if i0 <= i <= i1 or i == own_i:
-                j0, j1 = disk_row_span(i, cx, cy, self_radius_px, resolution)
-                for q in range(n_pixel_words):
-                    # the pixels 8q..8q+7 of the disk's span, as a byte
-                    lo = max(j0 - 8 * q, 0)
-                    hi = min(j1 - 8 * q, 7)
-                    byte = ((1 << (hi + 1)) - (1 << lo)) if lo <= hi else 0
-                    if i == own_i and own_j >> 3 == q:
-                        byte |= 1 << (own_j & 7)
-                    store_streaming(flat64, row + q, BYTE_TO_PIXELS[byte])
-            else:
-                for q in range(n_pixel_words):
-                    store_streaming(flat64, row + q, np.uint64(0))
+            j0, j1 = disk_row_span(i, cx, cy, self_radius_px, resolution) if i0 <= i <= i1 else (0, -1)
+            for w in range(n_w):
+                lo = max(j0 - 64 * w, 0)
+                hi = min(j1 - 64 * w, 63)
+                word = ((all_ones >> np.uint64(63 - hi)) & (all_ones << np.uint64(lo))) if lo <= hi else np.uint64(0)
+                if i == own_i and own_j >> 6 == w:
+                    word |= np.uint64(1) << np.uint64(own_j & 63)
+                store_bits_as_pixels(flat, start + i * resolution + 64 * w, word)
         store_fence()

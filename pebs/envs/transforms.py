@@ -10,7 +10,7 @@ sample (``forward`` renders the root and ``"next"``) -- the buffer keeps kilobyt
 transition, not two 3 x R x R images.
 
 Two backends of the same computation: a numba kernel for CPU tensors (the hot path, R a
-multiple of 8) and a torch one for other devices and resolutions; a test pins them to each
+multiple of 64) and a torch one for other devices and resolutions; a test pins them to each
 other.
 """
 from __future__ import annotations
@@ -72,12 +72,16 @@ def render_images(bank: PolygonBank, polygon_index, contaminated, own_positions,
     flat_index = polygon_index.reshape(-1)
     flat_region = contaminated.reshape(-1, *contaminated.shape[-2:])
     flat_pos = own_positions.reshape(-1, 2)
-    if flat_region.device.type == "cpu" and resolution % 8 == 0:
-        out = np.empty((flat_index.shape[0], 3, resolution, resolution), dtype=np.uint8)
-        render_kernel(bank.free, flat_index.cpu().numpy(), flat_region.contiguous().numpy().view(np.uint64),
-                      flat_pos.double().numpy(), float(self_radius_px), out)
-        images = torch.from_numpy(out)
-    else:
+    images = None
+    if flat_region.device.type == "cpu" and resolution % 64 == 0:
+        # torch allocates CPU tensors 64-byte aligned, as the kernel's 64-pixel stores need
+        images = torch.empty((flat_index.shape[0], 3, resolution, resolution), dtype=torch.uint8)
+        if images.data_ptr() % 64 == 0:
+            render_kernel(bank.free, flat_index.cpu().numpy(), flat_region.contiguous().numpy().view(np.uint64),
+                          flat_pos.double().numpy(), float(self_radius_px), images.numpy())
+        else:  # not seen; the torch backend below is always right
+            images = None
+    if images is None:
         free = bank.free_bits_torch(flat_region.device)[flat_index.to(flat_region.device)]
         images = render_images_torch(free, flat_region, flat_pos, self_radius_px, resolution)
     return images.reshape(*batch_shape, 3, resolution, resolution)

@@ -24,12 +24,17 @@ def test_demo_writes_the_image_channels_figure(tmp_path):
 
 def test_bench_prints_json_last(tmp_path):
     out = run("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_size=4", "env.pool_size=2",
-              "env.resolution=64", "bench.steps=3", "bench.warmup=1", "bench.repeats=1",
+              "env.resolution=64", "bench.steps=3", "bench.warmup=1", "bench.repeats=3",
               "bench.naive_env_steps=4", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["env_steps_per_s"] > 0 and result["naive_env_steps_per_s"] > 0
-    assert result["speedup_vs_naive"] == result["env_steps_per_s"] / result["naive_env_steps_per_s"]
+    # the env and the naive loop take turns: one ratio per repeat, the median reported
+    rates, naive_rates = result["env_steps_per_s_repeats"], result["naive_env_steps_per_s_repeats"]
+    assert len(rates) == len(naive_rates) == 3
+    ratios = [r / n for r, n in zip(rates, naive_rates)]
+    assert result["speedup_vs_naive_repeats"] == ratios
+    assert result["speedup_vs_naive"] == sorted(ratios)[1]
 
 
 def test_misspelt_key_fails_at_start_up_naming_it(tmp_path):
