@@ -159,6 +159,15 @@ def _orient_constraint(kinds, alphas, betas, c, ux, uy, vx, vy, sign):
     _set_constraint(kinds, alphas, betas, c, (vy - uy) * ux - (vx - ux) * uy, vx - ux, -(vy - uy), sign)
 
 
+@numba.njit(cache=True, inline="always")
+def _interval_columns(lo, hi, resolution, closed):
+    """First and last column (as floats, unclipped) whose pixel centre x = (j + .5) / R lies
+    in the interval (lo, hi): ``closed`` counts centres on the ends as inside."""
+    if closed:
+        return np.ceil(lo * resolution - 0.5), np.floor(hi * resolution - 0.5)
+    return np.floor(lo * resolution - 0.5) + 1.0, np.ceil(hi * resolution - 0.5) - 1.0
+
+
 @numba.njit(cache=True)
 def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
     """OR the pixel centres of rows i0..i1 satisfying all three constraints into ``out``.
@@ -205,12 +214,7 @@ def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
                 hi = -1e30
         if hi <= lo:
             continue
-        if closed:
-            j0f = np.ceil(lo * resolution - 0.5)
-            j1f = np.floor(hi * resolution - 0.5)
-        else:  # open interval: lo < (j + 0.5) / R < hi
-            j0f = np.floor(lo * resolution - 0.5) + 1.0
-            j1f = np.ceil(hi * resolution - 0.5) - 1.0
+        j0f, j1f = _interval_columns(lo, hi, resolution, closed)
         j0f = max(j0f, 0.0)
         j1f = min(j1f, resolution - 1.0)
         if j1f >= j0f:
@@ -250,12 +254,7 @@ def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, 
         lo = max(max(max(-1e30, la0 + lb0 * y), la1 + lb1 * y), la2 + lb2 * y)
         hi = min(min(min(1e30, ua0 + ub0 * y), ua1 + ub1 * y), ua2 + ub2 * y)
         row_ok = min(min(ra0 + rb0 * y, ra1 + rb1 * y), ra2 + rb2 * y) > 0.0
-        if closed:
-            j0f = np.ceil(lo * resolution - 0.5)
-            j1f = np.floor(hi * resolution - 0.5)
-        else:  # open interval: lo < (j + 0.5) / R < hi
-            j0f = np.floor(lo * resolution - 0.5) + 1.0
-            j1f = np.ceil(hi * resolution - 0.5) - 1.0
+        j0f, j1f = _interval_columns(lo, hi, resolution, closed)
         # clamped into [-1, R] before the int conversion (no overflow); empty stays empty
         j0f = min(max(j0f, 0.0), last + 1.0)
         j1f = max(min(j1f, last), -1.0)
