@@ -15,7 +15,7 @@ import numpy as np
 
 from pebs.envs.geometry import first_wall_hit_edge, line_of_sight, point_in_polygon
 from pebs.envs.raster import (clip_to_hidden, disk_bits, disk_row_span, disk_rows, grow_bits, hidden_bits,
-                              own_pixel)
+                              own_pixel, span_word)
 from pebs.envs.streaming import store_bits_as_pixels, store_fence
 
 # How far from a wall a blocked step stops, perpendicular to the wall, in unit-square units
@@ -203,7 +203,6 @@ def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_ra
     n_w = resolution // 64
     channel = resolution * resolution
     flat = out.reshape(-1)
-    all_ones = np.uint64(0xFFFFFFFFFFFFFFFF)
     for b in numba.prange(n_envs):
         start = 3 * b * channel
         _stream_rows(bank_free[polygon_index[b]], flat, start)
@@ -215,9 +214,7 @@ def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_ra
         for i in range(resolution):
             j0, j1 = disk_row_span(i, cx, cy, self_radius_px, resolution) if i0 <= i <= i1 else (0, -1)
             for w in range(n_w):
-                lo = max(j0 - 64 * w, 0)
-                hi = min(j1 - 64 * w, 63)
-                word = ((all_ones >> np.uint64(63 - hi)) & (all_ones << np.uint64(lo))) if lo <= hi else np.uint64(0)
+                word = span_word(j0 - 64 * w, j1 - 64 * w)
                 if i == own_i and own_j >> 6 == w:
                     word |= np.uint64(1) << np.uint64(own_j & 63)
                 store_bits_as_pixels(flat, start + i * resolution + 64 * w, word)

@@ -222,7 +222,7 @@ def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
 
 
 @numba.njit(cache=True, inline="always")
-def _span_word(j0, j1):
+def span_word(j0, j1):
     """uint64 with bits max(j0, 0)..min(j1, 63) set (none when that is empty); no branches."""
     all_ones = np.uint64(0xFFFFFFFFFFFFFFFF)
     from_j0 = all_ones << np.uint64(min(max(j0, 0), 63))
@@ -261,8 +261,8 @@ def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, 
         ok = row_ok & (hi > lo)
         j0 = int(j0f) if ok else 1
         j1 = int(j1f) if ok else 0
-        word0[t] = _span_word(j0, j1)
-        word1[t] = _span_word(j0 - 64, j1 - 64)
+        word0[t] = span_word(j0, j1)
+        word1[t] = span_word(j0 - 64, j1 - 64)
     for t in range(n_rows):
         out[i0 + t, 0] |= word0[t]
         out[i0 + t, 1] |= word1[t]
