@@ -43,7 +43,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from pebs.config import EnvConfig
-from pebs.envs.dynamics import reset_kernel, step_kernel
+from pebs.envs.dynamics import observation_kernel, reset_kernel, step_kernel
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.raster import n_words
 
@@ -187,7 +187,14 @@ class PursuitEvasionEnv(EnvBase):
         self._rng = np.random.default_rng(seed)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        mask = self._reset_mask(tensordict)
+        return self.reset_rows(self._reset_mask(tensordict))
+
+    def reset_rows(self, mask: np.ndarray) -> TensorDictBase:
+        """Restart the sub-envs with ``mask[b]`` (bool ``(B,)``); the reset output of all B.
+
+        Rows not restarted hold their current state, done flags False (the TorchRL reset
+        contract; :class:`~pebs.envs.transforms.ImageEnv` merges the running flags back).
+        """
         n = int(mask.sum())
         if n:
             if self.config.polygon_order == "sequential":
@@ -271,20 +278,18 @@ class PursuitEvasionEnv(EnvBase):
         return self._observation_td(terminated | truncated, terminated, truncated, pursuer_reward, is_init)
 
     def _observation_td(self, done, terminated, truncated, rewards, is_init) -> TensorDictBase:
-        b = self.batch_size[0]
-        pos = self._positions
-        seen = self._sight | self.config.full_visibility
-        # both players at once, [player, env, ...]: fewer array operations a step
-        obs = np.zeros((len(AGENTS), b, 5), dtype=np.float32)
-        obs[:, :, 0:2] = pos.transpose(1, 0, 2)
-        obs[:, :, 2] = seen
-        obs[:, :, 3:5] = np.where(seen[None, :, None], pos[:, ::-1].transpose(1, 0, 2), 0.0)
-        obs = torch.from_numpy(obs)
-        regions = torch.from_numpy(np.ascontiguousarray(self._contaminated.transpose(1, 0, 2, 3)).view(np.int64))
+        b, n_players, r, w = self._contaminated.shape
+        observations = np.empty((n_players, b, 5), dtype=np.float32)
+        state = np.empty((b, 5), dtype=np.float32)
+        regions = np.empty((n_players, b, r, w), dtype=np.uint64)
+        observation_kernel(self._positions, self._sight, self.config.full_visibility, self._steps,
+                           self.config.max_steps, self._contaminated, observations, state, regions)
+        observations = torch.from_numpy(observations)
+        regions = torch.from_numpy(regions.view(np.int64))
         out = {}
         for k, agent in enumerate(AGENTS):
             entry = {
-                "observation": obs[k],
+                "observation": observations[k],
                 "contaminated": regions[k],
                 "done": done.clone(),
                 "terminated": terminated.clone(),
@@ -294,9 +299,6 @@ class PursuitEvasionEnv(EnvBase):
                 sign = 1.0 if agent == "pursuer" else -1.0
                 entry["reward"] = torch.from_numpy(sign * rewards).unsqueeze(-1)
             out[agent] = self._tensordict(entry)
-        state = np.concatenate(
-            [pos.reshape(b, 4), (self._steps / self.config.max_steps)[:, None]], axis=1
-        ).astype(np.float32)
         return self._tensordict(
             {**out, "polygon_index": torch.from_numpy(self._polygon_index.copy()),
              "state": torch.from_numpy(state), "is_init": is_init, "done": done, "terminated": terminated, "truncated": truncated},

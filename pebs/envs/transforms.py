@@ -20,7 +20,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.data import Bounded, Composite
 from torchrl.envs import TransformedEnv
-from torchrl.envs.transforms import Transform
+from torchrl.envs.transforms import Compose, Transform
 
 from pebs.envs.dynamics import render_kernel
 from pebs.envs.polygon_bank import PolygonBank
@@ -134,20 +134,35 @@ class BeliefImages(Transform):
 
 
 class ImageEnv(TransformedEnv):
-    """The env with its :class:`BeliefImages` transform, cheaper on partial resets.
+    """The env with its :class:`BeliefImages` transform, with TorchRL's generic passes cut
+    where this env makes them no-ops.
 
-    TorchRL merges a partial reset's output with the running state key by key
-    (``torch.where`` over every key, the two uint8 ``[B, 3, R, R]`` image stacks included),
-    which cost more than a step. The base env's reset output already holds the current state
-    of *every* sub-env (its tensors are built from the env's own state arrays), so here:
+    Per step, TorchRL's generic path cost about as much Python as the env's own step
+    (measured at B = 256 with the kernels stubbed out: 1.29-1.38 ms a step through it,
+    0.90-0.95 ms with the shortcuts below). They apply while the only transform is the
+    ``BeliefImages`` this class made; once a user appends others, every call takes
+    TorchRL's path (other transforms' reset outputs hold no running state, and they may
+    read the images in their own ``_reset``).
 
-    - keys the env writes are taken from the reset output as they are, except the done
-      flags, which keep the running values of the sub-envs not reset;
-    - keys only the caller has (actions, policy outputs) are zeroed on the reset rows, as
-      TorchRL's merge (``pad=0``) does;
-    - the images are rendered once, from the merged compact state.
+    - ``_step``: the base env's step, then the images. The generic inverse pass, done-key
+      completion, reward reshaping and partial-step handling have nothing to do:
+      ``BeliefImages`` has no inverse and the base env writes every reward and done key in
+      its spec's shape.
+    - ``maybe_reset``: restarts the done sub-envs directly (``PursuitEvasionEnv.reset_rows``).
+      After a step the sub-envs not restarted are not done, so their done flags are the
+      reset output's (False) and no flag needs merging.
+    - partial resets (both above and ``reset`` with a ``"_reset"`` key): TorchRL merges the
+      reset output with the running state key by key (``torch.where`` over every key, the
+      two uint8 ``[B, 3, R, R]`` image stacks included), which cost more than a step. The
+      base env's reset output already holds the current state of *every* sub-env (its
+      tensors are built from the env's own state arrays), so keys the env writes are taken
+      from it (done flags excepted, see above), keys only the caller has (actions, policy
+      outputs) are zeroed on the reset rows, as TorchRL's merge (``pad=0``) does, and the
+      images are rendered once, from the merged compact state.
 
-    A test pins the result to TorchRL's generic merge, key by key.
+    Tests pin every key of both outputs of ``step_and_maybe_reset``, and of a manual
+    partial reset, to TorchRL's generic ``TransformedEnv``, with and without an appended
+    transform.
     """
 
     _DONE_LEAVES = ("done", "terminated", "truncated")
@@ -155,10 +170,47 @@ class ImageEnv(TransformedEnv):
     def __init__(self, env, images: BeliefImages, **kwargs):
         super().__init__(env, images, **kwargs)
         self._images = images
-        images.render_on_reset = False  # rendered once, after the merge (below)
+        images.render_on_reset = False  # rendered once, after the merge (below); see _reset
         self._pixel_keys = [(agent, "pixels") for agent in images.agents]
+        self._env_keys = None  # leaf keys of the base env's reset output, set at the first merge
+
+    def _only_images(self) -> bool:
+        transform = self.transform  # the transform itself, or a Compose once others are appended
+        if isinstance(transform, Compose):
+            return len(transform) == 1 and transform[0] is self._images
+        return transform is self._images
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if not self._only_images() or "_step" in tensordict.keys() or "next" in tensordict.keys():
+            return super()._step(tensordict)
+        return self._images.render(self.base_env._step(tensordict))
+
+    def _step_proc_data(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        if self._only_images() and not self.run_type_checks:
+            return next_tensordict  # rewards and done keys already in their spec's shapes
+        return super()._step_proc_data(next_tensordict)
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if not self._only_images():
+            return super().maybe_reset(tensordict)
+        done = None
+        for key in self.done_keys:  # all [B, 1]
+            value = tensordict.get(key)
+            done = value if done is None else done | value
+        if not done.any():
+            return tensordict
+        reset = done.reshape(-1)
+        return self._merge_reset(tensordict, self.base_env.reset_rows(reset.numpy().copy()), reset,
+                                 merge_done=False)
+
+    def _reset(self, tensordict=None, **kwargs):
+        # with other transforms, TorchRL's path throughout: they may read the images in theirs
+        self._images.render_on_reset = not self._only_images()
+        return super()._reset(tensordict, **kwargs)
 
     def _reset_proc_data(self, tensordict, tensordict_reset):
+        if not self._only_images():  # other transforms' reset keys hold no running state
+            return super()._reset_proc_data(tensordict, tensordict_reset)
         reset = None if tensordict is None else tensordict.get("_reset", None)
         if reset is None:  # no root reset signal: TorchRL's generic merge
             if tensordict is not None:
@@ -166,20 +218,25 @@ class ImageEnv(TransformedEnv):
             merged = super()._reset_proc_data(tensordict, tensordict_reset.exclude(*self._pixel_keys))
             return self._images.render(merged)
         self._reset_check_done(tensordict, tensordict_reset)
-        reset = reset.reshape(-1)
-        merged = tensordict_reset.exclude(*self._pixel_keys)
-        env_keys = set(merged.keys(include_nested=True, leaves_only=True))
-        for key in tensordict.keys(include_nested=True, leaves_only=True):
-            name = key if isinstance(key, str) else key[-1]
-            if name == "_reset" or key in self._pixel_keys:
-                continue  # the root signal covers the groups' (they are equal by the done spec)
-            if key in env_keys:
-                if name in self._DONE_LEAVES:
-                    old = tensordict.get(key)
+        return self._merge_reset(tensordict, tensordict_reset, reset.reshape(-1), merge_done=True)
+
+    def _merge_reset(self, tensordict, tensordict_reset, reset: torch.Tensor, merge_done: bool):
+        """The running state ``tensordict`` with rows ``reset`` (bool ``[B]``) restarted, from
+        the base env's reset output; images rendered. ``merge_done``: keep the running done
+        flags of the rows not restarted (False when they are known to be False)."""
+        merged = tensordict_reset
+        if self._env_keys is None:  # the base env's reset output has the same keys every time
+            self._env_keys = tuple(merged.keys(include_nested=True, leaves_only=True))
+        if merge_done:
+            for key in self._env_keys:
+                old = tensordict.get(key, None)
+                if old is not None and (key if isinstance(key, str) else key[-1]) in self._DONE_LEAVES:
                     rows = reset.reshape(-1, *([1] * (old.ndim - 1)))
                     merged.set(key, torch.where(rows, merged.get(key), old))
-                continue
-            value = tensordict.get(key).clone()
+        # keys only the caller has; the root "_reset" covers the groups' (equal by the done spec)
+        caller_keys = tensordict.exclude(*self._env_keys, *self._pixel_keys, *self.reset_keys)
+        for key, value in caller_keys.items(include_nested=True, leaves_only=True):
+            value = value.clone()
             value[reset] = 0
             merged.set(key, value)
         return self._images.render(merged)

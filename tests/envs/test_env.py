@@ -44,6 +44,31 @@ def test_keys_shapes_and_dtypes():
     assert (td["next", "pursuer", "reward"] == -td["next", "evader", "reward"]).all()
 
 
+def test_outputs_are_the_env_state_as_float32_and_own_copies():
+    env = small_env(batch_size=16, max_steps=7)
+    base = env.base_env
+    generator = torch.Generator().manual_seed(0)
+    td = env.reset()
+    earlier = []
+    for _ in range(12):  # past a timeout, so resets happen
+        step, td = env.step_and_maybe_reset(random_actions(td, generator))
+        earlier.append((step.clone(), step))
+        # the running root holds the env's current state (the reset one on reset rows)
+        pos = torch.from_numpy(base._positions)
+        seen = torch.from_numpy(base._sight).unsqueeze(-1)
+        for k, agent in enumerate(AGENTS):
+            obs = td[agent, "observation"]
+            assert torch.equal(obs[:, 0:2], pos[:, k].float())
+            assert torch.equal(obs[:, 2:3] > 0, seen)
+            assert torch.equal(obs[:, 3:5], torch.where(seen, pos[:, 1 - k].float(), 0.0))
+            assert torch.equal(td[agent, "contaminated"], torch.from_numpy(base._contaminated[:, k].view(np.int64)))
+        steps = torch.from_numpy(base._steps).unsqueeze(-1).double()
+        assert torch.equal(td["state"], torch.cat([pos.reshape(16, 4), steps / 7], dim=1).float())
+    for saved, returned in earlier:  # later steps did not write into earlier outputs
+        for key in saved.keys(True, True):
+            assert torch.equal(saved[key], returned[key]), key
+
+
 def hidden_opponent_always_near_contaminated(env, steps, generator):
     """Roll out random players; assert the SPEC §3 invariant at every step; return #checks."""
     base = env.base_env

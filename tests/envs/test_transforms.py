@@ -86,12 +86,33 @@ def rollout_step(env, td):
 
 
 def test_image_env_partial_reset_equals_torchrl_generic_merge():
-    # ImageEnv's shortcut merge must give what TorchRL's key-by-key merge gives
+    # ImageEnv's shortcuts (step, maybe_reset, partial-reset merge) must give what TorchRL's
+    # generic TransformedEnv gives
     from torchrl.envs import TransformedEnv
 
-    kwargs = dict(batch_size=16, pool_size=3, resolution=64, n_reflex=6, max_steps=9, capture_radius=0.1)
-    fast = make_env(**kwargs)
-    generic = TransformedEnv(make_env(transform=False, **kwargs), BeliefImages(fast.base_env.bank))
+    fast = make_env(**_SHORT_GAMES)
+    generic = TransformedEnv(make_env(transform=False, **_SHORT_GAMES), BeliefImages(fast.base_env.bank))
+    _assert_same_rollouts(fast, generic)
+
+
+def test_image_env_with_an_appended_transform_takes_torchrl_path_and_agrees():
+    from torchrl.envs import Compose, StepCounter, TransformedEnv
+
+    fast = make_env(**_SHORT_GAMES)
+    fast.append_transform(StepCounter())
+    assert not fast._only_images()
+    generic = TransformedEnv(make_env(transform=False, **_SHORT_GAMES),
+                             Compose(BeliefImages(fast.base_env.bank), StepCounter()))
+    _assert_same_rollouts(fast, generic)
+
+
+_SHORT_GAMES = dict(batch_size=16, pool_size=3, resolution=64, n_reflex=6, max_steps=9, capture_radius=0.1)
+
+
+def _assert_same_rollouts(fast, generic):
+    """20 steps of ``step_and_maybe_reset`` plus a manual partial reset: every key of every
+    output equal. The games are short (T = 9, a large capture radius), so partial resets
+    happen."""
     generic.base_env.bank = fast.base_env.bank
     td_fast, td_generic = fast.reset(), generic.reset()
     generator = torch.Generator().manual_seed(3)
@@ -116,6 +137,7 @@ def test_image_env_partial_reset_equals_torchrl_generic_merge():
         assert set(td_fast.keys(True, True)) == set(td_generic.keys(True, True))
         for key in td_generic.keys(True, True):
             assert torch.equal(td_fast[key], td_generic[key]), key
+        assert set(step_fast.keys(True, True)) == set(step_generic.keys(True, True))
         for key in step_generic.keys(True, True):
             assert torch.equal(step_fast[key], step_generic[key]), key
     assert partial  # partial resets happened
