@@ -55,8 +55,9 @@ class BenchConfig:
     train_epochs: int = 3  # target=train: timed epochs (after filling the buffer to train.min_buffer)
     steps: int = 200  # batched env steps timed (after warm-up)
     warmup: int = 10  # batched steps run before timing (numba compilation, caches)
-    repeats: int = 3  # timed repeats (env and naive loop in turn); medians are reported
+    repeats: int = 5  # timed repeats (env and naive loop in turn); medians are reported
     naive_env_steps: int = 256  # naive-loop env-steps per repeat, timed in turn with the env (0: skip)
+    turns: int = 8  # slices a repeat: env and naive loop alternate, so both see the machine as it is
     out: Optional[str] = None  # also write the JSON result to this file
 
 

@@ -7,6 +7,7 @@ target: env                 # what to measure: env | train
 train_epochs: 3             # target=train: timed epochs after the buffer holds train.min_buffer
 steps: 200                  # batched env steps timed per repeat (after warm-up)
 warmup: 10                  # batched steps before timing (compilation, caches)
-repeats: 3                  # timed repeats (env and naive loop in turn); medians are reported
+repeats: 5                  # timed repeats (env and naive loop in turn); medians are reported
 naive_env_steps: 256        # env-steps of the naive shapely/skimage/scipy loop per repeat, in turn with the env (0 skips it)
+turns: 8                    # slices a repeat: the env and the naive loop alternate, so both see the machine as it is
 out: null                   # also write the JSON result to this file

@@ -3,9 +3,9 @@
     pebs-bench env.batch_size=256 env.n_vertices=40 bench.steps=200
 
 One env-step = both players moved, sight, capture, both contaminated regions and both
-3 x R x R images. The env and the naive loop are timed in turn, ``bench.repeats`` times;
-``speedup_vs_naive`` is the median of the per-repeat ratios. The last stdout line is one
-JSON object.
+3 x R x R images. The env and the naive loop are timed in turn (``bench.turns`` slices of
+each a repeat), ``bench.repeats`` times; ``speedup_vs_naive`` is the median of the
+per-repeat ratios. The last stdout line is one JSON object.
 """
 from __future__ import annotations
 
@@ -28,7 +28,15 @@ from pebs.io import atomic_write_text
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 
 
+def _split(total: int, parts: int) -> list[int]:
+    """``total`` as ``parts`` near-equal non-negative integers (the first ones larger)."""
+    return [total // parts + (1 if k < total % parts else 0) for k in range(parts)]
+
+
 def bench_env(cfg: DictConfig) -> dict:
+    if cfg.bench.turns < 1:
+        raise ValueError(f"bench.turns={cfg.bench.turns} must be at least 1 (slices of the env and "
+                         "the naive loop a repeat).")
     env = make_env(cfg.env)
     b = env.batch_size[0]
     torch.manual_seed(cfg.env.seed)
@@ -36,10 +44,11 @@ def bench_env(cfg: DictConfig) -> dict:
     n_actions = 64  # cycled; drawing actions is not part of an env-step
     actions = [torch.rand(2, b, 2) * 2 - 1 for _ in range(n_actions)]
 
-    def run(n_steps: int, desc: str) -> float:
+    def run(n_steps: int) -> float:
+        """Seconds for ``n_steps`` batched env steps."""
         nonlocal td
         start = time.perf_counter()
-        for t in tqdm(range(n_steps), desc=desc, leave=False):
+        for t in range(n_steps):
             for k, agent in enumerate(AGENTS):
                 td[agent, "action"] = actions[t % n_actions][k]
             td = env.step_and_maybe_reset(td)[1]
@@ -55,20 +64,31 @@ def bench_env(cfg: DictConfig) -> dict:
         naive_rng = np.random.default_rng(0)
         naive.step(naive_rng.uniform(-1, 1, size=(n_naive, 2, 2)))  # warm-up, like the env's
 
-    def run_naive(desc: str) -> float:
+    def run_naive(n_steps: int) -> float:
+        """Seconds for ``n_steps`` steps of the naive loop's ``n_naive`` games."""
         start = time.perf_counter()
-        for _ in tqdm(range(naive_steps), desc=desc, leave=False):
+        for _ in range(n_steps):
             naive.step(naive_rng.uniform(-1, 1, size=(n_naive, 2, 2)))
-        return naive_steps * n_naive / (time.perf_counter() - start)
+        return time.perf_counter() - start
 
-    run(cfg.bench.warmup, "warm-up")
-    # the env and the naive loop take turns, so that each ratio compares the two on the
-    # machine as it was in the same few seconds (this machine's speed drifts by +-15 %)
+    run(cfg.bench.warmup)
+    # The env and the naive loop take turns, in bench.turns slices a repeat, so that each
+    # ratio compares the two on the machine as it was in the same second (this machine's
+    # speed drifts by +-15 % within a minute, and by more from one second to the next).
+    turns = cfg.bench.turns
+    env_slices = _split(cfg.bench.steps, turns)
+    naive_slices = _split(naive_steps, turns) if naive is not None else [0] * turns
     rates, naive_rates = [], []
     for r in range(cfg.bench.repeats):
-        rates.append(cfg.bench.steps * b / run(cfg.bench.steps, f"timing {r + 1}/{cfg.bench.repeats}"))
+        env_s = naive_s = 0.0
+        for env_n, naive_n in tqdm(list(zip(env_slices, naive_slices)), leave=False,
+                                   desc=f"timing {r + 1}/{cfg.bench.repeats}"):
+            env_s += run(env_n)
+            if naive is not None and naive_n:
+                naive_s += run_naive(naive_n)
+        rates.append(cfg.bench.steps * b / env_s)
         if naive is not None:
-            naive_rates.append(run_naive(f"naive loop {r + 1}/{cfg.bench.repeats}"))
+            naive_rates.append(naive_steps * n_naive / naive_s)
     result = {"env_steps_per_s": statistics.median(rates), "env_steps_per_s_repeats": rates}
     if naive is not None:
         result["naive_env_steps_per_s"] = statistics.median(naive_rates)
@@ -77,7 +97,7 @@ def bench_env(cfg: DictConfig) -> dict:
         result["speedup_vs_naive"] = statistics.median(ratios)
         result["speedup_vs_naive_repeats"] = ratios
     result.update(batch_size=b, n_vertices=cfg.env.n_vertices, resolution=cfg.env.resolution,
-                  torch_threads=torch.get_num_threads())
+                  torch_threads=torch.get_num_threads(), turns=turns)
     return result
 
 

@@ -168,7 +168,7 @@ def _interval_columns(lo, hi, resolution, closed):
     return np.floor(lo * resolution - 0.5) + 1.0, np.ceil(hi * resolution - 0.5) - 1.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
     """OR the pixel centres of rows i0..i1 satisfying all three constraints into ``out``.
 
@@ -245,8 +245,6 @@ def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, 
     inv = 1.0 / resolution
     last = resolution - 1.0
     n_rows = i1 - i0 + 1
-    word0 = spans[0]
-    word1 = spans[1]
     # whole blocks of 8 rows (the extra rows' words are computed, never used): no scalar
     # remainder loop after the SIMD one, which cost more than the blocks (~25 rows a call)
     for t in range((n_rows + 7) & ~7):
@@ -261,11 +259,11 @@ def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, 
         ok = row_ok & (hi > lo)
         j0 = int(j0f) if ok else 1
         j1 = int(j1f) if ok else 0
-        word0[t] = span_word(j0, j1)
-        word1[t] = span_word(j0 - 64, j1 - 64)
+        spans[0, t] = span_word(j0, j1)
+        spans[1, t] = span_word(j0 - 64, j1 - 64)
     for t in range(n_rows):
-        out[i0 + t, 0] |= word0[t]
-        out[i0 + t, 1] |= word1[t]
+        out[i0 + t, 0] |= spans[0, t]
+        out[i0 + t, 1] |= spans[1, t]
 
 
 @numba.njit(cache=True, inline="always")

@@ -25,9 +25,10 @@ def test_demo_writes_the_image_channels_figure(tmp_path):
 def test_bench_prints_json_last(tmp_path):
     out = run("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_size=4", "env.pool_size=2",
               "env.resolution=64", "bench.steps=3", "bench.warmup=1", "bench.repeats=3",
-              "bench.naive_env_steps=4", cwd=tmp_path)
+              "bench.naive_env_steps=8", "bench.turns=2", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["turns"] == 2
     assert result["env_steps_per_s"] > 0 and result["naive_env_steps_per_s"] > 0
     # the env and the naive loop take turns: one ratio per repeat, the median reported
     rates, naive_rates = result["env_steps_per_s_repeats"], result["naive_env_steps_per_s_repeats"]
@@ -35,6 +36,13 @@ def test_bench_prints_json_last(tmp_path):
     ratios = [r / n for r, n in zip(rates, naive_rates)]
     assert result["speedup_vs_naive_repeats"] == ratios
     assert result["speedup_vs_naive"] == sorted(ratios)[1]
+
+
+def test_bench_turns_below_one_is_a_one_line_error(tmp_path):
+    out = run("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_size=4", "env.pool_size=2",
+              "env.resolution=64", "bench.turns=0", cwd=tmp_path)
+    assert out.returncode != 0
+    assert "bench.turns=0" in out.stderr and "Traceback" not in out.stderr
 
 
 def test_misspelt_key_fails_at_start_up_naming_it(tmp_path):
