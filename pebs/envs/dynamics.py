@@ -5,8 +5,9 @@ Arrays (B sub-envs, P polygons in the bank, players indexed 0 = pursuer, 1 = eva
 - ``actions``: ``(B, 2, 2)`` float, target points in ``[-1, 1]^2`` (mapped to ``[0, 1]^2``).
 - ``contaminated``: ``(B, 2, R, W)`` uint64 bit-packed regions (see :mod:`pebs.envs.raster`);
   ``contaminated[b, k]`` is where player k believes its opponent may be.
-- Bank arrays: ``vertices (P, Vmax, 2)``, ``n_vertices (P,)``, ``free (P, R, W)``,
-  ``passable (P, 4, R, W)``, ``y_range (P, 2)``; ``polygon_index (B,)`` selects one per env.
+- Bank arrays: ``vertices (P, Vmax, 2)``, ``n_vertices (P,)``, ``beyond_y (P, Vmax, 2)``,
+  ``free (P, R, W)``, ``passable (P, 4, R, W)``, ``y_range (P, 2)``; ``polygon_index (B,)``
+  selects one per env.
 """
 from __future__ import annotations
 
@@ -61,7 +62,7 @@ def move_point(vertices, x, y, tx, ty, step_length):
 
 
 @numba.njit(cache=True)
-def _update_region(region, work, vertices, free, passable, y_lo, y_hi,
+def _update_region(region, work, vertices, beyond_y, free, passable, y_lo, y_hi,
                    own_x, own_y, opp_x, opp_y, sees_opponent, n_grow, reveal_radius_px, halo_px):
     """C <- disk(opponent) if seen, else grow(C) minus what the player surely sees."""
     resolution = region.shape[0]
@@ -69,11 +70,11 @@ def _update_region(region, work, vertices, free, passable, y_lo, y_hi,
         disk_bits(region, opp_x, opp_y, reveal_radius_px, free)
         return
     grow_bits(region, passable, free, n_grow, work, resolution)
-    clip_to_hidden(region, vertices, own_x, own_y, free, y_lo, y_hi, halo_px, work)  # work is free again
+    clip_to_hidden(region, vertices, beyond_y, own_x, own_y, free, y_lo, y_hi, halo_px, work)  # work is free again
 
 
 @numba.njit(cache=True, parallel=True)
-def step_kernel(bank_vertices, bank_n_vertices, bank_free, bank_passable, bank_y_range,
+def step_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_passable, bank_y_range,
                 polygon_index, positions, actions, contaminated,
                 step_length, capture_radius, full_visibility, n_grow, reveal_radius_px, halo_px,
                 active, sight_out, captured_out):
@@ -107,13 +108,14 @@ def step_kernel(bank_vertices, bank_n_vertices, bank_free, bank_passable, bank_y
         for k in range(2):
             own = positions[b, k]
             opp = positions[b, 1 - k]
-            _update_region(contaminated[b, k], work, vertices, bank_free[p], bank_passable[p],
+            _update_region(contaminated[b, k], work, vertices, bank_beyond_y[p, : bank_n_vertices[p]],
+                           bank_free[p], bank_passable[p],
                            bank_y_range[p, 0], bank_y_range[p, 1], own[0], own[1], opp[0], opp[1],
                            sight or full_visibility, n_grow, reveal_radius_px, halo_px)
 
 
 @numba.njit(cache=True, parallel=True)
-def reset_kernel(bank_vertices, bank_n_vertices, bank_free, bank_y_range, polygon_index,
+def reset_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_y_range, polygon_index,
                  reset_mask, candidates, hidden_start, min_distance, full_visibility,
                  reveal_radius_px, halo_px, positions, contaminated, sight_out):
     """Place both players of every sub-env with ``reset_mask[b]`` and set their regions.
@@ -172,7 +174,8 @@ def reset_kernel(bank_vertices, bank_n_vertices, bank_free, bank_y_range, polygo
             if sight or full_visibility:
                 disk_bits(region, opp[0], opp[1], reveal_radius_px, bank_free[p])
             else:
-                hidden_bits(vertices, own[0], own[1], bank_free[p], bank_y_range[p, 0],
+                hidden_bits(vertices, bank_beyond_y[p, : bank_n_vertices[p]], own[0], own[1], bank_free[p],
+                            bank_y_range[p, 0],
                             bank_y_range[p, 1], halo_px, region)
 
 

@@ -5,7 +5,8 @@ buffers store only that index (``"polygon_index"``), so the image transform can 
 free-space channel at any time, also at replay-buffer sampling time, without storing it.
 
 Arrays (P polygons, padded to ``max_vertices``; R = resolution, W = ceil(R / 64) words):
-``vertices (P, Vmax, 2)`` float64 CCW, ``n_vertices (P,)``, ``free (P, R, W)`` uint64,
+``vertices (P, Vmax, 2)`` float64 CCW, ``n_vertices (P,)``, ``beyond_y (P, Vmax, 2)``
+(:func:`~pebs.envs.raster.beyond_y_ranges`), ``free (P, R, W)`` uint64,
 ``passable (P, 4, R, W)`` uint64 (see :mod:`pebs.envs.raster`), ``y_range (P, 2)``.
 """
 from __future__ import annotations
@@ -17,7 +18,7 @@ import shapely
 import torch
 
 from pebs.envs.geometry import polygon_vertices, reflex_vertex_mask
-from pebs.envs.raster import free_bits_kernel, n_words, passable_bits_kernel
+from pebs.envs.raster import beyond_y_ranges, free_bits_kernel, n_words, passable_bits_kernel
 
 
 @dataclass
@@ -38,6 +39,7 @@ class PolygonBank:
         w = n_words(resolution)
         self.vertices = np.zeros((capacity, max_vertices, 2), dtype=np.float64)
         self.n_vertices = np.zeros(capacity, dtype=np.int64)
+        self.beyond_y = np.zeros((capacity, max_vertices, 2), dtype=np.float64)
         self.free = np.zeros((capacity, resolution, w), dtype=np.uint64)
         self.passable = np.zeros((capacity, 4, resolution, w), dtype=np.uint64)
         self.y_range = np.zeros((capacity, 2), dtype=np.float64)
@@ -62,6 +64,7 @@ class PolygonBank:
             self._grow()
         self.vertices[index, : len(vertices)] = vertices
         self.n_vertices[index] = len(vertices)
+        self.beyond_y[index, : len(vertices)] = beyond_y_ranges(vertices)
         self.free[index] = free_bits_kernel(vertices, self.resolution)
         self.passable[index] = passable_bits_kernel(vertices, self.free[index], self.resolution)
         self.y_range[index] = (vertices[:, 1].min(), vertices[:, 1].max())
@@ -86,7 +89,7 @@ class PolygonBank:
         return self._torch_free[key]
 
     def _grow(self) -> None:
-        for name in ("vertices", "n_vertices", "free", "passable", "y_range", "free_pixels"):
+        for name in ("vertices", "n_vertices", "beyond_y", "free", "passable", "y_range", "free_pixels"):
             old = getattr(self, name)
             new = np.zeros((2 * old.shape[0],) + old.shape[1:], dtype=old.dtype)
             new[: old.shape[0]] = old

@@ -211,7 +211,7 @@ class PursuitEvasionEnv(EnvBase):
             candidates = np.empty((self.batch_size[0], _START_CANDIDATES, 2))
             candidates[mask] = self._rng.random((n, _START_CANDIDATES, 2))
             bank = self.bank
-            reset_kernel(bank.vertices, bank.n_vertices, bank.free, bank.y_range, self._polygon_index,
+            reset_kernel(bank.vertices, bank.n_vertices, bank.beyond_y, bank.free, bank.y_range, self._polygon_index,
                          mask, candidates, self.config.hidden_start, self.config.min_start_distance,
                          self.config.full_visibility, self.config.reveal_radius_px,
                          self.config.window_halo_px, self._positions, self._contaminated, self._sight)
@@ -253,7 +253,7 @@ class PursuitEvasionEnv(EnvBase):
             if cfg.clearing_reward:
                 region_before = region_pixels(self._contaminated[:, 0])
             captured_now[:] = False
-            step_kernel(bank.vertices, bank.n_vertices, bank.free, bank.passable, bank.y_range,
+            step_kernel(bank.vertices, bank.n_vertices, bank.beyond_y, bank.free, bank.passable, bank.y_range,
                         self._polygon_index, self._positions, actions, self._contaminated,
                         cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
                         cfg.reveal_radius_px, cfg.window_halo_px, active, self._sight, captured_now)

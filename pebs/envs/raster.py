@@ -283,14 +283,69 @@ def _ray_exit_y(vx, vy, dx, dy, y_lo, y_hi):
     return vy + max(t_exit, 0.0) * dy
 
 
+# Slack (unit-square units, ~1e-7 pixel at R = 128) around :func:`beyond_y_ranges`, for
+# the rounding of its line crossings.
+_BEYOND_MARGIN = 1e-9
+
+
 @numba.njit(cache=True)
-def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
+def beyond_y_ranges(vertices):
+    """``(V, 2)`` CCW vertices -> ``(V, 2)`` float64: for each edge k (vertex k to k + 1) the
+    lowest and highest y of the part of W strictly beyond the edge's line (on its right),
+    widened by ``_BEYOND_MARGIN``; ``(1, 0)``, an empty range, when no part of W is there
+    (an edge of the convex hull).
+
+    Every shadow of edge k lies beyond its line, so its pixels in W lie in these rows,
+    whatever the viewer. That part of W is a polygon whose corners are the vertices beyond
+    the line and the points where edges cross it, so its y extent is theirs. It cuts the
+    shadow fills by about a fifth at 40 vertices (the hull's ~5 edges cast nothing in W).
+    """
+    n = vertices.shape[0]
+    out = np.empty((n, 2))
+    for k in range(n):
+        k2 = k + 1 if k + 1 < n else 0
+        ax, ay = vertices[k, 0], vertices[k, 1]
+        bx, by = vertices[k2, 0], vertices[k2, 1]
+        lo = np.inf
+        hi = -np.inf
+        for m in range(n):
+            m2 = m + 1 if m + 1 < n else 0
+            ux, uy = vertices[m, 0], vertices[m, 1]
+            vx, vy = vertices[m2, 0], vertices[m2, 1]
+            side_u = (bx - ax) * (uy - ay) - (by - ay) * (ux - ax)  # < 0: beyond the line
+            side_v = (bx - ax) * (vy - ay) - (by - ay) * (vx - ax)
+            if side_u < 0.0:
+                lo = min(lo, uy)
+                hi = max(hi, uy)
+            if (side_u < 0.0) != (side_v < 0.0):  # edge uv enters or leaves the far side
+                if side_u == 0.0:
+                    y = uy
+                elif side_v == 0.0:
+                    y = vy
+                else:
+                    y = uy + side_u / (side_u - side_v) * (vy - uy)
+                lo = min(lo, y)
+                hi = max(hi, y)
+        if lo <= hi:
+            out[k, 0] = lo - _BEYOND_MARGIN
+            out[k, 1] = hi + _BEYOND_MARGIN
+        else:
+            out[k, 0] = 1.0
+            out[k, 1] = 0.0
+    return out
+
+
+@numba.njit(cache=True)
+def _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
                 kinds, alphas, betas, spans):
-    """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py).
+    """OR into ``out`` (R, W) the free pixel centres in the shadow of any edge facing (px, py).
 
     The shadow of edge ab is the open convex region beyond ab between the rays p->a and
-    p->b. ``kinds``, ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` is
-    (2, R + 8) uint64. Only rows ``row_lo..row_hi`` are written.
+    p->b. ``beyond_y`` is :func:`beyond_y_ranges` of the vertices: the shadow's rows are cut
+    to those of W beyond the edge, so pixels outside W may be missed (callers AND the mask
+    with the free space) and an edge of the convex hull casts nothing. ``kinds``,
+    ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` is (2, R + 8) uint64.
+    Only rows ``row_lo..row_hi`` are written.
     """
     n = vertices.shape[0]
     for k in range(n):
@@ -302,10 +357,11 @@ def _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
             continue
         # rows: the shadow lies beyond ab along the rays from p through ab, so it stays at
         # or above min(ay, by) when both rays point up (every direction between them does),
-        # at or below max(ay, by) when both point down, and within the polygon's rows. A
-        # superset of its rows is enough: a row it misses gets an empty interval.
-        s_lo = min(ay, by) if (ay >= py and by >= py) else y_lo
-        s_hi = max(ay, by) if (ay <= py and by <= py) else y_hi
+        # at or below max(ay, by) when both point down; its part in W lies within the rows
+        # of W beyond ab's line. A superset of its rows is enough: a row it misses gets an
+        # empty interval.
+        s_lo = max(min(ay, by) if (ay >= py and by >= py) else y_lo, beyond_y[k, 0])
+        s_hi = min(max(ay, by) if (ay <= py and by <= py) else y_hi, beyond_y[k, 1])
         i0 = max(int(np.floor(max(s_lo, y_lo) * resolution - 0.5)), row_lo)
         i1 = min(int(np.ceil(min(s_hi, y_hi) * resolution - 0.5)), row_hi)
         if i1 < i0:
@@ -381,33 +437,35 @@ def _row_range(bits):
 
 
 @numba.njit(cache=True)
-def _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, out):
-    """Rows row_lo..row_hi of ``out`` (R, W) <- shadows plus window halos of the viewer;
-    the other rows are left as they are."""
+def _or_hidden(vertices, beyond_y, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, out):
+    """Rows row_lo..row_hi of ``out`` (R, W) <- shadows plus window halos of the viewer
+    (exact on the free pixels); the other rows are left as they are."""
     resolution = out.shape[0]
     out[row_lo:row_hi + 1, :] = 0
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
     spans = np.empty((2, resolution + 8), dtype=np.uint64)
-    _or_shadows(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas, spans)
+    _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
+                kinds, alphas, betas, spans)
     if halo_px > 0.0:
         _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
                          kinds, alphas, betas, spans)
 
 
 @numba.njit(cache=True)
-def hidden_bits(vertices, px, py, free_bits, y_lo, y_hi, halo_px, out):
-    """``out`` (R, W) <- free pixels the viewer may not see: shadows plus window halos."""
-    _or_hidden(vertices, px, py, 0, free_bits.shape[0] - 1, y_lo, y_hi, halo_px, out)
+def hidden_bits(vertices, beyond_y, px, py, free_bits, y_lo, y_hi, halo_px, out):
+    """``out`` (R, W) <- free pixels the viewer may not see: shadows plus window halos.
+    ``beyond_y``: :func:`beyond_y_ranges` of the vertices."""
+    _or_hidden(vertices, beyond_y, px, py, 0, free_bits.shape[0] - 1, y_lo, y_hi, halo_px, out)
     for i in range(free_bits.shape[0]):
         for w in range(out.shape[1]):
             out[i, w] &= free_bits[i, w]
 
 
 @numba.njit(cache=True)
-def clip_to_hidden(region, vertices, px, py, free_bits, y_lo, y_hi, halo_px, work):
-    """``region`` (R, W) <- ``region & hidden_bits(vertices, px, py, free_bits, ...)``;
+def clip_to_hidden(region, vertices, beyond_y, px, py, free_bits, y_lo, y_hi, halo_px, work):
+    """``region`` (R, W) <- ``region & hidden_bits(vertices, beyond_y, px, py, free_bits, ...)``;
     ``work`` is an (R, W) scratch buffer.
 
     Cheaper than the whole hidden mask: the shadows and halos are drawn only on the rows
@@ -418,7 +476,7 @@ def clip_to_hidden(region, vertices, px, py, free_bits, y_lo, y_hi, halo_px, wor
     row_lo, row_hi = _row_range(region)
     if row_hi < row_lo:
         return  # an empty region stays empty
-    _or_hidden(vertices, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, work)
+    _or_hidden(vertices, beyond_y, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, work)
     for i in range(row_lo, row_hi + 1):
         for w in range(region.shape[1]):
             region[i, w] &= work[i, w] & free_bits[i, w]
@@ -432,7 +490,7 @@ def visibility_bits(vertices, px, py, free_bits):
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
-    _or_shadows(vertices, px, py, shadow, 0, resolution - 1, resolution,
+    _or_shadows(vertices, beyond_y_ranges(vertices), px, py, shadow, 0, resolution - 1, resolution,
                 vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas,
                 np.empty((2, resolution + 8), dtype=np.uint64))
     return free_bits & ~shadow

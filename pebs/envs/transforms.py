@@ -200,7 +200,7 @@ class ImageEnv(TransformedEnv):
         if not done.any():
             return tensordict
         reset = done.reshape(-1)
-        return self._merge_reset(tensordict, self.base_env.reset_rows(reset.numpy().copy()), reset,
+        return self._merge_reset(tensordict, self.base_env.reset_rows(reset.cpu().numpy().copy()), reset,
                                  merge_done=False)
 
     def _reset(self, tensordict=None, **kwargs):

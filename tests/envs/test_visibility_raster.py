@@ -176,18 +176,62 @@ def test_clip_to_hidden_equals_region_and_hidden_bits(resolution):
     for seed in range(4):
         vertices = geometry.polygon_vertices(random_polygon(40, 15, seed=seed))
         free = raster.free_bits_kernel(vertices, resolution)
+        beyond = raster.beyond_y_ranges(vertices)
         y_lo, y_hi = vertices[:, 1].min(), vertices[:, 1].max()
         for point in random_inside(vertices, rng, 3):
             hidden = np.zeros_like(free)
-            raster.hidden_bits(vertices, point[0], point[1], free, y_lo, y_hi, 1.0, hidden)
+            raster.hidden_bits(vertices, beyond, point[0], point[1], free, y_lo, y_hi, 1.0, hidden)
             for density in (0.0, 0.002, 0.3):
                 mask = rng.random((resolution, resolution)) < density
                 mask[: rng.integers(0, resolution)] = False  # regions spanning some rows only
                 region = raster.pack_bits(mask) & free
                 expected = region & hidden
-                raster.clip_to_hidden(region, vertices, point[0], point[1], free, y_lo, y_hi, 1.0,
-                                      np.zeros_like(region))
+                raster.clip_to_hidden(region, vertices, beyond, point[0], point[1], free, y_lo, y_hi,
+                                      1.0, np.zeros_like(region))
                 assert (region == expected).all()
+
+
+@pytest.mark.parametrize("n_vertices, n_reflex", [(12, 0), (40, 15), (70, 30)])
+def test_beyond_ranges_hold_all_of_w_beyond_each_edge(n_vertices, n_reflex):
+    """Every point of W strictly beyond an edge's line has its y in the edge's range; an
+    empty range is an edge of the convex hull (a hull edge with a vertex beyond its line by
+    a rounding error keeps a range)."""
+    rng = np.random.default_rng(n_vertices)
+    for seed in range(3):
+        polygon = random_polygon(n_vertices, n_reflex, seed=seed)
+        vertices = geometry.polygon_vertices(polygon)
+        beyond = raster.beyond_y_ranges(vertices)
+        points = np.concatenate([np.array(random_inside(vertices, rng, 3000)), vertices])
+        hull = shapely.convex_hull(polygon)
+        assert (beyond[:, 0] > beyond[:, 1]).any()
+        for k in range(len(vertices)):
+            a, b = vertices[k], vertices[(k + 1) % len(vertices)]
+            side = (b[0] - a[0]) * (points[:, 1] - a[1]) - (b[1] - a[1]) * (points[:, 0] - a[0])
+            far = points[side < 0.0]
+            lo, hi = beyond[k]
+            assert ((far[:, 1] >= lo) & (far[:, 1] <= hi)).all(), (seed, k)
+            if lo > hi:
+                assert hull.exterior.buffer(1e-12).covers(shapely.LineString([a, b])), (seed, k)
+
+
+@pytest.mark.parametrize("resolution", [64, 128])
+def test_hidden_mask_cut_to_beyond_ranges_equals_the_uncut_mask(resolution):
+    """Cutting each shadow to the rows of W beyond its edge (the hot path) changes no free
+    pixel of the hidden mask."""
+    rng = np.random.default_rng(resolution + 1)
+    for seed in range(6):
+        vertices = geometry.polygon_vertices(random_polygon(40, 15, seed=seed))
+        free = raster.free_bits_kernel(vertices, resolution)
+        y_lo, y_hi = vertices[:, 1].min(), vertices[:, 1].max()
+        uncut = np.tile([-np.inf, np.inf], (len(vertices), 1))
+        for point in random_inside(vertices, rng, 4):
+            cut_mask = np.zeros_like(free)
+            uncut_mask = np.zeros_like(free)
+            raster.hidden_bits(vertices, raster.beyond_y_ranges(vertices), point[0], point[1], free,
+                               y_lo, y_hi, 1.0, cut_mask)
+            raster.hidden_bits(vertices, uncut, point[0], point[1], free, y_lo, y_hi, 1.0, uncut_mask)
+            assert (cut_mask == uncut_mask).all(), seed
+            assert cut_mask.any()
 
 
 @pytest.mark.parametrize("closed", [False, True])
