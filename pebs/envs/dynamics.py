@@ -174,9 +174,8 @@ def reset_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_
             if sight or full_visibility:
                 disk_bits(region, opp[0], opp[1], reveal_radius_px, bank_free[p])
             else:
-                hidden_bits(vertices, bank_beyond_y[p, : bank_n_vertices[p]], own[0], own[1], bank_free[p],
-                            bank_y_range[p, 0],
-                            bank_y_range[p, 1], halo_px, region)
+                hidden_bits(vertices, bank_beyond_y[p, : bank_n_vertices[p]], own[0], own[1],
+                            bank_free[p], bank_y_range[p, 0], bank_y_range[p, 1], halo_px, region)
 
 
 @numba.njit(cache=True, inline="always")

@@ -338,12 +338,12 @@ def beyond_y_ranges(vertices):
 @numba.njit(cache=True)
 def _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
                 kinds, alphas, betas, spans):
-    """OR into ``out`` (R, W) the free pixel centres in the shadow of any edge facing (px, py).
+    """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py):
+    all of those in W, some of those outside (callers AND the mask with the free space).
 
     The shadow of edge ab is the open convex region beyond ab between the rays p->a and
     p->b. ``beyond_y`` is :func:`beyond_y_ranges` of the vertices: the shadow's rows are cut
-    to those of W beyond the edge, so pixels outside W may be missed (callers AND the mask
-    with the free space) and an edge of the convex hull casts nothing. ``kinds``,
+    to those of W beyond the edge, so an edge of the convex hull casts nothing. ``kinds``,
     ``alphas``, ``betas`` are scratch arrays of length >= 4, ``spans`` is (2, R + 8) uint64.
     Only rows ``row_lo..row_hi`` are written.
     """

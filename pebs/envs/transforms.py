@@ -229,11 +229,13 @@ class ImageEnv(TransformedEnv):
             self._env_keys = tuple(merged.keys(include_nested=True, leaves_only=True))
         if merge_done:
             for key in self._env_keys:
+                if (key if isinstance(key, str) else key[-1]) not in self._DONE_LEAVES:
+                    continue
                 old = tensordict.get(key, None)
-                if old is not None and (key if isinstance(key, str) else key[-1]) in self._DONE_LEAVES:
+                if old is not None:
                     rows = reset.reshape(-1, *([1] * (old.ndim - 1)))
                     merged.set(key, torch.where(rows, merged.get(key), old))
-        # keys only the caller has; the root "_reset" covers the groups' (equal by the done spec)
+        # keys only the caller has (actions, policy outputs); the reset signals are no state
         caller_keys = tensordict.exclude(*self._env_keys, *self._pixel_keys, *self.reset_keys)
         for key, value in caller_keys.items(include_nested=True, leaves_only=True):
             value = value.clone()
