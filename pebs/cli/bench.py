@@ -84,7 +84,7 @@ def bench_env(cfg: DictConfig) -> dict:
         for env_n, naive_n in tqdm(list(zip(env_slices, naive_slices)), leave=False,
                                    desc=f"timing {r + 1}/{cfg.bench.repeats}"):
             env_s += run(env_n)
-            if naive is not None and naive_n:
+            if naive_n:  # always 0 when the naive loop is skipped
                 naive_s += run_naive(naive_n)
         rates.append(cfg.bench.steps * b / env_s)
         if naive is not None:
