@@ -91,6 +91,7 @@ class EvalConfig:
     wandb: bool = False  # log the results to a W&B run (one per job)
     wandb_project: str = "pebs"  # W&B project name
     wandb_mode: str = "offline"  # W&B mode: offline (no network) | online | disabled
+    paper_table: Optional[str] = None  # a multirun's pooled rows show this table's paper numbers beside ours (I-IV)
 
 
 def _eval_env() -> EnvConfig:

@@ -79,6 +79,26 @@ def summarize(episodes: list[EpisodeRecord]) -> dict:
     }
 
 
+def pooled_summary(results: list[dict]) -> dict:
+    """One row from several evaluation jobs of the same match-up (different eval seeds).
+
+    ``results`` are ``pebs-eval`` results (``eval.json``: ``seed``, ``episodes_detail``).
+    Returns :func:`summarize` over all their episodes pooled, plus the spread between seeds:
+    ``seeds``, ``success_rate_over_seeds`` / ``capture_time_over_seeds`` ``[mean, std]`` of
+    the per-seed means (std 0 for one seed).
+    """
+    if not results:
+        raise ValueError("no evaluation results to pool")
+    episodes = [EpisodeRecord(**e) for r in results for e in r["episodes_detail"]]
+    per_seed = [summarize([EpisodeRecord(**e) for e in r["episodes_detail"]]) for r in results]
+    out = summarize(episodes)
+    out["seeds"] = [r["seed"] for r in results]
+    for key in ("success_rate", "capture_time"):
+        values = np.array([s[key] for s in per_seed])
+        out[f"{key}_over_seeds"] = [float(values.mean()), float(values.std())]
+    return out
+
+
 def play_episodes(env, pursuer, evader, episodes: int, seed: int, record: int = 0,
                   progress: bool = True) -> tuple[list[EpisodeRecord], list[Recording]]:
     """Play ``episodes`` games of ``pursuer`` against ``evader`` in ``env`` (see :func:`_play`).
@@ -152,4 +172,4 @@ def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
     return records, recordings
 
 
-__all__ = ["EpisodeRecord", "Recording", "summarize", "wilson_interval", "play_episodes"]
+__all__ = ["EpisodeRecord", "Recording", "summarize", "pooled_summary", "wilson_interval", "play_episodes"]

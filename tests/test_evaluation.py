@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from pebs.evaluation import EpisodeRecord, summarize, wilson_interval
+from pebs.evaluation import EpisodeRecord, pooled_summary, summarize, wilson_interval
 
 
 def episode(i, captured, steps, horizon=150):
@@ -34,6 +34,21 @@ def test_wilson_interval_known_values():
     assert lo == pytest.approx(0.4902, abs=1e-4) and hi == pytest.approx(0.9433, abs=1e-4)
     assert wilson_interval(0, 20)[0] == 0.0
     assert wilson_interval(20, 20)[1] == 1.0
+
+
+def test_pooled_summary_pools_episodes_and_reports_the_spread_between_seeds():
+    seed_a = [episode(0, True, 30), episode(1, False, 150)]
+    seed_b = [episode(0, True, 15), episode(1, True, 60), episode(2, True, 45)]
+    results = [{"seed": 0, "episodes_detail": [vars(e) for e in seed_a]},
+               {"seed": 1, "episodes_detail": [vars(e) for e in seed_b]}]
+    pooled = pooled_summary(results)
+    whole = summarize(seed_a + seed_b)
+    for key in ("episodes", "success_rate", "capture_time", "capture_time_std", "success_rate_ci95"):
+        assert pooled[key] == whole[key]
+    assert pooled["seeds"] == [0, 1]
+    assert pooled["success_rate_over_seeds"] == pytest.approx([0.75, 0.25])  # per seed 0.5 and 1.0
+    per_seed_ct = [(0.2 + 1.0) / 2, (0.1 + 0.4 + 0.3) / 3]
+    assert pooled["capture_time_over_seeds"] == pytest.approx([np.mean(per_seed_ct), np.std(per_seed_ct)])
 
 
 def test_no_episodes_is_an_error():

@@ -12,3 +12,4 @@ progress: true              # progress bar
 wandb: false                # one W&B run per job
 wandb_project: pebs         # W&B project
 wandb_mode: offline         # offline (no network) | online | disabled
+paper_table: null          # a multirun pools seeds per match-up and prints this paper table beside (I, II, III, IV)

@@ -25,6 +25,9 @@ from pebs.envs.geodesic import PolygonPaths, point_along_path
 
 __all__ = ["RLSPursuer", "GreedyPursuer", "RandomPursuer", "choose_target_leaf", "arc_length_at"]
 
+ON_LOST = ("search", "nearest_leaf", "last_seen")  # RLS's rules after losing sight of the evader
+SIGHT = ("line_of_sight", "observation")  # what RLS reacts to (differs only under full visibility)
+
 
 def choose_target_leaf(tree: RootedTree, rng: np.random.Generator) -> int:
     """RLS's random target: descend from ``tree.root``, taking each child with probability
@@ -70,8 +73,19 @@ class RLSPursuer(ScriptedPlayer):
       shortest path ``r -> evader`` farthest from ``r`` (along the path) within one step,
       so it stays on that path and its geodesic distance from ``r`` never decreases. When
       the evader is within one step and in sight it steps straight at it.
-    - Sight lost: walk to the last seen position; if the evader is not seen on arrival (or
-      the walk is overdue by ``lost_patience`` steps) go back to search.
+    - Sight lost (``on_lost``): ``"search"`` (default) starts a new randomized search round
+      rooted at the own triangle, the target leaf uniform among all leaves, as RLS restarts
+      its randomized guess when the evader escapes the lion; ``"nearest_leaf"`` starts over
+      from phase one (the nearest leaf, then rounds); ``"last_seen"`` walks to the last seen
+      position and searches (from the nearest leaf) if the evader is not seen on arrival or
+      the walk is overdue by ``lost_patience`` steps. The default was calibrated against
+      Table I of the paper (README, "RLS calibration"): against the rash evader, which
+      freezes where it was last seen, ``"last_seen"`` re-finds it almost every time.
+    - What it reacts to (``sight``): ``"line_of_sight"`` (default) chases only an evader in
+      its line of sight, also in full-visibility games (RLS is a line-of-sight algorithm:
+      it searches until it sees the evader); ``"observation"`` chases whenever the
+      observation's visible flag is set, i.e. from t = 0 under full visibility. Under
+      partial visibility the two are the same (the flag is the line of sight).
     """
 
     @dataclass
@@ -80,12 +94,20 @@ class RLSPursuer(ScriptedPlayer):
         lost_patience: int = 10  # extra steps allowed for the walk to the last seen position (steps)
         stuck_steps: int = 3  # observations without moving before a search round is redrawn (steps)
         path_samples: int = 16  # points of the lion's path tried when a corner blocks the straight step (count)
+        on_lost: str = "search"  # after losing sight: search | nearest_leaf | last_seen (see the class docstring)
+        sight: str = "line_of_sight"  # what it chases: line_of_sight | observation (differ only under full visibility)
 
         def __post_init__(self):
             if self.n_headings < 4 or self.lost_patience < 0 or self.stuck_steps < 1 or self.path_samples < 2:
                 raise ValueError(
                     "rls pursuer: n_headings must be >= 4, lost_patience >= 0, stuck_steps >= 1, path_samples >= 2"
                 )
+            if self.on_lost not in ON_LOST:
+                raise ValueError(f"rls pursuer: on_lost={self.on_lost!r} is not one of {', '.join(ON_LOST)}; "
+                                 f"set pursuer.on_lost to one of them")
+            if self.sight not in SIGHT:
+                raise ValueError(f"rls pursuer: sight={self.sight!r} is not one of {', '.join(SIGHT)}; "
+                                 f"set pursuer.sight to one of them")
 
     Memory = _RLSMemory
 
@@ -97,7 +119,7 @@ class RLSPursuer(ScriptedPlayer):
     def act(self, observation: np.ndarray, memory: _RLSMemory) -> np.ndarray:
         polygon = self.polygon(memory)
         own = observation[0:2]
-        if observation[2] > 0.5:
+        if self._in_sight(polygon, observation):
             evader = observation[3:5]
             if memory.mode != "chase":
                 memory.mode = "chase"
@@ -105,6 +127,14 @@ class RLSPursuer(ScriptedPlayer):
             memory.last_seen = evader.copy()
             return self._chase(polygon, memory, own, evader)
         if memory.mode == "chase":
+            if self.params.on_lost == "search":
+                memory.mode = "search"
+                self._start_round(polygon, memory, polygon.locate(own))
+                return self._search(polygon, memory, own)
+            if self.params.on_lost == "nearest_leaf":
+                memory.mode = "search"
+                memory.root_leaf = memory.target_leaf = -1
+                return self._search(polygon, memory, own)
             memory.mode = "lost"
             remaining = polygon.paths.geodesic_distance(own, memory.last_seen)
             memory.deadline = memory.step + math.ceil(remaining / self.step_length) + self.params.lost_patience
@@ -116,6 +146,14 @@ class RLSPursuer(ScriptedPlayer):
             memory.mode = "search"
             memory.root_leaf = memory.target_leaf = -1
         return self._search(polygon, memory, own)
+
+    def _in_sight(self, polygon: CachedPolygon, observation: np.ndarray) -> bool:
+        """Whether RLS reacts to the evader this step (see ``sight`` in the class docstring)."""
+        if observation[2] < 0.5:
+            return False
+        if self.params.sight == "observation" or not self.env_config.full_visibility:
+            return True  # under partial visibility the flag is the env's exact line of sight
+        return _sees(polygon, observation[0:2], observation[3:5])
 
     def _search(self, polygon: CachedPolygon, memory: _RLSMemory, own: np.ndarray) -> np.ndarray:
         memory.stuck_steps = memory.stuck_steps + 1 if memory.stuck else 0

@@ -24,8 +24,9 @@ import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import make_env
-from pebs.evaluation import play_episodes, summarize
+from pebs.evaluation import play_episodes, pooled_summary, summarize
 from pebs.io import atomic_write_json, atomic_write_text
+from pebs.paper import PAPER_TABLES, paper_cell, paper_row
 
 
 def build_player(player_cfg: DictConfig, agent: str, env, seed: int):
@@ -73,6 +74,9 @@ def evaluate(cfg: DictConfig) -> dict:
     """Run one evaluation job; returns the result dict written to JSON."""
     if cfg.eval.episodes <= 0:
         raise ValueError(f"eval.episodes={cfg.eval.episodes} must be a positive number of episodes")
+    if cfg.eval.paper_table is not None and cfg.eval.paper_table not in PAPER_TABLES:
+        raise ValueError(f"eval.paper_table={cfg.eval.paper_table!r} is not a table of the paper; "
+                         f"use one of {', '.join(PAPER_TABLES)} or null.")
     if not cfg.env.full_visibility and (needs_full_visibility(cfg.pursuer) or needs_full_visibility(cfg.evader)):
         print(f"note: {cfg.pursuer.name} vs {cfg.evader.name} needs full visibility; setting env.full_visibility=true")
         with open_dict(cfg):
@@ -115,16 +119,65 @@ def evaluate(cfg: DictConfig) -> dict:
     return result
 
 
+POOLED_HEADER = ("| pursuer | evader | visibility | variant | CT pooled mean (std) [95% CI] "
+                 "| SR pooled mean (std) [95% CI] | CT / SR over seeds (mean ± std) | episodes | seeds "
+                 "| paper CT | paper SR |\n|---|---|---|---|---|---|---|---|---|---|---|")
+
+
+def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> str:
+    """A markdown row of a match-up pooled over eval seeds, with the paper's numbers of ``table``."""
+    ct, sr = pooled["capture_time_ci95"], pooled["success_rate_ci95"]
+    (ct_mean, ct_std), (sr_mean, sr_std) = pooled["capture_time_over_seeds"], pooled["success_rate_over_seeds"]
+    paper = paper_row(table, result["pursuer"], result["evader"], result["full_visibility"]) if table else None
+    paper_ct = paper_cell(paper.capture_time, paper.capture_time_std) if paper else "—"
+    paper_sr = paper_cell(paper.success_rate, paper.success_rate_std) if paper else "—"
+    return (f"| {result['pursuer']} | {result['evader']} | {'full' if result['full_visibility'] else 'partial'} "
+            f"| {variant or '—'} "
+            f"| {pooled['capture_time']:.3f} ({pooled['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
+            f"| {pooled['success_rate']:.3f} ({pooled['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] "
+            f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "
+            f"| {pooled['episodes']} | {', '.join(str(x) for x in pooled['seeds'])} | {paper_ct} | {paper_sr} |")
+
+
+def _job_overrides(job_dir: Path) -> tuple[str, ...]:
+    """The job's overrides other than its eval seed (and outputs): what tells its match-up apart."""
+    overrides_file = job_dir / ".hydra" / "overrides.yaml"
+    overrides = OmegaConf.to_container(OmegaConf.load(overrides_file)) if overrides_file.exists() else []
+    return tuple(o for o in overrides if not o.startswith(("eval.seed=", "eval.out=", "eval.progress=")))
+
+
 class MultirunSummary(Callback):
-    """After a sweep, collect every job's ``row.md`` into ``summary.md`` in the sweep dir."""
+    """After a sweep, collect every job's ``row.md`` into ``summary.md`` in the sweep dir, and
+    pool the jobs that differ only in ``eval.seed`` into one row each (``pooled.md``,
+    ``pooled.json``), beside the paper's numbers of ``eval.paper_table``."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep = Path(config.hydra.sweep.dir)
         rows = [p.read_text().strip() for p in sorted(sweep.glob("*/row.md"))]
-        if rows:
-            table = TABLE_HEADER + "\n" + "\n".join(rows) + "\n"
-            atomic_write_text(sweep / "summary.md", table)
-            print(f"\nsummary of {len(rows)} jobs ({sweep / 'summary.md'}):\n{table}")
+        if not rows:
+            return
+        table = TABLE_HEADER + "\n" + "\n".join(rows) + "\n"
+        atomic_write_text(sweep / "summary.md", table)
+        print(f"\nsummary of {len(rows)} jobs ({sweep / 'summary.md'}):\n{table}")
+        groups: dict[tuple[str, ...], list[dict]] = {}
+        for result_file in sorted(sweep.glob("*/eval.json"), key=lambda f: int(f.parent.name.split("_")[0])):
+            groups.setdefault(_job_overrides(result_file.parent), []).append(json.loads(result_file.read_text()))
+        if not any(len(results) > 1 for results in groups.values()):
+            return
+        shared = set.intersection(*(set(overrides) for overrides in groups))
+        paper_table = config.eval.get("paper_table")
+        pooled_rows, pooled_json = [], []
+        for overrides, results in groups.items():
+            variant = " ".join(o for o in overrides if o not in shared)  # what the sweep varied
+            pooled = pooled_summary(results)
+            pooled_rows.append(pooled_row(results[0], pooled, variant, paper_table))
+            pooled_json.append({"variant": variant, "pursuer": results[0]["pursuer"], "evader": results[0]["evader"],
+                                "full_visibility": results[0]["full_visibility"], **pooled})
+        table = POOLED_HEADER + "\n" + "\n".join(pooled_rows) + "\n"
+        atomic_write_text(sweep / "pooled.md", table)
+        atomic_write_json(sweep / "pooled.json", pooled_json)
+        beside = f", the paper's Table {paper_table} beside" if paper_table else ""
+        print(f"\npooled over eval seeds{beside} ({sweep / 'pooled.md'}):\n{table}")
 
 
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="eval")

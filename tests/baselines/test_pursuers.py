@@ -172,7 +172,8 @@ def test_rls_captures_a_static_evader_in_small_polygons():
 )
 def test_lion_chase_stays_on_the_roots_path_and_never_backs_off(polygon, start, evader_start, drift):
     bank, (index,) = hand_bank(polygon)
-    player = RLSPursuer("pursuer", bank, EnvConfig(full_visibility=True))
+    # the chase from an evader out of sight round corners: it reacts to the flag, not its sight
+    player = RLSPursuer("pursuer", bank, EnvConfig(full_visibility=True), sight="observation")
     paths = PolygonPaths(polygon)
     vertices = paths.vertices
     pursuer, evader = np.array(start), np.array(evader_start)
@@ -202,8 +203,9 @@ def test_lion_chase_stays_on_the_roots_path_and_never_backs_off(polygon, start, 
 
 
 def test_lost_sight_walks_to_the_last_seen_position_then_searches():
+    """The pre-calibration rule, kept reachable as ``on_lost="last_seen"``."""
     bank, (index,) = hand_bank(U_SHAPE)
-    player = RLSPursuer("pursuer", bank, EnvConfig())
+    player = RLSPursuer("pursuer", bank, EnvConfig(), on_lost="last_seen")
     paths = PolygonPaths(U_SHAPE)
     pursuer, last_seen = np.array([0.2, 0.8]), np.array([0.2, 0.2])
     player(observe("pursuer", pursuer, True, last_seen, index, True))
@@ -217,6 +219,65 @@ def test_lost_sight_walks_to_the_last_seen_position_then_searches():
     assert mode == "search"
     assert np.hypot(*(pursuer - last_seen)) <= 1e-6
     assert t <= math.ceil(0.6 / V) + 2
+
+
+def test_lost_sight_starts_a_search_round_rooted_at_the_own_triangle():
+    """The default ``on_lost="search"``: at once a new round from where it stands, its target
+    leaf drawn from the tree rooted at the own triangle (uniform among all leaves)."""
+    bank, (index,) = hand_bank(COMB)
+    player = RLSPursuer("pursuer", bank, EnvConfig(), seed=3)
+    paths = PolygonPaths(COMB)
+    start, evader = np.array([0.5, 0.15]), np.array([0.4, 0.6])
+    targets = set()
+    for trial in range(40):
+        td = player(observe("pursuer", start, True, evader, index, True))  # a new episode each trial
+        assert player._memory[0].mode == "chase"
+        pursuer = env_move(paths.vertices, start, td["pursuer", "action"][0].numpy())
+        td = player(observe("pursuer", pursuer, False, None, index, False))
+        memory = player._memory[0]
+        assert memory.mode == "search" and memory.root_leaf == int(paths.locate(pursuer[None])[0])
+        targets.add(memory.target_leaf)
+        # the first step heads along the geodesic to the drawn leaf, at full speed
+        goal = paths.centroids[memory.target_leaf]
+        moved = env_move(paths.vertices, pursuer, td["pursuer", "action"][0].numpy())
+        assert paths.geodesic_distance(moved, goal) < paths.geodesic_distance(pursuer, goal) - 0.9 * V
+    leaves = set(int(t) for t in paths.leaves())
+    assert targets <= leaves and len(targets) >= 3  # random among the comb's leaves, not a fixed one
+
+
+@pytest.mark.parametrize("sight, chases", [("line_of_sight", False), ("observation", True)])
+def test_full_visibility_rls_reacts_to_its_line_of_sight_only(sight, chases):
+    """Under full visibility the flag is always set; by default RLS chases only an evader it
+    sees (a line-of-sight algorithm searches first), ``sight="observation"`` chases at once."""
+    bank, (index,) = hand_bank(U_SHAPE)
+    player = RLSPursuer("pursuer", bank, EnvConfig(full_visibility=True), sight=sight)
+    pursuer, behind_wall = np.array([0.2, 0.8]), np.array([0.8, 0.8])  # the U's two arms
+    assert not PolygonPaths(U_SHAPE).sees(pursuer, behind_wall[None])[0]
+    player(observe("pursuer", pursuer, True, behind_wall, index, True))
+    assert (player._memory[0].mode == "chase") == chases
+    in_sight = np.array([0.2, 0.5])
+    player(observe("pursuer", pursuer, True, in_sight, index, False))
+    assert player._memory[0].mode == "chase"
+
+
+def test_rls_is_deterministic_per_seed_with_the_calibrated_rules():
+    env = small_env()
+    logs = []
+    for _ in range(2):
+        pursuer = make_player("pursuer", "rls", env.base_env.bank, env.base_env.config, seed=5)
+        evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config, seed=6)
+        env.set_seed(11)
+        logs.append(play(env, pursuer, evader, 60))
+    for a, b in zip(logs[0]["obs"], logs[1]["obs"]):
+        assert np.array_equal(a["pursuer"], b["pursuer"])
+
+
+def test_rls_rejects_unknown_rules():
+    env = small_env()
+    with pytest.raises(ValueError, match="on_lost='wander' is not one of search, nearest_leaf, last_seen"):
+        make_player("pursuer", "rls", env.base_env.bank, env.base_env.config, on_lost="wander")
+    with pytest.raises(ValueError, match="sight='xray' is not one of line_of_sight, observation"):
+        make_player("pursuer", "rls", env.base_env.bank, env.base_env.config, sight="xray")
 
 
 # --------------------------------------------------------------------------------------

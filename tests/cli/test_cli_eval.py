@@ -54,3 +54,24 @@ def test_missing_checkpoint_is_one_sentence(tmp_path):
     assert out.returncode == 2
     assert out.stderr.strip().startswith("error: checkpoint") and "nope" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+
+
+def test_a_seed_sweep_pools_each_match_up_beside_the_papers_numbers(tmp_path):
+    out = run("pebs-eval", "-m", "pursuer=rls", "evader=static", "eval.seed=0,1", "eval.episodes=3",
+              "env.batch_size=3", "env.pool_size=3", "eval.progress=false", "eval.paper_table=I",
+              f"hydra.sweep.dir={tmp_path}/sweep", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    pooled = json.loads((tmp_path / "sweep" / "pooled.json").read_text())
+    assert len(pooled) == 1 and pooled[0]["episodes"] == 6 and pooled[0]["seeds"] == [0, 1]
+    jobs = [json.loads((tmp_path / "sweep" / f"{k}_rls_vs_static" / "eval.json").read_text()) for k in (0, 1)]
+    captured = sum(e["captured"] for job in jobs for e in job["episodes_detail"])
+    assert pooled[0]["success_rate"] == captured / 6
+    row = (tmp_path / "sweep" / "pooled.md").read_text().splitlines()[-1]
+    assert row.startswith("| rls | static | partial | — |")
+    assert row.endswith("| 6 | 0, 1 | 0.3 (0.2) | 1.0 (0.0) |")  # the paper's Table I RLS vs static
+
+
+def test_unknown_paper_table_is_one_sentence(tmp_path):
+    out = run("pebs-eval", "eval.paper_table=V", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert out.returncode == 2
+    assert out.stderr.strip() == "error: eval.paper_table='V' is not a table of the paper; use one of I, II, III, IV or null."
