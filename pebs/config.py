@@ -109,32 +109,6 @@ class EvalAppConfig:
 
 
 @dataclass
-class AlgoConfig:
-    """The ``algo`` group: a learner class and its hyper-parameters (SAC-PEBS here)."""
-
-    _target_: str = "pebs.losses.sac_pebs.SACPEBSLearner"  # learner class (swap to change method)
-    name: str = "sac_pebs"  # short name for logs and run dirs
-    belief_dim: int = 128  # belief vector size
-    n_points: int = 32  # decoded points N
-    encoder_channels: int = 32  # conv channels of the belief encoder
-    hidden: int = 256  # MLP width of actor and critics
-    gamma: float = 0.99  # discount
-    tau: float = 0.005  # target-network soft update rate
-    actor_lr: float = 3e-4  # Adam learning rates
-    critic_lr: float = 3e-4
-    alpha_lr: float = 3e-4
-    belief_lr: float = 3e-4
-    belief_loss_weight: float = 1.0  # weight of the belief image loss
-    alpha_init: float = 0.01  # initial SAC temperature (rewards per step are ~1/T, so 0.2 would drown them)
-    max_grad_norm: float = 10.0  # gradient clipping (global norm)
-    rl_into_belief: bool = False  # let the critic loss train the belief encoder too
-    belief_mask_free: bool = True  # multiply the rendered belief by the free space I(W) (walls hold no opponent)
-    imitation_weight: float = 0.0  # weight of -log pi(expert action) on expert-played transitions (train.expert_share > 0)
-    imitation_into_belief: bool = True  # the cloning gradient also trains the belief encoder (it learns the walls)
-    actor_relative: bool = False  # centre the policy's target on the own position (the action stays absolute)
-
-
-@dataclass
 class TrainConfig:
     """``pebs-train``: schedule, curriculum, evaluation, checkpoints, logging."""
 
@@ -170,7 +144,7 @@ def _train_env() -> EnvConfig:
 @dataclass
 class TrainAppConfig:
     env: EnvConfig = field(default_factory=_train_env)
-    algo: AlgoConfig = field(default_factory=AlgoConfig)
+    algo: Any = None  # the algo group: a registered algorithm's schema (pebs.losses), both sides' default
     pursuer: Any = MISSING
     evader: Any = MISSING
     train: TrainConfig = field(default_factory=TrainConfig)
@@ -200,7 +174,6 @@ def register_configs() -> None:
     cs.store(name="demo_app_schema", node=DemoAppConfig)
     cs.store(group="eval", name="eval_schema", node=EvalConfig)
     cs.store(name="eval_app_schema", node=EvalAppConfig)
-    cs.store(group="algo", name="algo_schema", node=AlgoConfig)
     cs.store(group="train", name="train_schema", node=TrainConfig)
     cs.store(name="train_app_schema", node=TrainAppConfig)
 
@@ -215,7 +188,6 @@ __all__ = [
     "DemoAppConfig",
     "EvalConfig",
     "EvalAppConfig",
-    "AlgoConfig",
     "TrainConfig",
     "TrainAppConfig",
     "register_configs",

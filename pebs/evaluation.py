@@ -128,7 +128,7 @@ def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
     b = base.batch_size[0]
     max_steps = base.config.max_steps
     env.set_seed(seed)
-    base._next_sequential = 0  # episode k plays on pool polygon k % len(pool)
+    base.restart_sequential_order()  # episode k plays on pool polygon k % len(pool)
     records: list[EpisodeRecord] = []
     recordings: list[Recording] = []
     rounds = math.ceil(episodes / b)
@@ -140,10 +140,10 @@ def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
         done = np.zeros(b, dtype=bool)
         steps = np.full(b, max_steps, dtype=np.int64)
         captured = np.zeros(b, dtype=bool)
-        names = [base.bank.info[int(i)].name for i in base._polygon_index]
+        names = [base.bank.info[int(i)].name for i in base.polygon_indices]
         watched = [Recording(first + k, base.polygon(k)) for k in range(min(record - len(recordings), n_here))]
         for recording in watched:
-            recording.positions.append(base._positions[recording.episode - first].copy())
+            recording.positions.append(base.positions[recording.episode - first])
             recording.pursuer_pixels.append(td["pursuer", "pixels"][recording.episode - first].numpy().copy())
         for t in range(1, max_steps + 1):
             td = evader(pursuer(td))
@@ -156,7 +156,7 @@ def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
             for recording in watched:
                 k = recording.episode - first
                 if not done[k]:
-                    recording.positions.append(base._positions[k].copy())
+                    recording.positions.append(base.positions[k])
                     recording.pursuer_pixels.append(nxt["pursuer", "pixels"][k].numpy().copy())
                     recording.captured = bool(captured[k])
             bar.update(int(now_done[:n_here].sum()))

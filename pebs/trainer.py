@@ -5,10 +5,13 @@ players acting), stored in each learner's replay buffer as compact transitions (
 regions, positions, polygon index: a few KB each; images are rendered at sampling time),
 then ``train.updates_per_epoch`` gradient updates per learner.
 
-A side is *learned* (``pursuer=learned``, optionally initialised from a checkpoint and
-optionally ``frozen``) or *scripted* (``pursuer=rls``, ...): scripted and frozen sides act
-but do not learn, which is how the two-step expert schedule trains one player against a
-fixed opponent. ``train.expert_share`` > 0 mixes experts into self-play instead: in that share of
+A side is *learned* (``pursuer=learned``, its algorithm ``pursuer.algo`` or the ``algo``
+group's, optionally initialised from a checkpoint and optionally ``frozen``) or *scripted*
+(``pursuer=rls``, ...): scripted and frozen sides act but do not learn, which is how the
+two-step expert schedule trains one player against a fixed opponent. The trainer speaks
+only the learner seam (:class:`pebs.losses.base.Learner`): the keys a learner's transitions
+store, the transform computing its inputs at sampling, its sampler, ``update``, ``policy``,
+its training state, figures. ``train.expert_share`` > 0 mixes experts into self-play instead: in that share of
 the sub-envs the pursuer learner meets the scripted ``expert_evader`` (rash by default) and,
 in another block of the same size, the evader learner meets ``expert_pursuer`` (RLS); each
 learner stores only the transitions its own policy played, and those games are logged as
@@ -41,10 +44,12 @@ from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
+from pebs.baselines.learned import load_learner_state
 from pebs.envs.pursuit_evasion import AGENTS, make_env
-from pebs.envs.transforms import BeliefImages
 from pebs.evaluation import play_episodes, summarize
-from pebs.io import atomic_write_json
+from pebs.io import atomic_write_json, code_commit
+from pebs.losses.base import EnvInfo, make_learner
+from pebs.players import build_player, is_learned, side_algorithm_config
 
 CHECKPOINT_PREFIX = "epoch"
 
@@ -54,14 +59,6 @@ def stage_reflex(cfg: DictConfig, epoch: int) -> int:
     t = cfg.train
     stages = epoch // t.curriculum_every if t.curriculum_every > 0 else 0
     return min(t.curriculum_start + stages * t.curriculum_increment, t.curriculum_max)
-
-
-def compact_keys(agent: str) -> list:
-    """What a learner's buffer stores per transition (everything else is re-rendered)."""
-    keys = ["polygon_index", (agent, "observation"), (agent, "contaminated"), (agent, "action"),
-            ("next", "polygon_index"), ("next", agent, "observation"), ("next", agent, "contaminated"),
-            ("next", agent, "reward"), ("next", agent, "done"), ("next", agent, "terminated")]
-    return keys
 
 
 class _StateDict:
@@ -95,25 +92,25 @@ class Trainer:
         self.env = make_env(cfg.env)
         self.bank = self.env.base_env.bank
         self.resolution = cfg.env.resolution
-        self.learners: dict = {}
+        self.env_info = EnvInfo.from_env_config(cfg.env)
+        self.sides: dict = {}  # every learned side's learner, frozen ones too (they are saved)
+        self.learners: dict = {}  # the learners that learn, by the side they play
         policies = {}
-        from pebs.baselines.learned import LearnedPlayer, build_learner
-        from pebs.cli.eval import build_player
-
-        for agent in AGENTS:
+        for k, agent in enumerate(AGENTS):
             player_cfg = cfg[agent]
-            if player_cfg.name == "learned":
-                learner = build_learner(cfg.algo, agent, self.resolution).to(self.device)
+            if is_learned(player_cfg):
+                learner = make_learner(side_algorithm_config(cfg, agent), (agent,), self.env_info,
+                                       seed=cfg.train.seed + 100 * (k + 1)).to(self.device)
                 if player_cfg.get("checkpoint"):
-                    LearnedPlayer.load_into(learner, player_cfg.checkpoint, agent)
+                    load_learner_state(learner, player_cfg.checkpoint, agent)
+                self.sides[agent] = learner
                 if not player_cfg.get("frozen", False):
                     self.learners[agent] = learner
-                policies[agent] = learner.policy()
+                policies[agent] = learner.policy(agent, self.bank)
             else:
                 policies[agent] = build_player(player_cfg, agent, self.env, cfg.train.seed + AGENTS.index(agent))
         if not self.learners:
             raise ValueError("nothing to train: set pursuer=learned and/or evader=learned (not frozen)")
-        self.policies = policies  # the players themselves (periodic evaluation)
         self.expert_games = self._expert_games()
         collecting = dict(policies)
         for learner_agent, rows in self.expert_games.items():
@@ -127,9 +124,10 @@ class Trainer:
         self.buffers = {
             agent: TensorDictReplayBuffer(
                 storage=LazyTensorStorage(cfg.train.buffer_size, device="cpu"),
-                transform=BeliefImages(self.bank, self_radius_px=cfg.env.self_radius_px, agents=(agent,)),
+                sampler=learner.make_sampler(),
+                transform=learner.input_transform(self.bank),
             )
-            for agent in self.learners
+            for agent, learner in self.learners.items()
         }
         self.epoch = 0
         self.env_steps = 0
@@ -140,12 +138,13 @@ class Trainer:
         self.rotation = CheckpointRotation(self.run_dir / "checkpoints", keep_last=cfg.train.keep_checkpoints,
                                            prefix=CHECKPOINT_PREFIX)
         self._eval_env = None
+        self._eval_players: dict = {}
         self.loggers = self._make_loggers()
 
     # ------------------------------------------------------------------ state
     def _checkpoint(self) -> Checkpoint:
-        components = {agent: _StateDict(learner.full_state_dict, learner.load_full_state_dict)
-                      for agent, learner in self.learners.items()}
+        components = {agent: _StateDict(learner.training_state, learner.load_training_state)
+                      for agent, learner in self.sides.items()}
         components["counters"] = _StateDict(self._counters, self._load_counters)
         components["rng"] = GlobalRNGState()
         return Checkpoint(**components)
@@ -153,21 +152,23 @@ class Trainer:
     def _counters(self) -> dict:
         return {"epoch": self.epoch, "env_steps": self.env_steps, "updates": dict(self.updates),
                 "n_reflex": stage_reflex(self.cfg, self.epoch),
-                "env_rng": json.dumps(self.env.base_env._rng.bit_generator.state),
+                "env_rng": json.dumps(self.env.base_env.rng_state()),
                 "history": json.dumps(self.history)}
 
     def _load_counters(self, state: dict) -> None:
         self.epoch = int(state["epoch"])
         self.env_steps = int(state["env_steps"])
         self.updates = {k: int(v) for k, v in dict(state["updates"]).items()}
-        self.env.base_env._rng.bit_generator.state = json.loads(state["env_rng"])
+        self.env.base_env.set_rng_state(json.loads(state["env_rng"]))
         self.history = json.loads(state["history"])
 
     def metadata(self) -> dict:
         """What a loader needs to rebuild the players without the run's config."""
-        return {"algo": OmegaConf.to_container(self.cfg.algo, resolve=True), "resolution": self.resolution,
-                "agents": sorted(self.learners), "epoch": self.epoch, "env_steps": self.env_steps,
-                "action_repeat": int(self.cfg.env.action_repeat)}
+        players = {agent: {"algo": learner.describe(), "learner": agent, "learner_agents": list(learner.agents),
+                           "frozen": agent not in self.learners}
+                   for agent, learner in self.sides.items()}
+        return {"players": players, "env": vars(self.env_info), "agents": sorted(self.learners),
+                "epoch": self.epoch, "env_steps": self.env_steps, "commit": code_commit()}
 
     def save(self) -> Path:
         return self.rotation.save(self._checkpoint(), step=self.epoch, metadata=self.metadata())
@@ -179,7 +180,7 @@ class Trainer:
             return False
         self.rotation.load_latest(self._checkpoint(), map_location=self.device)
         reflex = stage_reflex(self.cfg, self.epoch)
-        if reflex != self.env.base_env._pool_reflex:
+        if reflex != self.env.base_env.pool_reflex:
             self.env.base_env.set_n_reflex(reflex)
         return True
 
@@ -188,7 +189,7 @@ class Trainer:
         from torchrl.record.loggers import CSVLogger, TensorboardLogger, WandbLogger
 
         t = self.cfg.train
-        name = f"{self.cfg.algo.name}"
+        name = "+".join(dict.fromkeys(learner.name for learner in self.sides.values()))  # e.g. sac_pebs
         loggers = []
         if t.csv:
             loggers.append(CSVLogger(exp_name=name, log_dir=str(self.run_dir / "logs")))
@@ -242,8 +243,13 @@ class Trainer:
             self._eval_env = make_env(cfg.env, batch_size=min(cfg.train.eval_episodes, 50), split="test",
                                       n_vertices=40, n_reflex=15, n_reflex_max=20,
                                       pool_size=cfg.train.eval_episodes, polygon_order="sequential", seed=0)
+            # players that read the map read the eval env's bank, not the training env's
+            for k, agent in enumerate(AGENTS):
+                self._eval_players[agent] = (self.sides[agent].policy(agent, self._eval_env.base_env.bank)
+                                             if agent in self.sides else
+                                             build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k))
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
-            episodes, _ = play_episodes(self._eval_env, self.policies["pursuer"], self.policies["evader"],
+            episodes, _ = play_episodes(self._eval_env, self._eval_players["pursuer"], self._eval_players["evader"],
                                         cfg.train.eval_episodes, seed=1234, progress=False)
         summary = summarize(episodes)
         return {"eval/success_rate": summary["success_rate"], "eval/capture_time": summary["capture_time"]}
@@ -287,20 +293,20 @@ class Trainer:
         self.env_steps += data.numel()
         self._track_returns(data)
         for agent, buffer in self.buffers.items():
+            learner = self.learners[agent]
             rows = self._own_rows(agent)  # transitions where its own policy acted
-            keys = compact_keys(agent)
-            if getattr(getattr(self.learners[agent], "params", None), "imitation_weight", 0.0):
+            if learner.uses_demonstrations:
                 # plus the demonstrations: wherever its own policy did not act, the expert played
                 # its side; flagged
                 demos = ~rows
                 flags = torch.from_numpy(demos).reshape(-1, 1, 1).expand(*data.shape, 1)
                 data.set((agent, "expert"), flags.clone())
                 rows = np.ones_like(rows)
-                keys = [*keys, (agent, "expert")]
-            buffer.extend(data[torch.from_numpy(rows)].reshape(-1).select(*keys).clone())
+            buffer.extend(data[torch.from_numpy(rows)].reshape(-1).select(*learner.stored_keys()).clone())
 
-    def update_learners(self) -> list[tuple[str, dict]]:
-        """``updates_per_epoch`` updates of every learner whose buffer is full enough."""
+    def update_learners(self) -> list[dict]:
+        """``updates_per_epoch`` updates of every learner whose buffer is full enough; the
+        scalars of each update."""
         t = self.cfg.train
         done = []
         for agent, learner in self.learners.items():
@@ -308,7 +314,7 @@ class Trainer:
                 continue
             for _ in range(t.updates_per_epoch):
                 batch = self.buffers[agent].sample(t.batch_size).to(self.device)
-                done.append((agent, learner.update(batch)))
+                done.append(learner.update(batch))
                 self.updates[agent] += 1
         return done
 
@@ -321,7 +327,7 @@ class Trainer:
         try:
             while self.epoch < t.epochs:
                 reflex = stage_reflex(cfg, self.epoch)
-                if reflex != self.env.base_env._pool_reflex:
+                if reflex != self.env.base_env.pool_reflex:
                     self.env.base_env.set_n_reflex(reflex)
                 start = time.perf_counter()
                 with torch.no_grad():
@@ -333,9 +339,9 @@ class Trainer:
                 update_time = time.perf_counter() - start
                 self.epoch += 1
                 metrics = defaultdict(list)
-                for agent, values in updates:
+                for values in updates:
                     for key, value in values.items():
-                        metrics[f"{agent}/{key}"].append(value)
+                        metrics[key].append(value)
                 scalars = {key: float(np.mean(values)) for key, values in metrics.items()}
                 for name, finished in self._episode_scalars.items():
                     if finished:
@@ -366,18 +372,13 @@ class Trainer:
 
     # ------------------------------------------------------------------ pictures
     def plot(self) -> None:
-        from pebs.plots import belief_figure, learning_curves
+        from pebs.plots import learning_curves
 
         learning_curves(self.history, self.run_dir / "learning_curves.png")
         for agent, buffer in self.buffers.items():
-            learner = self.learners[agent]
             if len(buffer) == 0:
                 continue
-            sample = buffer.sample(8).to(self.device)
-            with torch.no_grad():
-                learner.belief(sample)
-            belief_figure(sample[agent, "pixels"].cpu().numpy(), sample[agent, "belief_image"].cpu().numpy(),
-                          self.run_dir / f"belief_{agent}.png", title=f"{agent}: rendered belief vs true region")
+            self.learners[agent].figures(buffer.sample(8).to(self.device), self.run_dir)
 
 
 def other_agent(agent: str) -> str:
@@ -432,4 +433,4 @@ def run_training(cfg: DictConfig, run_dir: Path) -> Trainer:
     return trainer
 
 
-__all__ = ["Trainer", "run_training", "stage_reflex", "compact_keys"]
+__all__ = ["Trainer", "run_training", "stage_reflex"]

@@ -1,15 +1,14 @@
-# SAC-PEBS (schema: pebs.config.AlgoConfig): belief encoder/decoder/renderer + SAC per player.
+# SAC-PEBS (schema: pebs.losses.sac_pebs.SACPEBSLearner.Params): belief encoder/decoder/renderer + SAC per player.
 defaults:
-  - algo_schema
+  - sac_pebs_schema
   - _self_
 
-_target_: pebs.losses.sac_pebs.SACPEBSLearner
 name: sac_pebs
 belief_dim: 128             # belief vector size
 n_points: 32                # decoded points N
 encoder_channels: 32        # conv channels of the 4-layer encoder
 hidden: 256                 # actor / critic MLP width
-gamma: 0.99                 # discount per step
+gamma: 0.99                 # discount per decision
 tau: 0.005                  # target-network soft-update rate
 actor_lr: 3.0e-4            # Adam learning rate, actor
 critic_lr: 3.0e-4           # Adam learning rate, twin critics

@@ -6,10 +6,9 @@ env:
   resolution: 64            # 64x64 images
   pool_size: 6              # polygons per curriculum stage
   n_vertices: 20            # smaller polygons generate faster
+  max_steps: 20             # short games: every sub-env finishes some, so returns are logged
 algo:
-  belief_dim: 32            # small networks
-  encoder_channels: 8
-  hidden: 64
+  hidden: 64                # small actor / critic MLPs (a key every algorithm has)
 train:
   epochs: 6                 # epochs
   frames_per_epoch: 64      # env-steps per epoch

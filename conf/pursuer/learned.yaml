@@ -1,7 +1,9 @@
 # A learned pursuer (pebs-train): in pebs-train it learns unless frozen; in pebs-eval it is
-# loaded from a checkpoint dir or a run dir.
+# loaded from a checkpoint dir or a run dir, its algorithm read from the checkpoint.
 _target_: pebs.baselines.learned.LearnedPlayer
 name: learned
+algo: null                  # train: its algorithm (a conf/algo name); null: the algo group's (algo=...)
+params: {}                  # train: hyper-parameters over its algorithm's, e.g. +pursuer.params.hidden=128
 checkpoint: null            # checkpoint dir or pebs-train run dir (eval: required; train: initial weights)
 frozen: false               # train: act but do not learn (the expert schedule's fixed opponent)
 deterministic: false        # eval: sample the policy as in training (true: act with the mean action)

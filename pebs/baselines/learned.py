@@ -1,12 +1,14 @@
 """Learned players: a policy trained by ``pebs-train``, loaded from a checkpoint, for either side.
 
 ``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
-(``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). The networks
-are rebuilt from the checkpoint's own metadata (algo config, resolution), so a player
-needs no training config. It samples its SAC policy as in training (``play_episodes`` seeds
-torch's generator with the evaluation seed, so the numbers repeat); ``deterministic=true`` acts with
-the tanh of the Gaussian's mean instead, which plays worse: the mean target of a broad
-policy often lies behind a wall, and a step towards it stops there (README).
+(``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). Checkpoints
+describe themselves (:func:`checkpoint_metadata`): each side's algorithm and parameters,
+the env settings its policy depends on (resolution, decision interval) and the code's
+commit, so a player is rebuilt through the algorithm registry without being told ``algo=``.
+It samples its SAC policy as in training (``play_episodes`` seeds torch's generator with the
+evaluation seed, so the numbers repeat); ``deterministic=true`` acts with the tanh of the
+Gaussian's mean instead, which plays worse: the mean target of a broad policy often lies
+behind a wall, and a step towards it stops there (README).
 
 A player trained with ``env.action_repeat=k`` decided every k moves; it keeps that decision
 interval here (it holds its target point for k moves, restarting at each episode's first
@@ -18,7 +20,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import hydra
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
@@ -27,14 +28,10 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.modules.belief import belief_iou
+from pebs.losses.base import EnvInfo, Learner, make_learner
 
-
-def build_learner(algo_cfg, agent: str, resolution: int):
-    """Instantiate the ``algo`` group's learner class for one player."""
-    params = dict(algo_cfg)
-    learner_class = hydra.utils.get_class(params.pop("_target_"))
-    return learner_class(agent=agent, resolution=resolution, **params)
+__all__ = ["LearnedPlayer", "resolve_checkpoint", "checkpoint_metadata", "learner_from_checkpoint",
+           "load_learner_state", "shape_mismatch"]
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -53,11 +50,24 @@ def resolve_checkpoint(path: str | Path) -> Path:
 
 
 def checkpoint_metadata(path: Path) -> dict:
+    """The checkpoint's description: ``players`` (per side: ``algo`` config, ``learner`` (the
+    checkpoint component holding it), ``frozen``), ``env`` (:class:`EnvInfo` fields),
+    ``agents`` (the sides it trained), ``epoch``, ``env_steps``, ``commit``.
+
+    Checkpoints written before the learner seam (one ``algo`` for every side, ``resolution``
+    and ``action_repeat`` at the top) are read into the same form.
+    """
     try:
         manifest = json.loads((path / "manifest.json").read_text())
-        return manifest["metadata"]
+        meta = manifest["metadata"]
     except (OSError, ValueError, KeyError) as error:
         raise ValueError(f"checkpoint '{path}' has no readable manifest.json metadata ({error}).") from None
+    if "players" not in meta:  # the first format: SAC-PEBS for every trained side
+        meta = {"players": {a: {"algo": meta["algo"], "learner": a, "frozen": False} for a in meta["agents"]},
+                "env": {"resolution": int(meta["resolution"]), "action_repeat": int(meta.get("action_repeat", 1))},
+                "agents": meta["agents"], "epoch": meta.get("epoch"), "env_steps": meta.get("env_steps"),
+                "commit": None}
+    return meta
 
 
 def shape_mismatch(expected: dict, saved: dict) -> str:
@@ -74,73 +84,109 @@ def shape_mismatch(expected: dict, saved: dict) -> str:
     return ""
 
 
+def load_learner_state(learner: Learner, checkpoint: str | Path, component: str) -> None:
+    """Load the networks saved as ``component`` of a checkpoint into ``learner`` (shapes must fit)."""
+    path = resolve_checkpoint(checkpoint)
+    holder = {}
+
+    class _Capture:
+        def state_dict(self):
+            return {}
+
+        def load_state_dict(self, state):
+            holder["state"] = state
+
+    try:
+        Checkpoint(**{component: _Capture()}).load(path, components=[component], map_location="cpu",
+                                                    strict="error")
+    except (KeyError, ValueError, RuntimeError, OSError) as error:
+        raise ValueError(f"checkpoint '{path}' holds no readable {component} networks ({error}).") from None
+    saved = holder["state"]["modules"]
+    mismatch = shape_mismatch(learner.state_dict(), saved)
+    if mismatch:
+        raise ValueError(f"checkpoint '{path}' does not fit the {learner.name} networks of the {component}: "
+                         f"{mismatch}; use the algo settings it was trained with.")
+    learner.load_state_dict(saved)
+
+
+def learner_from_checkpoint(checkpoint: str | Path, agent: str, env_info: EnvInfo | None = None,
+                            algo: str | None = None) -> tuple[Learner, dict]:
+    """The learner that played ``agent`` in a checkpoint, rebuilt from its own metadata and
+    loaded; returns it and the metadata. ``algo``: the algorithm the caller expects (an
+    error when the checkpoint's differs); ``env_info``: defaults to the checkpoint's."""
+    path = resolve_checkpoint(checkpoint)
+    meta = checkpoint_metadata(path)
+    player = meta["players"].get(agent)
+    if player is None:
+        raise ValueError(f"checkpoint '{path}' holds no {agent} (it has {sorted(meta['players'])}); "
+                         f"pick a run that trained the {agent}.")
+    name = player["algo"]["name"]
+    if algo is not None and algo != name:
+        raise ValueError(f"checkpoint '{path}' holds a {name} {agent} but {agent}.algo={algo}; "
+                         f"drop {agent}.algo (the checkpoint says which algorithm it is) or pick a {algo} run.")
+    saved_env = meta["env"]
+    if env_info is None:
+        env_info = EnvInfo(int(saved_env["resolution"]), int(saved_env.get("action_repeat", 1)),
+                           float(saved_env.get("self_radius_px", 2.0)))
+    component = player.get("learner", agent)
+    learner_agents = tuple(player.get("learner_agents", (agent,)))
+    learner = make_learner(player["algo"], learner_agents, env_info)
+    load_learner_state(learner, path, component)
+    return learner, meta
+
+
 class LearnedPlayer(TensorDictModuleBase):
-    """A trained policy as a player: reads pixels and observation, writes the action."""
+    """A trained policy as a player: reads what its policy reads, writes the action.
+
+    ``label`` names it in tables (``"sac_cnn@runs/train/..."``) and ``step`` is the
+    checkpoint's epoch.
+    """
 
     needs_full_visibility = False
 
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
                  checkpoint: str | None = None, frozen: bool = True, deterministic: bool = False,
-                 action_repeat: int | None = None):
+                 action_repeat: int | None = None, algo: str | None = None, params: dict | None = None):
         super().__init__()
         if not checkpoint:
             raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
         path = resolve_checkpoint(checkpoint)
         meta = checkpoint_metadata(path)
-        if agent not in meta.get("agents", []):
-            raise ValueError(f"checkpoint '{path}' holds no {agent} (it has {meta.get('agents')}); "
-                             f"pick a run that trained the {agent}.")
-        if int(meta["resolution"]) != env_config.resolution:
-            raise ValueError(f"checkpoint '{path}' was trained at resolution {meta['resolution']} but "
-                             f"env.resolution={env_config.resolution}; set env.resolution={meta['resolution']}.")
+        resolution = int(meta["env"]["resolution"])
+        if resolution != env_config.resolution:
+            raise ValueError(f"checkpoint '{path}' was trained at resolution {resolution} but "
+                             f"env.resolution={env_config.resolution}; set env.resolution={resolution}.")
+        if params:
+            raise ValueError(f"{agent}.params applies to training; a {agent} loaded from '{path}' keeps the "
+                             f"parameters it was trained with.")
         self.agent = agent
         self.exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-        self.learner = build_learner(meta["algo"], agent, env_config.resolution)
-        self.load_into(self.learner, path, agent)
+        self.learner, _ = learner_from_checkpoint(path, agent, algo=algo)
         self.learner.eval()
-        self.policy = self.learner.policy()
+        self.policy = self.learner.policy(agent, bank)
         self.in_keys = list(self.policy.in_keys)
         self.out_keys = list(self.policy.out_keys)
-        self._iou_sum = 0.0
-        self._iou_count = 0
-        self.action_repeat = int(meta.get("action_repeat", 1) if action_repeat is None else action_repeat)
+        run = path.parent.parent if path.parent.name == "checkpoints" else path
+        self.step = meta.get("epoch")
+        self.label = f"{self.learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
+        self.checkpoint = str(path)
+        self._metric_sums: dict[str, float] = {}
+        self._metric_counts: dict[str, int] = {}
+        saved_repeat = int(meta["env"].get("action_repeat", 1))
+        self.action_repeat = int(saved_repeat if action_repeat is None else action_repeat)
         if self.action_repeat < 1:
             raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
         self._held_action: torch.Tensor | None = None
         self._moves_since_decision: torch.Tensor | None = None
-
-    @staticmethod
-    def load_into(learner, checkpoint: str | Path, agent: str) -> None:
-        """Load ``agent``'s networks from a checkpoint into ``learner`` (shapes must fit)."""
-        path = resolve_checkpoint(checkpoint)
-        holder = {}
-
-        class _Capture:
-            def state_dict(self):
-                return {}
-
-            def load_state_dict(self, state):
-                holder["state"] = state
-
-        Checkpoint(**{agent: _Capture()}).load(path, components=[agent], map_location="cpu", strict="error")
-        saved = holder["state"]["modules"]
-        mismatch = shape_mismatch(learner.state_dict(), saved)
-        if mismatch:
-            raise ValueError(f"checkpoint '{path}' does not fit the {agent}'s networks: {mismatch}; "
-                             f"use the algo settings it was trained with.")
-        learner.load_state_dict(saved)
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(self.exploration), torch.no_grad():
             td = self.policy(td)
             if self.action_repeat > 1:
                 self._hold(td)
-            # the belief on every state it acts in: rendered, thresholded at 0.5, against the
-            # true contaminated region (held-out states when the env plays test polygons)
-            decoded = self.learner.belief[1:](td.select((self.agent, "belief"), (self.agent, "pixels")).clone())
-            iou = belief_iou(decoded[self.agent, "belief_image"], td[self.agent, "pixels"][..., 2, :, :].bool())
-            self._iou_sum += float(iou.sum())
-            self._iou_count += iou.numel()
+            for key, values in self.learner.acting_metrics(td, self.agent).items():
+                self._metric_sums[key] = self._metric_sums.get(key, 0.0) + float(values.sum())
+                self._metric_counts[key] = self._metric_counts.get(key, 0) + values.numel()
         return td
 
     def _hold(self, td: TensorDictBase) -> None:
@@ -158,6 +204,12 @@ class LearnedPlayer(TensorDictModuleBase):
         td.set(key, self._held_action.clone())
 
     @property
+    def metrics(self) -> dict[str, float]:
+        """Mean of each of the learner's acting metrics over every state this player acted in."""
+        return {k: self._metric_sums[k] / self._metric_counts[k] for k in self._metric_sums if self._metric_counts[k]}
+
+    @property
     def belief_iou(self) -> float | None:
-        """Mean belief IoU over every state this player has acted in (None before acting)."""
-        return self._iou_sum / self._iou_count if self._iou_count else None
+        """Mean belief IoU over every state this player has acted in (None before acting, or
+        for an algorithm without a belief)."""
+        return self.metrics.get("belief_iou")

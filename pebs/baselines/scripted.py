@@ -539,9 +539,3 @@ def make_player(agent: str, name: str, bank: PolygonBank, env_config: EnvConfig,
     if name not in registry:
         raise ValueError(f"unknown {agent} {name!r}; valid {agent}s: {', '.join(sorted(registry))}")
     return registry[name](agent, bank, env_config, seed=seed, **params)
-
-
-# The players register themselves on import; importing them here fills the registry for
-# anyone who imports only this module (they import this module first, so no cycle bites).
-from pebs.baselines import evaders as _evaders  # noqa: E402,F401
-from pebs.baselines import pursuers as _pursuers  # noqa: E402,F401

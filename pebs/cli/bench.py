@@ -19,8 +19,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tqdm import tqdm
 
-import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
-import pebs.baselines.pursuers  # noqa: F401
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, user_errors_are_one_line
 from pebs.envs.naive_loop import NaiveLoop
@@ -131,7 +130,8 @@ def bench_train(cfg: DictConfig) -> dict:
         collector.shutdown()
         trainer.close()
     return {"updates_per_s": updates / update_s, "env_steps_per_s": frames / collect_s,
-            "learners": sorted(trainer.learners), "batch_size": cfg.train.batch_size,
+            "learners": {agent: learner.name for agent, learner in sorted(trainer.learners.items())},
+            "batch_size": cfg.train.batch_size,
             "resolution": cfg.env.resolution, "device": cfg.device, "torch_threads": torch.get_num_threads()}
 
 

@@ -19,27 +19,14 @@ import hydra
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
-import pebs.baselines.pursuers  # noqa: F401
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes, pooled_summary, summarize
-from pebs.io import atomic_write_json, atomic_write_text
+from pebs.io import atomic_write_json, atomic_write_text, code_commit
 from pebs.paper import PAPER_TABLES, paper_cell, paper_row
-
-
-def build_player(player_cfg: DictConfig, agent: str, env, seed: int):
-    """Instantiate a player from its config group entry (``_target_``, ``name``, params)."""
-    params = OmegaConf.to_container(player_cfg, resolve=True)
-    params.pop("name", None)
-    player_class = hydra.utils.get_class(params.pop("_target_"))
-    return player_class(agent=agent, bank=env.base_env.bank, env_config=env.base_env.config, seed=seed, **params)
-
-
-def needs_full_visibility(player_cfg: DictConfig) -> bool:
-    target = player_cfg.get("_target_")
-    return bool(target and getattr(hydra.utils.get_class(target), "needs_full_visibility", False))
+from pebs.players import build_player, is_learned, needs_full_visibility, player_label
 
 
 def table_row(pursuer: str, evader: str, full_visibility: bool, summary: dict) -> str:
@@ -70,6 +57,30 @@ def wandb_run(cfg: DictConfig, directory: Path, name: str):
         run.finish()
 
 
+def resolution_from_checkpoints(cfg: DictConfig) -> None:
+    """Take ``env.resolution`` from the learned players' checkpoints when the user did not
+    set it (saying so); a value the user set that a checkpoint contradicts is an error."""
+    from hydra.core.hydra_config import HydraConfig
+
+    from pebs.baselines.learned import checkpoint_metadata, resolve_checkpoint
+
+    task_overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else []
+    user_set = any(o.split("=", 1)[0].lstrip("+~") == "env.resolution" for o in task_overrides)
+    for agent in ("pursuer", "evader"):
+        if not is_learned(cfg[agent]) or not cfg[agent].get("checkpoint"):
+            continue
+        path = resolve_checkpoint(cfg[agent].checkpoint)
+        trained = int(checkpoint_metadata(path)["env"]["resolution"])
+        if trained == cfg.env.resolution:
+            continue
+        if user_set:
+            raise ValueError(f"env.resolution={cfg.env.resolution} but the {agent} checkpoint '{path}' was "
+                             f"trained at resolution {trained}; drop env.resolution or set it to {trained}.")
+        print(f"note: env.resolution={trained}, from the {agent} checkpoint '{path}'")
+        with open_dict(cfg):
+            cfg.env.resolution = trained
+
+
 def evaluate(cfg: DictConfig) -> dict:
     """Run one evaluation job; returns the result dict written to JSON."""
     if cfg.eval.episodes <= 0:
@@ -81,6 +92,7 @@ def evaluate(cfg: DictConfig) -> dict:
         print(f"note: {cfg.pursuer.name} vs {cfg.evader.name} needs full visibility; setting env.full_visibility=true")
         with open_dict(cfg):
             cfg.env.full_visibility = True
+    resolution_from_checkpoints(cfg)
     # no idle sub-envs when fewer episodes than sub-envs are asked for
     env = make_env(cfg.env, batch_size=min(cfg.env.batch_size, cfg.eval.episodes))
     pursuer = build_player(cfg.pursuer, "pursuer", env, cfg.eval.seed)
@@ -88,14 +100,18 @@ def evaluate(cfg: DictConfig) -> dict:
     episodes, recordings = play_episodes(env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed,
                                          record=cfg.eval.record, progress=cfg.eval.progress)
     summary = summarize(episodes)
-    for agent, player in (("pursuer", pursuer), ("evader", evader)):
-        if getattr(player, "belief_iou", None) is not None:
-            summary[f"{agent}_belief_iou"] = player.belief_iou
+    players = {}
+    for agent, player, player_cfg in (("pursuer", pursuer, cfg.pursuer), ("evader", evader, cfg.evader)):
+        for key, value in getattr(player, "metrics", {}).items():
+            summary[f"{agent}_{key}"] = value
+        players[agent] = {"name": player_cfg.name, "label": player_label(player, player_cfg)}
+        if is_learned(player_cfg):
+            players[agent].update(algo=player.learner.name, checkpoint=player.checkpoint, step=player.step)
     directory = run_dir()
     result: dict[str, Any] = {
-        "pursuer": cfg.pursuer.name, "evader": cfg.evader.name,
+        "pursuer": cfg.pursuer.name, "evader": cfg.evader.name, "players": players,
         "full_visibility": bool(cfg.env.full_visibility), **summary,
-        "seed": cfg.eval.seed, "env_seed": cfg.env.seed,
+        "seed": cfg.eval.seed, "env_seed": cfg.env.seed, "commit": code_commit(),
         "episodes_detail": [vars(e) for e in episodes],
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
@@ -111,7 +127,7 @@ def evaluate(cfg: DictConfig) -> dict:
     with wandb_run(cfg, directory, f"{cfg.pursuer.name}_vs_{cfg.evader.name}") as run:
         if run is not None:
             run.log({k: v for k, v in summary.items() if isinstance(v, (int, float))})
-    row = table_row(cfg.pursuer.name, cfg.evader.name, cfg.env.full_visibility, summary)
+    row = table_row(players["pursuer"]["label"], players["evader"]["label"], cfg.env.full_visibility, summary)
     atomic_write_text(directory / "row.md", row + "\n")
     print(TABLE_HEADER)
     print(row)
@@ -128,10 +144,13 @@ def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> s
     """A markdown row of a match-up pooled over eval seeds, with the paper's numbers of ``table``."""
     ct, sr = pooled["capture_time_ci95"], pooled["success_rate_ci95"]
     (ct_mean, ct_std), (sr_mean, sr_std) = pooled["capture_time_over_seeds"], pooled["success_rate_over_seeds"]
-    paper = paper_row(table, result["pursuer"], result["evader"], result["full_visibility"]) if table else None
+    names = {agent: (result.get("players", {}).get(agent, {}).get("algo") or result[agent])
+             for agent in ("pursuer", "evader")}  # a learned player is its algorithm in the paper's tables
+    paper = paper_row(table, names["pursuer"], result["evader"], result["full_visibility"]) if table else None
     paper_ct = paper_cell(paper.capture_time, paper.capture_time_std) if paper else "—"
     paper_sr = paper_cell(paper.success_rate, paper.success_rate_std) if paper else "—"
-    return (f"| {result['pursuer']} | {result['evader']} | {'full' if result['full_visibility'] else 'partial'} "
+    labels = {agent: result.get("players", {}).get(agent, {}).get("label", result[agent]) for agent in names}
+    return (f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
             f"| {variant or '—'} "
             f"| {pooled['capture_time']:.3f} ({pooled['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
             f"| {pooled['success_rate']:.3f} ({pooled['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] "

@@ -4,8 +4,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-import pebs.baselines.evaders  # noqa: F401  (registers the player schemas)
-import pebs.baselines.pursuers  # noqa: F401
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 

@@ -145,6 +145,35 @@ class PursuitEvasionEnv(EnvBase):
         """The polygon sub-env ``env_index`` plays in now."""
         return self.bank.polygons[int(self._polygon_index[env_index])]
 
+    # ------------------------------------------------------------------ public state
+    @property
+    def positions(self) -> np.ndarray:
+        """``(B, 2, 2)`` float64 true positions now, ``[sub-env, player (pursuer, evader), (x, y)]``
+        (a copy; the players observe float32 roundings of these)."""
+        return self._positions.copy()
+
+    @property
+    def polygon_indices(self) -> np.ndarray:
+        """``(B,)`` int64: each sub-env's polygon in :attr:`bank` now (a copy)."""
+        return self._polygon_index.copy()
+
+    @property
+    def pool_reflex(self) -> int | None:
+        """Reflex vertices of the current random-polygon pool (the curriculum stage), or None."""
+        return self._pool_reflex
+
+    def restart_sequential_order(self) -> None:
+        """With ``polygon_order="sequential"``: the next reset draws from the pool's first
+        polygon again (episode k of an evaluation plays on pool polygon k % len(pool))."""
+        self._next_sequential = 0
+
+    def rng_state(self) -> dict:
+        """The state of the start-position / polygon-draw generator (for checkpoints)."""
+        return self._rng.bit_generator.state
+
+    def set_rng_state(self, state: dict) -> None:
+        self._rng.bit_generator.state = state
+
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
         b = self.batch_size

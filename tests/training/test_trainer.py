@@ -10,10 +10,11 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import open_dict
 
-import pebs.baselines.evaders  # noqa: F401  (player schemas)
-import pebs.baselines.pursuers  # noqa: F401
 import pebs.config  # noqa: F401
-from pebs.baselines.learned import LearnedPlayer, build_learner
+import pebs.players  # noqa: F401  (player and algorithm schemas)
+from pebs.baselines.learned import LearnedPlayer, load_learner_state
+from pebs.losses.base import EnvInfo, make_learner
+from pebs.players import side_algorithm_config
 from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.trainer import Trainer, run_training, stage_reflex
@@ -61,7 +62,7 @@ def test_resume_restores_parameters_optimisers_and_counters(trained):
     fresh = Trainer(smoke_config("train.epochs=4"), run_dir)
     assert fresh.resume()
     assert (fresh.epoch, fresh.env_steps, fresh.updates) == (trainer.epoch, trainer.env_steps, trainer.updates)
-    assert fresh.env.base_env._pool_reflex == trainer.env.base_env._pool_reflex
+    assert fresh.env.base_env.pool_reflex == trainer.env.base_env.pool_reflex
     assert fresh.history == trainer.history
     for agent, learner in trainer.learners.items():
         restored = fresh.learners[agent]
@@ -87,9 +88,9 @@ def test_resume_without_checkpoint_says_so(tmp_path):
 def test_checkpoint_that_does_not_fit_is_a_clear_error(trained):
     _, run_dir, _ = trained
     cfg = smoke_config("algo.hidden=32")
-    learner = build_learner(cfg.algo, "pursuer", 64)
-    with pytest.raises(ValueError, match="does not fit the pursuer's networks"):
-        LearnedPlayer.load_into(learner, run_dir, "pursuer")
+    learner = make_learner(side_algorithm_config(cfg, "pursuer"), ("pursuer",), EnvInfo(64))
+    with pytest.raises(ValueError, match="does not fit the sac_pebs networks of the pursuer: .* has shape"):
+        load_learner_state(learner, run_dir, "pursuer")
 
 
 def test_learned_players_load_into_pebs_eval(trained, tmp_path):
@@ -98,11 +99,15 @@ def test_learned_players_load_into_pebs_eval(trained, tmp_path):
     for side, other in (("pursuer", "evader=static"), ("evader", "pursuer=random")):
         out = subprocess.run(
             [str(bin_dir / "pebs-eval"), f"{side}=learned", f"{side}.checkpoint={run_dir}", other,
-             "env.resolution=64", "eval.episodes=3", "eval.progress=false", f"hydra.run.dir={tmp_path / side}"],
+             "eval.episodes=3", "env.pool_size=3", "eval.progress=false", f"hydra.run.dir={tmp_path / side}"],
             capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr
+        assert f"note: env.resolution=64, from the {side} checkpoint" in out.stdout  # the user did not say
         result = json.loads((tmp_path / side / "eval.json").read_text())
         assert result["episodes"] == 3 and result[side] == "learned"
+        step = result["players"][side]["step"]
+        assert step in (4, 6)  # the resume test may have carried the run on to epoch 6
+        assert result["players"][side]["label"] == f"sac_pebs@{run_dir} (epoch {step})"
         assert 0.0 <= result[f"{side}_belief_iou"] <= 1.0
 
 
@@ -113,7 +118,7 @@ def test_sampling_learned_player_repeats_per_eval_seed(trained, tmp_path):
     for k in range(2):  # the default samples the policy; the seed fixes the samples
         out = subprocess.run(
             [str(bin_dir / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=random",
-             "env.resolution=64", "eval.episodes=4", "eval.progress=false", "eval.seed=3",
+             "env.resolution=64", "eval.episodes=4", "env.pool_size=4", "eval.progress=false", "eval.seed=3",
              f"hydra.run.dir={tmp_path / str(k)}"],
             capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stderr
@@ -187,7 +192,7 @@ def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path):
     demos = buffer[:][buffer[:]["pursuer", "expert"].reshape(-1)]
     from pebs.envs.transforms import BeliefImages
     batch = BeliefImages(trainer.bank, agents=("pursuer",))(demos.clone())
-    losses = [learner.update(batch.clone())["loss_imitation"] for _ in range(15)]
+    losses = [learner.update(batch.clone())["pursuer/loss_imitation"] for _ in range(15)]
     assert losses[-1] < losses[0]  # the actor moves towards the expert's targets
     trainer.close()
 
@@ -197,7 +202,7 @@ def test_imitation_gradient_reaches_the_encoder_only_when_asked(into_belief):
     from pebs.losses.sac_pebs import SACPEBSLearner
 
     torch.manual_seed(0)
-    learner = SACPEBSLearner("pursuer", 64, imitation_weight=1.0, imitation_into_belief=into_belief)
+    learner = SACPEBSLearner(("pursuer",), EnvInfo(64), imitation_weight=1.0, imitation_into_belief=into_belief)
     env = make_env(batch_size=6, pool_size=2, resolution=64, n_reflex=5)
     batch = env.reset()
     batch["pursuer", "action"] = torch.rand(6, 2) * 2 - 1

@@ -1,0 +1,17 @@
+# SAC on the observation vector alone (schema: pebs.losses.sac_baselines.SACMLPLearner.Params);
+# the floor of every learned table. The SAC settings are sac_pebs's.
+defaults:
+  - sac_mlp_schema
+  - _self_
+
+name: sac_mlp
+hidden: 256                 # actor / critic MLP width
+gamma: 0.99                 # discount per decision
+tau: 0.005                  # target-network soft-update rate
+actor_lr: 3.0e-4            # Adam learning rate, actor
+critic_lr: 3.0e-4           # Adam learning rate, twin critics
+alpha_lr: 3.0e-4            # Adam learning rate, SAC temperature
+alpha_init: 0.01            # initial SAC temperature; small because rewards per step are ~1/T (README)
+max_grad_norm: 10.0         # gradient clipping (global norm)
+imitation_weight: 0.0       # behaviour cloning of the scripted experts' actions (needs train.expert_share > 0)
+actor_relative: false       # true: the policy's target is centred on the own position (action still absolute)

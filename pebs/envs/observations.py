@@ -1,0 +1,199 @@
+"""Inputs of the feed-forward baselines computed from the env's compact state (SPEC §7).
+
+- :func:`lidar_ranges` / :class:`LidarRanges`: K range readings from the own position to the
+  walls of W, ray k at angle 2πk/K from +x (counter-clockwise), in unit-square units, exact
+  (float64 ray-edge intersection against every edge, compiled and parallel over points).
+- :func:`sample_region_points` / :class:`RegionPoints`: M points drawn uniformly from the
+  player's contaminated region C (a set pixel of the bit-packed region, then uniform inside
+  that pixel), in unit-square coordinates (x, y); pixel (row i, column j) spans
+  x in [j/R, (j+1)/R), y in [i/R, (i+1)/R) (SPEC §1).
+
+Both transforms read only ``"polygon_index"``, ``(agent, "observation")`` and
+``(agent, "contaminated")``, so, like :class:`~pebs.envs.transforms.BeliefImages`, the same
+code runs where a policy acts and on a replay-buffer sample (``forward`` fills the root
+and ``"next"``): the buffer stores the compact state only.
+"""
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+import shapely
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs.transforms import Transform
+
+from pebs.envs.geometry import as_vertices
+from pebs.envs.polygon_bank import PolygonBank
+from pebs.envs.transforms import unpack_bits_torch
+
+__all__ = ["lidar_ranges", "lidar_ranges_banked", "sample_region_points", "LidarRanges", "RegionPoints"]
+
+
+@numba.njit(cache=True, parallel=True)
+def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
+    """``(B, K)`` float64 distances: point b's rays against polygon ``polygon_index[b]``'s edges.
+
+    ``vertices (P, Vmax, 2)`` CCW, ``n_vertices (P,)``, ``polygon_index (B,)``, ``points (B, 2)``.
+    A ray that meets no edge (a point outside W) reads ``inf``.
+    """
+    n = points.shape[0]
+    out = np.full((n, n_rays), np.inf)
+    for b in numba.prange(n):
+        p = polygon_index[b]
+        nv = n_vertices[p]
+        px = points[b, 0]
+        py = points[b, 1]
+        for k in range(n_rays):
+            angle = 2.0 * math.pi * k / n_rays
+            dx = math.cos(angle)
+            dy = math.sin(angle)
+            best = np.inf
+            for e in range(nv):
+                ax = vertices[p, e, 0]
+                ay = vertices[p, e, 1]
+                f = e + 1 if e + 1 < nv else 0
+                ex = vertices[p, f, 0] - ax
+                ey = vertices[p, f, 1] - ay
+                denom = dx * ey - dy * ex
+                if denom == 0.0:  # ray parallel to the edge: it meets it only end-on, at a vertex
+                    continue       # that the neighbouring edges also hold
+                wx = ax - px
+                wy = ay - py
+                t = (wx * ey - wy * ex) / denom
+                s = (wx * dy - wy * dx) / denom
+                if t >= 0.0 and 0.0 <= s <= 1.0 and t < best:
+                    best = t
+            out[b, k] = best
+    return out
+
+
+def lidar_ranges(polygon: shapely.Polygon, points: np.ndarray, n_rays: int) -> np.ndarray:
+    """Range readings ``[N, n_rays]`` float64 from each point ``[N, 2]`` (inside ``polygon``)
+    to its walls: ray k at angle 2πk/n_rays from +x, distances in unit-square units."""
+    if n_rays < 1:
+        raise ValueError(f"n_rays={n_rays} must be at least 1")
+    vertices = as_vertices(polygon)
+    points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
+    return _lidar_kernel(vertices[None], np.array([len(vertices)]), np.zeros(len(points), dtype=np.int64),
+                         points, int(n_rays))
+
+
+def lidar_ranges_banked(bank: PolygonBank, polygon_index: np.ndarray, points: np.ndarray, n_rays: int) -> np.ndarray:
+    """:func:`lidar_ranges` for a batch over banked polygons: ``[B]``, ``[B, 2]`` -> ``[B, n_rays]``."""
+    return _lidar_kernel(bank.vertices, bank.n_vertices, np.ascontiguousarray(polygon_index, dtype=np.int64),
+                         np.ascontiguousarray(points, dtype=np.float64), int(n_rays))
+
+
+def sample_region_points(contaminated: torch.Tensor, n_points: int, generator: torch.Generator | None = None,
+                         resolution: int | None = None) -> torch.Tensor:
+    """``n_points`` points drawn uniformly from each bit-packed region.
+
+    Args:
+        contaminated: ``[B, R, W]`` int64 bit words (column j = bit j % 64 of word j // 64).
+        n_points: points M per region.
+        generator: torch generator on ``contaminated``'s device (seeded: the same draws again).
+        resolution: R (default: the number of rows).
+
+    Returns ``[B, M, 2]`` float32 (x, y) in the unit square: a set pixel drawn uniformly (with
+    replacement), then a uniform point inside it. An empty region (never in the env: C holds
+    the opponent's pixel or the disk around a seen opponent) gives zeros.
+    """
+    resolution = contaminated.shape[-2] if resolution is None else resolution
+    batch = contaminated.shape[0]
+    weights = unpack_bits_torch(contaminated, resolution).reshape(batch, -1).float()
+    empty = weights.sum(-1) == 0
+    weights[empty] = 1.0  # multinomial needs mass; these rows are zeroed below
+    pixel = torch.multinomial(weights, n_points, replacement=True, generator=generator)
+    offset = torch.rand((batch, n_points, 2), generator=generator, device=contaminated.device)
+    row = torch.div(pixel, resolution, rounding_mode="floor")
+    column = pixel - row * resolution
+    points = (torch.stack([column, row], dim=-1).float() + offset) / resolution
+    points[empty] = 0.0
+    return points
+
+
+class _CompactStateTransform(Transform):
+    """A transform that computes ``(agent, out_name)`` from the compact state of a tensordict:
+    in an env (``_call`` / ``_reset``) and on a stored batch (``forward``: root and ``"next"``)."""
+
+    out_name = ""
+
+    def __init__(self, agents, in_names):
+        agents = tuple(agents)
+        in_keys = ["polygon_index"] + [(a, k) for a in agents for k in in_names]
+        super().__init__(in_keys=in_keys, out_keys=[(a, self.out_name) for a in agents])
+        self.agents = agents
+
+    def compute(self, td: TensorDictBase, agent: str) -> torch.Tensor:
+        raise NotImplementedError
+
+    def fill(self, td: TensorDictBase) -> TensorDictBase:
+        for agent in self.agents:
+            td.set((agent, self.out_name), self.compute(td, agent))
+        return td
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self.fill(next_tensordict)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        return self.fill(tensordict_reset)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if (self.agents[0], "observation") in tensordict.keys(include_nested=True):
+            self.fill(tensordict)
+        nxt = tensordict.get("next", None)
+        if nxt is not None and (self.agents[0], "observation") in nxt.keys(include_nested=True):
+            self.fill(nxt)
+        return tensordict
+
+
+class LidarRanges(_CompactStateTransform):
+    """``(agent, "lidar")`` float32 ``[B, K]``: :func:`lidar_ranges` from the own position."""
+
+    out_name = "lidar"
+
+    def __init__(self, bank: PolygonBank, n_rays: int = 32, agents=("pursuer", "evader")):
+        if n_rays < 1:
+            raise ValueError(f"n_rays={n_rays} must be at least 1")
+        super().__init__(agents, ("observation",))
+        self.bank = bank
+        self.n_rays = int(n_rays)
+
+    def compute(self, td: TensorDictBase, agent: str) -> torch.Tensor:
+        position = td.get((agent, "observation"))[..., 0:2]
+        index = td.get("polygon_index")
+        batch_shape = index.shape
+        ranges = lidar_ranges_banked(self.bank, index.reshape(-1).cpu().numpy(),
+                                     position.reshape(-1, 2).detach().cpu().double().numpy(), self.n_rays)
+        return torch.from_numpy(ranges.astype(np.float32)).reshape(*batch_shape, self.n_rays).to(position.device)
+
+
+class RegionPoints(_CompactStateTransform):
+    """``(agent, "region_points")`` float32 ``[B, M, 2]``: :func:`sample_region_points` of the
+    player's own contaminated region, from a generator seeded with ``seed`` (one per device)."""
+
+    out_name = "region_points"
+
+    def __init__(self, resolution: int, n_points: int = 32, seed: int = 0, agents=("pursuer", "evader")):
+        if n_points < 1:
+            raise ValueError(f"n_points={n_points} must be at least 1")
+        super().__init__(agents, ("contaminated",))
+        self.resolution = int(resolution)
+        self.n_points = int(n_points)
+        self.seed = int(seed)
+        self._generators: dict[str, torch.Generator] = {}
+
+    def generator(self, device: torch.device) -> torch.Generator:
+        key = str(device)
+        if key not in self._generators:
+            self._generators[key] = torch.Generator(device=device).manual_seed(self.seed)
+        return self._generators[key]
+
+    def compute(self, td: TensorDictBase, agent: str) -> torch.Tensor:
+        region = td.get((agent, "contaminated"))
+        batch_shape = region.shape[:-2]
+        flat = region.reshape(-1, *region.shape[-2:])
+        points = sample_region_points(flat, self.n_points, self.generator(flat.device), self.resolution)
+        return points.reshape(*batch_shape, self.n_points, 2)

@@ -1,0 +1,226 @@
+"""The learner seam: what a training algorithm declares, and the registry of algorithms.
+
+A learner owns the networks, losses and optimisers of the side(s) it trains. The trainer
+(:mod:`pebs.trainer`) and the learned player (:mod:`pebs.baselines.learned`) call only what
+:class:`Learner` declares:
+
+- ``agents``: the sides it plays (``("pursuer",)``, ``("evader",)``, or both);
+- :meth:`stored_keys`: the compact keys a transition of its replay buffer keeps;
+- :meth:`input_transform`: the transform that computes its inputs from the env's compact
+  state (``"polygon_index"``, own position, bit-packed region), run on replay samples, and
+  inside :meth:`policy` for inputs the env does not render itself (the env renders images);
+- :meth:`make_sampler`: its replay sampler (``None``: uniform);
+- :meth:`update`: one gradient step on a sampled batch -> scalars named ``"<agent>/<metric>"``;
+- :meth:`policy`: the acting module of one side (reads the env's tensordict, writes
+  ``(agent, "action")``);
+- :meth:`training_state` / :meth:`load_training_state`: models, targets, optimisers;
+- optional :meth:`acting_metrics` (per-row scalars on the states it acted in, e.g. PEBS's
+  held-out belief IoU) and :meth:`figures` (pictures from a sampled batch).
+
+Registry: ``@register_algorithm("sac_cnn")`` on a subclass adds it to :data:`ALGORITHMS` and
+stores its Hydra schema ``<name>_schema`` in config group ``algo`` (``_target_``, ``name`` and
+the fields of its ``Params`` dataclass): the dataclass *is* the schema, so every
+hyper-parameter is declared once and a misspelt key fails at start-up. ``conf/algo/<name>.yaml``
+lists the schema first and documents each value.
+"""
+from __future__ import annotations
+
+import typing
+from collections.abc import Mapping, Sequence
+from dataclasses import MISSING, asdict, dataclass, field, fields, make_dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import torch
+from hydra.core.config_store import ConfigStore
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from tensordict.utils import NestedKey
+from torch import nn
+
+__all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner",
+           "algorithm_config", "ComputeInputs"]
+
+ALGORITHMS: dict[str, type["Learner"]] = {}
+
+
+@dataclass(frozen=True)
+class EnvInfo:
+    """The env settings a learner's networks and inputs depend on (saved in its checkpoints)."""
+
+    resolution: int  # raster size R of the images and regions (pixels)
+    action_repeat: int = 1  # moves per decision the policy was trained with
+    self_radius_px: float = 2.0  # own-position disk in the images (pixels)
+
+    @classmethod
+    def from_env_config(cls, env_config) -> "EnvInfo":
+        return cls(int(env_config.resolution), int(env_config.action_repeat), float(env_config.self_radius_px))
+
+
+class Learner(nn.Module):
+    """Base class of the training algorithms (see the module docstring).
+
+    Args:
+        agents: the sides it trains, e.g. ``("pursuer",)``.
+        env_info: :class:`EnvInfo` of the env it trains in.
+        seed: seed of its own random draws (e.g. sampled inputs).
+        **params: the fields of its ``Params`` dataclass.
+    """
+
+    name: ClassVar[str] = ""
+
+    @dataclass
+    class Params:
+        pass
+
+    #: whether one instance must own both sides (``maddpg``); per-player learners are built once per side
+    owns_both_sides: ClassVar[bool] = False
+
+    def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, **params):
+        super().__init__()
+        self.agents = tuple(agents)
+        self.env_info = env_info
+        self.seed = int(seed)
+        self.params = self.Params(**params)
+
+    # ------------------------------------------------------------------ declared
+    @property
+    def uses_demonstrations(self) -> bool:
+        """Whether its buffer also keeps the transitions a scripted expert played on its side,
+        flagged ``(agent, "expert")`` (behaviour cloning)."""
+        return False
+
+    def stored_keys(self) -> list[NestedKey]:
+        """The compact keys a transition keeps (everything else is recomputed at sampling)."""
+        keys: list[NestedKey] = ["polygon_index", ("next", "polygon_index")]
+        for agent in self.agents:
+            keys += [(agent, "observation"), (agent, "contaminated"), (agent, "action"),
+                     ("next", agent, "observation"), ("next", agent, "contaminated"),
+                     ("next", agent, "reward"), ("next", agent, "done"), ("next", agent, "terminated")]
+            if self.uses_demonstrations:
+                keys.append((agent, "expert"))
+        return keys
+
+    def input_transform(self, bank):
+        """The transform computing its inputs from a stored batch's compact state, or ``None``."""
+        return None
+
+    def make_sampler(self):
+        """Its replay sampler (``None``: TorchRL's uniform ``RandomSampler``)."""
+        return None
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One gradient step on ``batch`` (its inputs computed); scalars ``"<agent>/<metric>"``."""
+        raise NotImplementedError
+
+    def policy(self, agent: str, bank=None) -> TensorDictModuleBase:
+        """Acting module of ``agent``: the env's tensordict -> ``(agent, "action")``.
+
+        ``bank``: the env's polygon bank, for inputs computed from the map (lidar)."""
+        raise NotImplementedError
+
+    def training_state(self) -> dict:
+        """Models, target networks and optimiser states."""
+        return {"modules": self.state_dict(),
+                "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+
+    def load_training_state(self, state: dict) -> None:
+        self.load_state_dict(state["modules"])
+        for key, optimizer in self.optimizers.items():
+            optimizer.load_state_dict(state["optimizers"][key])
+
+    def acting_metrics(self, td: TensorDictBase, agent: str) -> dict[str, torch.Tensor]:
+        """Per-row scalars ``[B]`` on the states ``agent`` just acted in (after :meth:`policy`)."""
+        return {}
+
+    def figures(self, batch: TensorDictBase, run_dir: Path) -> list[Path]:
+        """Pictures of a sampled batch (its inputs computed) written into ``run_dir``."""
+        return []
+
+    def describe(self) -> dict:
+        """The algorithm config that rebuilds it: ``_target_``, ``name`` and its parameters."""
+        return {"_target_": f"{type(self).__module__}.{type(self).__qualname__}", "name": self.name,
+                **asdict(self.params)}
+
+
+class ComputeInputs(TensorDictModuleBase):
+    """A compact-state transform (:mod:`pebs.envs.observations`) as the first module of a policy."""
+
+    def __init__(self, transform):
+        super().__init__()
+        self.transform = transform
+        self.in_keys = list(transform.in_keys)
+        self.out_keys = list(transform.out_keys)
+
+    def forward(self, td: TensorDictBase) -> TensorDictBase:
+        return self.transform.fill(td)
+
+
+def register_algorithm(name: str):
+    """Class decorator: add a :class:`Learner` subclass to :data:`ALGORITHMS` and store its
+    Hydra schema ``<name>_schema`` in config group ``algo``."""
+
+    def decorate(cls):
+        cls.name = name
+        ALGORITHMS[name] = cls
+        hints = typing.get_type_hints(cls.Params)
+        spec = [
+            ("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}")),
+            ("name", str, field(default=name)),
+        ]
+        for f in fields(cls.Params):
+            default = (field(default_factory=f.default_factory) if f.default is MISSING
+                       else field(default=f.default))
+            spec.append((f.name, hints[f.name], default))
+        cls.Schema = make_dataclass(f"{cls.__name__}Schema", spec)
+        ConfigStore.instance().store(group="algo", name=f"{name}_schema", node=cls.Schema)
+        return cls
+
+    return decorate
+
+
+def algorithm_class(name: str, target: str | None = None) -> type[Learner]:
+    """The learner class of algorithm ``name`` (its ``_target_`` imported first, so a user's
+    module registers itself); one sentence listing the registered names otherwise."""
+    if target:
+        import hydra
+
+        try:
+            hydra.utils.get_class(target)
+        except Exception as error:  # hydra wraps import errors in its own
+            raise ValueError(f"algorithm {name!r}: cannot import its class {target!r} ({error}).") from None
+    if name not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {name!r}; registered algorithms: {', '.join(sorted(ALGORITHMS))}.")
+    return ALGORITHMS[name]
+
+
+def algorithm_config(name: str, base: Mapping | None = None, overrides: Mapping | None = None) -> dict:
+    """The full config of algorithm ``name``: its registered defaults, updated by ``base`` (a
+    config of the same algorithm, e.g. the ``algo`` group) and then ``overrides``; unknown
+    keys are one sentence listing the valid ones."""
+    cls = algorithm_class(name, (base or {}).get("_target_"))
+    config = {"_target_": f"{cls.__module__}.{cls.__qualname__}", "name": name,
+              **asdict(cls.Params())}
+    for source in (base or {}), (overrides or {}):
+        unknown = sorted(set(source) - set(config))
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; "
+                             f"valid parameters: {', '.join(k for k in config if k not in ('_target_', 'name'))}.")
+        config.update(source)
+    return config
+
+
+def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed: int = 0) -> Learner:
+    """A learner from an algorithm config (``name``, optional ``_target_``, parameters)."""
+    config = dict(config)
+    name = config.pop("name")
+    cls = algorithm_class(name, config.pop("_target_", None))
+    valid = {f.name for f in fields(cls.Params)}
+    unknown = sorted(set(config) - valid)
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; "
+                         f"valid parameters: {', '.join(sorted(valid))}.")
+    if cls.owns_both_sides and len(agents) != 2:
+        raise ValueError(f"algorithm {name!r} trains both players; set pursuer=learned and evader=learned, "
+                         f"both with {name}.")
+    return cls(agents, env_info, seed=seed, **config)

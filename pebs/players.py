@@ -1,0 +1,60 @@
+"""Every player from its config group entry: scripted (``pursuer=rls``) or learned.
+
+A side's entry is a ``pursuer`` / ``evader`` group file (``_target_``, ``name``, parameters).
+A learned side (``name: learned``) names its algorithm with ``algo`` (null: the ``algo``
+group's choice, so ``algo=X`` sets both sides) and may override its hyper-parameters with
+``params`` (``+pursuer.params.hidden=128``): :func:`side_algorithm_config`.
+"""
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+import pebs.baselines  # noqa: F401  (registers the scripted players)
+import pebs.losses  # noqa: F401  (registers the algorithms)
+from pebs.losses.base import algorithm_config
+
+__all__ = ["build_player", "needs_full_visibility", "side_algorithm_config", "is_learned", "player_label"]
+
+
+def is_learned(player_cfg) -> bool:
+    return player_cfg is not None and player_cfg.get("name") == "learned"
+
+
+def build_player(player_cfg: DictConfig, agent: str, env, seed: int):
+    """Instantiate a player from its config group entry (``_target_``, ``name``, params)."""
+    params = OmegaConf.to_container(player_cfg, resolve=True)
+    params.pop("name", None)
+    player_class = hydra.utils.get_class(params.pop("_target_"))
+    return player_class(agent=agent, bank=env.base_env.bank, env_config=env.base_env.config, seed=seed, **params)
+
+
+def needs_full_visibility(player_cfg: DictConfig) -> bool:
+    target = player_cfg.get("_target_")
+    return bool(target and getattr(hydra.utils.get_class(target), "needs_full_visibility", False))
+
+
+def player_label(player, player_cfg) -> str:
+    """How tables name a player: its algorithm and run for a learned one, else its name."""
+    return getattr(player, "label", None) or player_cfg.name
+
+
+def side_algorithm_config(cfg: DictConfig, agent: str) -> dict:
+    """The algorithm config of a learned side: the side's ``algo`` (default: the ``algo``
+    group's), its registered defaults updated by the ``algo`` group's values for the keys it
+    shares with it (a preset's ``algo.hidden`` or ``algo.imitation_weight`` reaches a side
+    that plays another algorithm too), then the side's ``params``."""
+    side = cfg[agent]
+    if not is_learned(side):
+        raise ValueError(f"{agent}={side.name} is scripted; an algorithm belongs to a learned side "
+                         f"({agent}=learned {agent}.algo=...).")
+    group = OmegaConf.to_container(cfg.algo, resolve=True) if cfg.get("algo") is not None else None
+    name = side.get("algo") or (group or {}).get("name")
+    if not name:
+        raise ValueError(f"{agent}=learned names no algorithm; set algo=<name> or {agent}.algo=<name>.")
+    overrides = OmegaConf.to_container(side.params, resolve=True) if side.get("params") else {}
+    if group is not None and group.get("name") == name:
+        return algorithm_config(name, group, overrides)
+    shared = algorithm_config(name)
+    shared.update({k: v for k, v in (group or {}).items() if k in shared and k not in ("_target_", "name")})
+    return algorithm_config(name, shared, overrides)

@@ -1,0 +1,105 @@
+"""The baselines' inputs from the compact state: exact lidar ranges, points sampled in C."""
+import math
+
+import numpy as np
+import pytest
+import shapely
+import torch
+
+from pebs.envs import make_env
+from pebs.envs.geometry import polygon_vertices
+from pebs.envs.observations import LidarRanges, RegionPoints, lidar_ranges, sample_region_points
+from pebs.envs.polygons import random_polygon
+from pebs.envs.raster import unpack_bits
+from pebs.envs.transforms import unpack_bits_torch
+
+
+def lidar_reference(vertices: np.ndarray, point: np.ndarray, n_rays: int) -> np.ndarray:
+    """Float64 ray-segment intersection against every edge, in plain numpy."""
+    a = vertices
+    b = np.roll(vertices, -1, axis=0)
+    out = np.empty(n_rays)
+    for k in range(n_rays):
+        d = np.array([math.cos(2 * math.pi * k / n_rays), math.sin(2 * math.pi * k / n_rays)])
+        e = b - a
+        w = a - point
+        denom = d[0] * e[:, 1] - d[1] * e[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (w[:, 0] * e[:, 1] - w[:, 1] * e[:, 0]) / denom
+            s = (w[:, 0] * d[1] - w[:, 1] * d[0]) / denom
+        hit = (denom != 0) & (t >= 0) & (s >= 0) & (s <= 1)
+        out[k] = t[hit].min()
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_lidar_ranges_equal_the_float64_reference_on_random_polygons(seed):
+    polygon = random_polygon(30, 10, seed=seed)
+    vertices = polygon_vertices(polygon)
+    rng = np.random.default_rng(seed)
+    minx, miny, maxx, maxy = polygon.bounds
+    points = rng.uniform([minx, miny], [maxx, maxy], size=(400, 2))
+    points = points[shapely.contains_xy(polygon, points[:, 0], points[:, 1])][:60]
+    ranges = lidar_ranges(polygon, points, 32)
+    assert ranges.shape == (len(points), 32) and ranges.dtype == np.float64
+    for point, row in zip(points, ranges):
+        np.testing.assert_allclose(row, lidar_reference(vertices, point, 32), rtol=0, atol=1e-12)
+    # the end of every ray lies on the boundary, and the segment to it inside W
+    angles = 2 * np.pi * np.arange(32) / 32
+    ends = points[:, None, :] + ranges[..., None] * np.stack([np.cos(angles), np.sin(angles)], -1)
+    assert np.abs(shapely.distance(polygon.exterior, shapely.points(ends.reshape(-1, 2)))).max() < 1e-12
+    assert np.all(ranges > 0)
+
+
+def test_lidar_in_a_square_from_its_centre():
+    square = shapely.Polygon([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)])
+    ranges = lidar_ranges(square, np.array([[0.5, 0.5]]), 8)[0]
+    np.testing.assert_allclose(ranges, [0.4, 0.4 * math.sqrt(2)] * 4, atol=1e-12)
+
+
+def test_sampled_points_lie_in_a_pixel_of_the_region_and_repeat_per_seed():
+    env = make_env(batch_size=6, pool_size=3, resolution=64, n_vertices=20, n_reflex=5, seed=2)
+    td = env.reset()
+    for _ in range(5):  # let the regions grow, differ and collapse
+        for agent in ("pursuer", "evader"):
+            td[agent, "action"] = torch.rand(6, 2) * 2 - 1
+        td = env.step(td)["next"]
+    region = td["pursuer", "contaminated"]
+    points = sample_region_points(region, 500, torch.Generator().manual_seed(0))
+    assert points.shape == (6, 500, 2) and points.dtype == torch.float32
+    mask = unpack_bits_torch(region, 64)
+    column = (points[..., 0] * 64).long().clamp(0, 63)
+    row = (points[..., 1] * 64).long().clamp(0, 63)
+    assert mask[torch.arange(6)[:, None], row, column].all()
+    # every set pixel is drawn with the same chance: a region's pixels all show up
+    for b in range(6):
+        assert len(set((row[b] * 64 + column[b]).tolist())) >= min(int(mask[b].sum()), 500) * 0.5
+    again = sample_region_points(region, 500, torch.Generator().manual_seed(0))
+    assert torch.equal(points, again)
+
+
+def test_a_revealed_disk_is_where_the_points_fall():
+    bits = np.zeros((1, 64, 1), dtype=np.uint64)
+    bits[0, 30, 0] = np.uint64(0b111 << 20)  # three pixels of row 30
+    region = torch.from_numpy(bits.view(np.int64))
+    points = sample_region_points(region, 64, torch.Generator().manual_seed(1))
+    assert torch.all((points[..., 1] >= 30 / 64) & (points[..., 1] < 31 / 64))
+    assert torch.all((points[..., 0] >= 20 / 64) & (points[..., 0] < 23 / 64))
+    assert unpack_bits(bits[0], 64).sum() == 3
+
+
+def test_transforms_fill_a_stored_batch_root_and_next():
+    env = make_env(batch_size=4, pool_size=2, resolution=64, n_vertices=20, n_reflex=5, seed=0)
+    td = env.rand_step(env.reset())
+    stored = td.select("polygon_index", ("pursuer", "observation"), ("pursuer", "contaminated"),
+                       ("next", "polygon_index"), ("next", "pursuer", "observation"),
+                       ("next", "pursuer", "contaminated"))
+    LidarRanges(env.base_env.bank, 16, agents=("pursuer",))(stored)
+    RegionPoints(64, 8, seed=0, agents=("pursuer",))(stored)
+    assert stored["pursuer", "lidar"].shape == (4, 16) and stored["next", "pursuer", "lidar"].shape == (4, 16)
+    assert stored["next", "pursuer", "region_points"].shape == (4, 8, 2)
+    own = stored["pursuer", "observation"][:, :2].double().numpy()
+    for b in range(4):
+        polygon = env.base_env.bank.polygons[int(stored["polygon_index"][b])]
+        np.testing.assert_allclose(stored["pursuer", "lidar"][b].numpy(), lidar_ranges(polygon, own[b:b + 1], 16)[0],
+                                   rtol=1e-6)

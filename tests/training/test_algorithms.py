@@ -1,0 +1,148 @@
+"""Every registered algorithm through the learner seam: a few smoke epochs, the resume round
+trip, and pebs-eval loading it without ``algo=`` or ``env.resolution=``. A new algorithm is
+tested by being registered."""
+import json
+import subprocess
+import sys
+from dataclasses import fields
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+import pebs.config  # noqa: F401
+import pebs.players  # noqa: F401  (player and algorithm schemas)
+from pebs.cli.common import CONFIG_PATH
+from pebs.losses import ALGORITHMS
+from pebs.trainer import Trainer, run_training
+
+BIN = Path(sys.executable).parent
+
+
+def config(*overrides):
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
+        return compose(config_name="train", overrides=["experiment=smoke", "train.epochs=2", "train.eval_every=0",
+                                                       "train.plots=false", *overrides])
+
+
+def assert_same_training_state(a, b):
+    for agent, learner in a.learners.items():
+        restored = b.learners[agent]
+        for (name, x), (_, y) in zip(learner.state_dict().items(), restored.state_dict().items()):
+            assert torch.equal(x, y), name
+        for key, optimizer in learner.optimizers.items():
+            sa, sb = optimizer.state_dict()["state"], restored.optimizers[key].state_dict()["state"]
+            assert sa.keys() == sb.keys() and len(sa) > 0, key
+            for index in sa:
+                for field in ("exp_avg", "exp_avg_sq", "step"):
+                    assert torch.equal(sa[index][field], sb[index][field])
+
+
+def test_every_conf_algo_file_is_a_registered_algorithm():
+    files = sorted(p.stem for p in (Path(CONFIG_PATH) / "algo").glob("*.yaml"))
+    assert files == sorted(ALGORITHMS)
+
+
+# small encoders keep the test fast; each applies to the algorithms that have the key
+SMALL = {"encoder_channels": 8, "feature_dim": 16, "belief_dim": 16, "n_rays": 8, "n_samples": 8}
+
+
+def small(name):
+    keys = {f.name for f in fields(ALGORITHMS[name].Params)}
+    return [f"algo.{k}={v}" for k, v in SMALL.items() if k in keys]
+
+
+@pytest.mark.parametrize("name", sorted(ALGORITHMS))
+def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path):
+    run_dir = tmp_path / "run"
+    overrides = [f"algo={name}", "train.expert_share=0.25", "algo.imitation_weight=1", *small(name)]
+    trainer = run_training(config(*overrides), run_dir)
+    assert trainer.epoch == 2 and trainer.updates == {"pursuer": 4, "evader": 4}
+    for agent in ("pursuer", "evader"):
+        assert trainer.sides[agent].name == name
+    history = trainer.history[-1]
+    assert all(torch.isfinite(torch.tensor(history[f"{a}/loss_qvalue"])) for a in ("pursuer", "evader"))
+    # resume: parameters, optimiser states and counters survive the round trip
+    fresh = Trainer(config(*overrides), run_dir)
+    assert fresh.resume()
+    assert (fresh.epoch, fresh.env_steps, fresh.updates) == (trainer.epoch, trainer.env_steps, trainer.updates)
+    assert_same_training_state(trainer, fresh)
+    fresh.close()
+    # pebs-eval rebuilds it from the checkpoint alone: no algo=, no env.resolution=
+    out = subprocess.run([str(BIN / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=rash",
+                          "eval.episodes=2", "env.batch_size=2", "env.pool_size=2", "eval.progress=false",
+                          f"hydra.run.dir={tmp_path / 'eval'}"], capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    result = json.loads((tmp_path / "eval" / "eval.json").read_text())
+    assert result["players"]["pursuer"]["algo"] == name
+    assert result["players"]["pursuer"]["label"] == f"{name}@{run_dir} (epoch 2)"
+    assert result["config"]["env"]["resolution"] == 64
+
+
+def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path):
+    cfg = config("pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8",
+                 "+pursuer.params.feature_dim=16")
+    trainer = run_training(cfg, tmp_path)
+    pursuer, evader = trainer.sides["pursuer"], trainer.sides["evader"]
+    assert (pursuer.name, evader.name) == ("sac_cnn", "sac_mlp_lidar")
+    assert pursuer.params.feature_dim == 16 and evader.params.n_rays == 8
+    assert pursuer.params.hidden == evader.params.hidden == 64  # the preset's algo.hidden reaches both
+    assert trainer.updates == {"pursuer": 4, "evader": 4}
+    meta = json.loads(sorted((tmp_path / "checkpoints").glob("epoch*/manifest.json"))[-1].read_text())["metadata"]
+    assert meta["players"]["evader"]["algo"]["n_rays"] == 8 and meta["env"]["resolution"] == 64
+    assert meta["commit"] is None or len(meta["commit"]) >= 40
+
+
+def test_a_frozen_side_is_saved_with_the_run(tmp_path):
+    first = run_training(config("algo=sac_mlp"), tmp_path / "first")
+    second = run_training(config("algo=sac_mlp", f"evader.checkpoint={tmp_path / 'first'}", "evader.frozen=true"),
+                          tmp_path / "second")
+    assert sorted(second.learners) == ["pursuer"] and sorted(second.sides) == ["evader", "pursuer"]
+    meta = json.loads(sorted((tmp_path / "second" / "checkpoints").glob("epoch*/manifest.json"))[-1]
+                      .read_text())["metadata"]
+    assert meta["players"]["evader"]["frozen"] is True and meta["agents"] == ["pursuer"]
+    for (key, a), (_, b) in zip(first.sides["evader"].state_dict().items(),
+                                second.sides["evader"].state_dict().items()):
+        assert torch.equal(a, b), key
+
+
+def run_cli(*args, cwd):
+    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def test_unknown_algorithm_on_a_side_lists_the_registered_ones(tmp_path):
+    out = run_cli("pebs-train", "experiment=smoke", "pursuer.algo=sac_foo", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip() == ("error: unknown algorithm 'sac_foo'; registered algorithms: "
+                                  f"{', '.join(sorted(ALGORITHMS))}.")
+    group = run_cli("pebs-train", "algo=sac_foo", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert group.returncode != 0 and "sac_mlp_lidar" in group.stderr and "Traceback" not in group.stderr
+
+
+def test_an_algorithm_on_a_scripted_side_is_an_error_naming_the_side(tmp_path):
+    out = run_cli("pebs-train", "experiment=smoke", "pursuer=rls", "pursuer.algo=sac_cnn",
+                  f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert out.returncode != 0 and "Traceback" not in out.stderr
+    assert "pursuer.algo" in out.stderr
+
+
+def test_unknown_parameter_of_a_side_is_one_sentence(tmp_path):
+    out = run_cli("pebs-train", "experiment=smoke", "pursuer.algo=sac_mlp", "+pursuer.params.n_rays=8",
+                  f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.startswith("error: unknown parameter(s) n_rays for algorithm 'sac_mlp'; valid parameters: ")
+
+
+def test_checkpoint_of_an_unregistered_algorithm_is_one_sentence(tmp_path):
+    run_training(config("algo=sac_mlp"), tmp_path / "run")
+    manifest = sorted((tmp_path / "run" / "checkpoints").glob("epoch*/manifest.json"))[-1]
+    data = json.loads(manifest.read_text())
+    data["metadata"]["players"]["pursuer"]["algo"]["name"] = "sac_gone"
+    data["metadata"]["players"]["pursuer"]["algo"]["_target_"] = "nowhere.Gone"
+    manifest.write_text(json.dumps(data))
+    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={manifest.parent}", "eval.episodes=2",
+                  "env.pool_size=2",
+                  f"hydra.run.dir={tmp_path / 'eval'}", cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.startswith("error: algorithm 'sac_gone': cannot import its class 'nowhere.Gone'")
