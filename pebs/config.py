@@ -6,7 +6,9 @@ the README's configuration table documents the defaults and why they were chosen
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import typing
+from dataclasses import MISSING as DATACLASS_MISSING
+from dataclasses import dataclass, field, fields, make_dataclass
 
 from omegaconf import MISSING
 from typing import Any, Optional
@@ -165,6 +167,21 @@ class BenchAppConfig(TrainAppConfig):
     bench: BenchConfig = field(default_factory=BenchConfig)
 
 
+def params_schema(cls: type, name: str) -> type:
+    """The Hydra schema of a registered class: ``_target_`` (the class), ``name`` and the fields
+    of its ``Params`` dataclass, with their types and defaults (players, algorithms)."""
+    hints = typing.get_type_hints(cls.Params)
+    spec = [
+        ("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}")),
+        ("name", str, field(default=name)),
+    ]
+    for f in fields(cls.Params):
+        default = (field(default_factory=f.default_factory) if f.default is DATACLASS_MISSING
+                   else field(default=f.default))
+        spec.append((f.name, hints[f.name], default))
+    return make_dataclass(f"{cls.__name__}Schema", spec)
+
+
 def register_configs() -> None:
     """Store the schemas; each group file lists its schema first in its defaults."""
     cs = ConfigStore.instance()
@@ -191,4 +208,5 @@ __all__ = [
     "TrainConfig",
     "TrainAppConfig",
     "register_configs",
+    "params_schema",
 ]

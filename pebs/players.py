@@ -14,7 +14,7 @@ import pebs.baselines  # noqa: F401  (registers the scripted players)
 import pebs.losses  # noqa: F401  (registers the algorithms)
 from pebs.losses.base import algorithm_config
 
-__all__ = ["build_player", "needs_full_visibility", "side_algorithm_config", "is_learned", "player_label"]
+__all__ = ["build_player", "needs_full_visibility", "side_algorithm_config", "is_learned"]
 
 
 def is_learned(player_cfg) -> bool:
@@ -32,11 +32,6 @@ def build_player(player_cfg: DictConfig, agent: str, env, seed: int):
 def needs_full_visibility(player_cfg: DictConfig) -> bool:
     target = player_cfg.get("_target_")
     return bool(target and getattr(hydra.utils.get_class(target), "needs_full_visibility", False))
-
-
-def player_label(player, player_cfg) -> str:
-    """How tables name a player: its algorithm and run for a learned one, else its name."""
-    return getattr(player, "label", None) or player_cfg.name
 
 
 def side_algorithm_config(cfg: DictConfig, agent: str) -> dict:

@@ -91,7 +91,6 @@ class Trainer:
             cfg.env.seed = cfg.train.seed
         self.env = make_env(cfg.env)
         self.bank = self.env.base_env.bank
-        self.resolution = cfg.env.resolution
         self.env_info = EnvInfo.from_env_config(cfg.env)
         self.sides: dict = {}  # every learned side's learner, frozen ones too (they are saved)
         self.learners: dict = {}  # the learners that learn, by the side they play

@@ -24,10 +24,9 @@ lists it first in its defaults, so a misspelt parameter fails at start-up.
 from __future__ import annotations
 
 import math
-import typing
 import weakref
 from collections import OrderedDict
-from dataclasses import MISSING, dataclass, field, fields, make_dataclass
+from dataclasses import dataclass, fields
 
 import numba
 import numpy as np
@@ -36,7 +35,7 @@ from hydra.core.config_store import ConfigStore
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from pebs.config import EnvConfig
+from pebs.config import EnvConfig, params_schema
 from pebs.envs.dynamics import move_point
 from pebs.envs.geodesic import PolygonPaths, point_along_path
 from pebs.envs.geometry import point_in_polygon
@@ -450,6 +449,16 @@ class ScriptedPlayer(TensorDictModuleBase):
         # for a trainer that lets this player play some sub-envs of a batch
         self.active_rows: np.ndarray | None = None
 
+    @property
+    def label(self) -> str:
+        """How tables name this player."""
+        return self.name or type(self).__name__
+
+    @property
+    def metrics(self) -> dict[str, float]:
+        """Scalars over the states it acted in (none for a scripted player; a learned one has some)."""
+        return {}
+
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in vars(self.params).items())
         return f"{type(self).__name__}(agent={self.agent!r}, seed={self.seed}{', ' if params else ''}{params})"
@@ -514,16 +523,7 @@ def register_player(role: str, name: str):
     def decorate(cls):
         cls.role, cls.name = role, name
         _REGISTRY[role][name] = cls
-        hints = typing.get_type_hints(cls.Params)
-        spec = [
-            ("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}")),
-            ("name", str, field(default=name)),
-        ]
-        for f in fields(cls.Params):
-            default = (field(default_factory=f.default_factory) if f.default is MISSING
-                       else field(default=f.default))
-            spec.append((f.name, hints[f.name], default))
-        cls.Schema = make_dataclass(f"{cls.__name__}Schema", spec)
+        cls.Schema = params_schema(cls, name)
         ConfigStore.instance().store(group=role, name=f"{name}_schema", node=cls.Schema)
         return cls
 

@@ -26,7 +26,7 @@ from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes, pooled_summary, summarize
 from pebs.io import atomic_write_json, atomic_write_text, code_commit
 from pebs.paper import PAPER_TABLES, paper_cell, paper_row
-from pebs.players import build_player, is_learned, needs_full_visibility, player_label
+from pebs.players import build_player, is_learned, needs_full_visibility
 
 
 def table_row(pursuer: str, evader: str, full_visibility: bool, summary: dict) -> str:
@@ -102,9 +102,9 @@ def evaluate(cfg: DictConfig) -> dict:
     summary = summarize(episodes)
     players = {}
     for agent, player, player_cfg in (("pursuer", pursuer, cfg.pursuer), ("evader", evader, cfg.evader)):
-        for key, value in getattr(player, "metrics", {}).items():
+        for key, value in player.metrics.items():
             summary[f"{agent}_{key}"] = value
-        players[agent] = {"name": player_cfg.name, "label": player_label(player, player_cfg)}
+        players[agent] = {"name": player_cfg.name, "label": player.label}
         if is_learned(player_cfg):
             players[agent].update(algo=player.learner.name, checkpoint=player.checkpoint, step=player.step)
     directory = run_dir()

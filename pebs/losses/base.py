@@ -25,9 +25,8 @@ lists the schema first and documents each value.
 """
 from __future__ import annotations
 
-import typing
 from collections.abc import Mapping, Sequence
-from dataclasses import MISSING, asdict, dataclass, field, fields, make_dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import ClassVar
 
@@ -37,6 +36,8 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
+
+from pebs.config import params_schema
 
 __all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner",
            "algorithm_config", "ComputeInputs"]
@@ -163,16 +164,7 @@ def register_algorithm(name: str):
     def decorate(cls):
         cls.name = name
         ALGORITHMS[name] = cls
-        hints = typing.get_type_hints(cls.Params)
-        spec = [
-            ("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}")),
-            ("name", str, field(default=name)),
-        ]
-        for f in fields(cls.Params):
-            default = (field(default_factory=f.default_factory) if f.default is MISSING
-                       else field(default=f.default))
-            spec.append((f.name, hints[f.name], default))
-        cls.Schema = make_dataclass(f"{cls.__name__}Schema", spec)
+        cls.Schema = params_schema(cls, name)
         ConfigStore.instance().store(group="algo", name=f"{name}_schema", node=cls.Schema)
         return cls
 

@@ -14,8 +14,10 @@ from hydra import compose, initialize_config_dir
 import pebs.config  # noqa: F401
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH
+from pebs.baselines.learned import learner_from_checkpoint
 from pebs.losses import ALGORITHMS
 from pebs.trainer import Trainer, run_training
+from training_helpers import assert_same_training_state
 
 BIN = Path(sys.executable).parent
 
@@ -24,19 +26,6 @@ def config(*overrides):
     with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
         return compose(config_name="train", overrides=["experiment=smoke", "train.epochs=2", "train.eval_every=0",
                                                        "train.plots=false", *overrides])
-
-
-def assert_same_training_state(a, b):
-    for agent, learner in a.learners.items():
-        restored = b.learners[agent]
-        for (name, x), (_, y) in zip(learner.state_dict().items(), restored.state_dict().items()):
-            assert torch.equal(x, y), name
-        for key, optimizer in learner.optimizers.items():
-            sa, sb = optimizer.state_dict()["state"], restored.optimizers[key].state_dict()["state"]
-            assert sa.keys() == sb.keys() and len(sa) > 0, key
-            for index in sa:
-                for field in ("exp_avg", "exp_avg_sq", "step"):
-                    assert torch.equal(sa[index][field], sb[index][field])
 
 
 def test_every_conf_algo_file_is_a_registered_algorithm():
@@ -134,10 +123,27 @@ def test_unknown_parameter_of_a_side_is_one_sentence(tmp_path):
     assert out.stderr.startswith("error: unknown parameter(s) n_rays for algorithm 'sac_mlp'; valid parameters: ")
 
 
-def test_checkpoint_of_an_unregistered_algorithm_is_one_sentence(tmp_path):
-    run_training(config("algo=sac_mlp"), tmp_path / "run")
+def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path):
+    trainer = run_training(config("algo=sac_mlp"), tmp_path / "run")
     manifest = sorted((tmp_path / "run" / "checkpoints").glob("epoch*/manifest.json"))[-1]
+    # a resolution the user set that the checkpoint contradicts names both
+    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path / 'run'}", "env.resolution=128",
+                  f"hydra.run.dir={tmp_path / 'eval0'}", cwd=tmp_path)
+    assert out.returncode == 2 and out.stderr.strip() == (
+        f"error: env.resolution=128 but the pursuer checkpoint '{manifest.parent}' was trained at resolution 64; "
+        "drop env.resolution or set it to 64.")
+    # a checkpoint written before the learner seam (one algo for every side) still loads
     data = json.loads(manifest.read_text())
+    new_format = data["metadata"]
+    old = dict(data, metadata={"algo": new_format["players"]["pursuer"]["algo"], "resolution": 64,
+                               "agents": ["evader", "pursuer"], "epoch": 2, "env_steps": 128, "action_repeat": 1})
+    manifest.write_text(json.dumps(old))
+    learner, meta = learner_from_checkpoint(manifest.parent, "pursuer")
+    assert learner.name == "sac_mlp" and meta["env"] == {"resolution": 64, "action_repeat": 1}
+    for (key, a), (_, b) in zip(trainer.sides["pursuer"].state_dict().items(), learner.state_dict().items()):
+        assert torch.equal(a, b), key
+    manifest.write_text(json.dumps(data))
+    # an algorithm that is not registered (nor importable) is one sentence naming it
     data["metadata"]["players"]["pursuer"]["algo"]["name"] = "sac_gone"
     data["metadata"]["players"]["pursuer"]["algo"]["_target_"] = "nowhere.Gone"
     manifest.write_text(json.dumps(data))

@@ -18,6 +18,7 @@ from pebs.players import side_algorithm_config
 from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.trainer import Trainer, run_training, stage_reflex
+from training_helpers import assert_same_training_state
 
 
 def smoke_config(*overrides):
@@ -64,16 +65,7 @@ def test_resume_restores_parameters_optimisers_and_counters(trained):
     assert (fresh.epoch, fresh.env_steps, fresh.updates) == (trainer.epoch, trainer.env_steps, trainer.updates)
     assert fresh.env.base_env.pool_reflex == trainer.env.base_env.pool_reflex
     assert fresh.history == trainer.history
-    for agent, learner in trainer.learners.items():
-        restored = fresh.learners[agent]
-        for (name, a), (_, b) in zip(learner.state_dict().items(), restored.state_dict().items()):
-            assert torch.equal(a, b), name
-        for key, optimizer in learner.optimizers.items():
-            sa, sb = optimizer.state_dict()["state"], restored.optimizers[key].state_dict()["state"]
-            assert sa.keys() == sb.keys() and len(sa) > 0
-            for index in sa:
-                for field in ("exp_avg", "exp_avg_sq", "step"):
-                    assert torch.equal(sa[index][field], sb[index][field])
+    assert_same_training_state(trainer, fresh)
     fresh.close()
     # and it carries on from there
     more = run_training(smoke_config("train.epochs=6", "resume=true"), run_dir)

@@ -1,0 +1,16 @@
+"""Helpers shared by the training tests."""
+import torch
+
+
+def assert_same_training_state(a, b):
+    """Two trainers' learners hold equal parameters and Adam states (moments and steps)."""
+    for agent, learner in a.learners.items():
+        restored = b.learners[agent]
+        for (name, x), (_, y) in zip(learner.state_dict().items(), restored.state_dict().items()):
+            assert torch.equal(x, y), name
+        for key, optimizer in learner.optimizers.items():
+            sa, sb = optimizer.state_dict()["state"], restored.optimizers[key].state_dict()["state"]
+            assert sa.keys() == sb.keys() and len(sa) > 0, key
+            for index in sa:
+                for field in ("exp_avg", "exp_avg_sq", "step"):
+                    assert torch.equal(sa[index][field], sb[index][field])
