@@ -14,7 +14,10 @@ from hydra import compose, initialize_config_dir
 import pebs.config  # noqa: F401
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH
-from pebs.baselines.learned import learner_from_checkpoint
+from pebs.baselines.learned import LearnedPlayer, learner_from_checkpoint
+from pebs.baselines.scripted import make_player
+from pebs.envs.pursuit_evasion import make_env
+from pebs.evaluation import play_episodes
 from pebs.losses import ALGORITHMS
 from pebs.trainer import Trainer, run_training
 from training_helpers import assert_same_training_state
@@ -58,15 +61,17 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path):
     assert (fresh.epoch, fresh.env_steps, fresh.updates) == (trainer.epoch, trainer.env_steps, trainer.updates)
     assert_same_training_state(trainer, fresh)
     fresh.close()
-    # pebs-eval rebuilds it from the checkpoint alone: no algo=, no env.resolution=
-    out = subprocess.run([str(BIN / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=rash",
-                          "eval.episodes=2", "env.batch_size=2", "env.pool_size=2", "eval.progress=false",
-                          f"hydra.run.dir={tmp_path / 'eval'}"], capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr
-    result = json.loads((tmp_path / "eval" / "eval.json").read_text())
-    assert result["players"]["pursuer"]["algo"] == name
-    assert result["players"]["pursuer"]["label"] == f"{name}@{run_dir} (epoch 2)"
-    assert result["config"]["env"]["resolution"] == 64
+    # the learned player rebuilds it from the checkpoint alone (pebs-eval's path: no algo=; the
+    # CLI's resolution from the checkpoint is tested in test_trainer) and plays
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_vertices=20, n_reflex=5, split="test",
+                   polygon_order="sequential", max_steps=20)
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
+    assert player.learner.name == name and player.label == f"{name}@{run_dir} (epoch 2)"
+    for (key, a), (_, b) in zip(trainer.sides["pursuer"].state_dict().items(), player.learner.state_dict().items()):
+        assert torch.equal(a, b), key
+    evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
+    episodes, _ = play_episodes(env, player, evader, 2, seed=0, progress=False)
+    assert len(episodes) == 2
 
 
 def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path):
