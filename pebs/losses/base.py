@@ -194,12 +194,18 @@ def algorithm_config(name: str, base: Mapping | None = None, overrides: Mapping 
     config = {"_target_": f"{cls.__module__}.{cls.__qualname__}", "name": name,
               **asdict(cls.Params())}
     for source in (base or {}), (overrides or {}):
-        unknown = sorted(set(source) - set(config))
-        if unknown:
-            raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; "
-                             f"valid parameters: {', '.join(k for k in config if k not in ('_target_', 'name'))}.")
+        _check_parameters(cls, name, {k for k in source if k not in ("_target_", "name")})
         config.update(source)
     return config
+
+
+def _check_parameters(cls: type[Learner], name: str, keys) -> None:
+    """One sentence naming the keys that are not parameters of algorithm ``name``."""
+    valid = [f.name for f in fields(cls.Params)]
+    unknown = sorted(set(keys) - set(valid))
+    if unknown:
+        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; "
+                         f"valid parameters: {', '.join(valid)}.")
 
 
 def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed: int = 0) -> Learner:
@@ -207,11 +213,7 @@ def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed
     config = dict(config)
     name = config.pop("name")
     cls = algorithm_class(name, config.pop("_target_", None))
-    valid = {f.name for f in fields(cls.Params)}
-    unknown = sorted(set(config) - valid)
-    if unknown:
-        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; "
-                         f"valid parameters: {', '.join(sorted(valid))}.")
+    _check_parameters(cls, name, config)
     if cls.owns_both_sides and len(agents) != 2:
         raise ValueError(f"algorithm {name!r} trains both players; set pursuer=learned and evader=learned, "
                          f"both with {name}.")
