@@ -29,12 +29,16 @@ from pebs.paper import PAPER_TABLES, paper_cell, paper_row
 from pebs.players import build_player, is_learned, needs_full_visibility
 
 
-def table_row(pursuer: str, evader: str, full_visibility: bool, summary: dict) -> str:
+def metric_cells(summary: dict) -> str:
+    """The CT and SR cells of a table row: mean (std) [95 % CI] each."""
     ct, sr = summary["capture_time_ci95"], summary["success_rate_ci95"]
+    return (f"| {summary['capture_time']:.3f} ({summary['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
+            f"| {summary['success_rate']:.3f} ({summary['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] ")
+
+
+def table_row(pursuer: str, evader: str, full_visibility: bool, summary: dict) -> str:
     return (f"| {pursuer} | {evader} | {'full' if full_visibility else 'partial'} "
-            f"| {summary['capture_time']:.3f} ({summary['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
-            f"| {summary['success_rate']:.3f} ({summary['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] "
-            f"| {summary['episodes']} |")
+            f"{metric_cells(summary)}| {summary['episodes']} |")
 
 
 TABLE_HEADER = ("| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] | episodes |\n"
@@ -142,7 +146,6 @@ POOLED_HEADER = ("| pursuer | evader | visibility | variant | CT pooled mean (st
 
 def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> str:
     """A markdown row of a match-up pooled over eval seeds, with the paper's numbers of ``table``."""
-    ct, sr = pooled["capture_time_ci95"], pooled["success_rate_ci95"]
     (ct_mean, ct_std), (sr_mean, sr_std) = pooled["capture_time_over_seeds"], pooled["success_rate_over_seeds"]
     names = {agent: (result.get("players", {}).get(agent, {}).get("algo") or result[agent])
              for agent in ("pursuer", "evader")}  # a learned player is its algorithm in the paper's tables
@@ -151,9 +154,7 @@ def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> s
     paper_sr = paper_cell(paper.success_rate, paper.success_rate_std) if paper else "—"
     labels = {agent: result.get("players", {}).get(agent, {}).get("label", result[agent]) for agent in names}
     return (f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
-            f"| {variant or '—'} "
-            f"| {pooled['capture_time']:.3f} ({pooled['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
-            f"| {pooled['success_rate']:.3f} ({pooled['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] "
+            f"| {variant or '—'} {metric_cells(pooled)}"
             f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "
             f"| {pooled['episodes']} | {', '.join(str(x) for x in pooled['seeds'])} | {paper_ct} | {paper_sr} |")
 
