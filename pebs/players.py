@@ -14,7 +14,7 @@ import pebs.baselines  # noqa: F401  (registers the scripted players)
 import pebs.losses  # noqa: F401  (registers the algorithms)
 from pebs.losses.base import algorithm_config
 
-__all__ = ["build_player", "needs_full_visibility", "side_algorithm_config", "is_learned"]
+__all__ = ["build_player", "needs_full_visibility", "side_algorithm_config", "is_learned", "add_player_transforms"]
 
 
 def is_learned(player_cfg) -> bool:
@@ -27,6 +27,15 @@ def build_player(player_cfg: DictConfig, agent: str, env, seed: int):
     params.pop("name", None)
     player_class = hydra.utils.get_class(params.pop("_target_"))
     return player_class(agent=agent, bank=env.base_env.bank, env_config=env.base_env.config, seed=seed, **params)
+
+
+def add_player_transforms(env, *players):
+    """Append to ``env`` the transforms the players declare (``env_transforms()``: a recurrent
+    policy's hidden-state primer); returns the env (the same object)."""
+    for player in players:
+        for transform in player.env_transforms():
+            env.append_transform(transform)
+    return env
 
 
 def needs_full_visibility(player_cfg: DictConfig) -> bool:

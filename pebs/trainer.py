@@ -10,8 +10,12 @@ group's, optionally initialised from a checkpoint and optionally ``frozen``) or 
 (``pursuer=rls``, ...): scripted and frozen sides act but do not learn, which is how the
 two-step expert schedule trains one player against a fixed opponent. The trainer speaks
 only the learner seam (:class:`pebs.losses.base.Learner`): the keys a learner's transitions
-store, the transform computing its inputs at sampling, its sampler, ``update``, ``policy``,
-its training state, figures. ``train.expert_share`` > 0 mixes experts into self-play instead: in that share of
+store, the transform computing its inputs at sampling, its sampler and batch size, the
+transforms its policies need in the env, ``update``, its policies (exploring ones to
+collect), its training state, figures. A learner trains one side, or both when its algorithm
+owns both (``maddpg``: one learner, one buffer, both players' transitions); learners,
+buffers, update counters and checkpoint components are keyed ``"pursuer"``, ``"evader"``
+or ``"pursuer+evader"`` (:func:`learner_key`). ``train.expert_share`` > 0 mixes experts into self-play instead: in that share of
 the sub-envs the pursuer learner meets the scripted ``expert_evader`` (rash by default) and,
 in another block of the same size, the evader learner meets ``expert_pursuer`` (RLS); each
 learner stores only the transitions its own policy played, and those games are logged as
@@ -48,7 +52,7 @@ from pebs.baselines.learned import load_learner_state
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 from pebs.evaluation import play_episodes, summarize
 from pebs.io import atomic_write_json, code_commit
-from pebs.losses.base import EnvInfo, make_learner
+from pebs.losses.base import EnvInfo, algorithm_class, make_learner
 from pebs.players import build_player, is_learned, side_algorithm_config
 
 CHECKPOINT_PREFIX = "epoch"
@@ -92,24 +96,20 @@ class Trainer:
         self.env = make_env(cfg.env)
         self.bank = self.env.base_env.bank
         self.env_info = EnvInfo.from_env_config(cfg.env)
-        self.sides: dict = {}  # every learned side's learner, frozen ones too (they are saved)
-        self.learners: dict = {}  # the learners that learn, by the side they play
+        self.sides: dict = {}  # every learned side's learner, frozen ones too (they are saved), by side
+        self.learners: dict = {}  # the learners that learn, by learner_key
+        self._build_learners()
         policies = {}
-        for k, agent in enumerate(AGENTS):
-            player_cfg = cfg[agent]
-            if is_learned(player_cfg):
-                learner = make_learner(side_algorithm_config(cfg, agent), (agent,), self.env_info,
-                                       seed=cfg.train.seed + 100 * (k + 1)).to(self.device)
-                if player_cfg.get("checkpoint"):
-                    load_learner_state(learner, player_cfg.checkpoint, agent)
-                self.sides[agent] = learner
-                if not player_cfg.get("frozen", False):
-                    self.learners[agent] = learner
-                policies[agent] = learner.policy(agent, self.bank)
+        for agent in AGENTS:
+            if agent in self.sides:
+                learner = self.sides[agent]
+                learning = learner_key(learner) in self.learners
+                policies[agent] = (learner.exploration_policy(agent, self.bank) if learning
+                                   else learner.policy(agent, self.bank))
+                for transform in learner.env_transforms(agent):
+                    self.env.append_transform(transform)
             else:
-                policies[agent] = build_player(player_cfg, agent, self.env, cfg.train.seed + AGENTS.index(agent))
-        if not self.learners:
-            raise ValueError("nothing to train: set pursuer=learned and/or evader=learned (not frozen)")
+                policies[agent] = build_player(cfg[agent], agent, self.env, cfg.train.seed + AGENTS.index(agent))
         self.expert_games = self._expert_games()
         collecting = dict(policies)
         for learner_agent, rows in self.expert_games.items():
@@ -121,16 +121,16 @@ class Trainer:
             collecting[opponent] = ExpertMix(opponent, policies[opponent], expert, rows)
         self.policy = TensorDictSequential(collecting["pursuer"], collecting["evader"])
         self.buffers = {
-            agent: TensorDictReplayBuffer(
+            key: TensorDictReplayBuffer(
                 storage=LazyTensorStorage(cfg.train.buffer_size, device="cpu"),
                 sampler=learner.make_sampler(),
                 transform=learner.input_transform(self.bank),
             )
-            for agent, learner in self.learners.items()
+            for key, learner in self.learners.items()
         }
         self.epoch = 0
         self.env_steps = 0
-        self.updates = {agent: 0 for agent in self.learners}
+        self.updates = {key: 0 for key in self.learners}
         self.history: list[dict] = []
         self._running_return = np.zeros((cfg.env.batch_size, 2))
         self._episode_scalars: dict[str, list] = defaultdict(list)
@@ -140,10 +140,44 @@ class Trainer:
         self._eval_players: dict = {}
         self.loggers = self._make_loggers()
 
+    def _build_learners(self) -> None:
+        """One learner per learned side, or one for both sides when its algorithm owns both."""
+        cfg = self.cfg
+        learned = [agent for agent in AGENTS if is_learned(cfg[agent])]
+        configs = {agent: side_algorithm_config(cfg, agent) for agent in learned}
+        for k, agent in enumerate(AGENTS):
+            if agent not in learned or agent in self.sides:
+                continue
+            agents = (agent,)
+            if algorithm_class(configs[agent]["name"], configs[agent].get("_target_")).owns_both_sides:
+                agents = tuple(learned)  # make_learner says so when the other side is not learned
+                if len(agents) == 2 and configs["pursuer"] != configs["evader"]:
+                    raise ValueError(f"{configs[agent]['name']} trains both players with one algorithm config; "
+                                     f"give both sides the same algo and params.")
+                if len({bool(cfg[a].get("frozen", False)) for a in agents}) > 1:
+                    raise ValueError(f"{configs[agent]['name']} trains both players together; freeze both or "
+                                     f"neither.")
+            learner = make_learner(configs[agent], agents, self.env_info,
+                                   seed=cfg.train.seed + 100 * (k + 1)).to(self.device)
+            checkpoints = [cfg[a].checkpoint for a in agents if cfg[a].get("checkpoint")]
+            if checkpoints:
+                load_learner_state(learner, checkpoints[0], learner_key(learner))
+            for a in agents:
+                self.sides[a] = learner
+            if not cfg[agent].get("frozen", False):
+                self.learners[learner_key(learner)] = learner
+        if not self.learners:
+            raise ValueError("nothing to train: set pursuer=learned and/or evader=learned (not frozen)")
+
+    @property
+    def learning_agents(self) -> list[str]:
+        """The sides whose learner learns, in AGENTS order."""
+        return [agent for agent in AGENTS if agent in self.sides and learner_key(self.sides[agent]) in self.learners]
+
     # ------------------------------------------------------------------ state
     def _checkpoint(self) -> Checkpoint:
-        components = {agent: _StateDict(learner.training_state, learner.load_training_state)
-                      for agent, learner in self.sides.items()}
+        components = {learner_key(learner): _StateDict(learner.training_state, learner.load_training_state)
+                      for learner in self.sides.values()}
         components["counters"] = _StateDict(self._counters, self._load_counters)
         components["rng"] = GlobalRNGState()
         return Checkpoint(**components)
@@ -163,10 +197,10 @@ class Trainer:
 
     def metadata(self) -> dict:
         """What a loader needs to rebuild the players without the run's config."""
-        players = {agent: {"algo": learner.describe(), "learner": agent, "learner_agents": list(learner.agents),
-                           "frozen": agent not in self.learners}
+        players = {agent: {"algo": learner.describe(), "learner": learner_key(learner),
+                           "learner_agents": list(learner.agents), "frozen": agent not in self.learning_agents}
                    for agent, learner in self.sides.items()}
-        return {"players": players, "env": vars(self.env_info), "agents": sorted(self.learners),
+        return {"players": players, "env": vars(self.env_info), "agents": sorted(self.learning_agents),
                 "epoch": self.epoch, "env_steps": self.env_steps, "commit": code_commit()}
 
     def save(self) -> Path:
@@ -244,9 +278,12 @@ class Trainer:
                                       pool_size=cfg.train.eval_episodes, polygon_order="sequential", seed=0)
             # players that read the map read the eval env's bank, not the training env's
             for k, agent in enumerate(AGENTS):
-                self._eval_players[agent] = (self.sides[agent].policy(agent, self._eval_env.base_env.bank)
-                                             if agent in self.sides else
-                                             build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k))
+                if agent in self.sides:
+                    self._eval_players[agent] = self.sides[agent].policy(agent, self._eval_env.base_env.bank)
+                    for transform in self.sides[agent].env_transforms(agent):
+                        self._eval_env.append_transform(transform)
+                else:
+                    self._eval_players[agent] = build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k)
         with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
             episodes, _ = play_episodes(self._eval_env, self._eval_players["pursuer"], self._eval_players["evader"],
                                         cfg.train.eval_episodes, seed=1234, progress=False)
@@ -264,11 +301,12 @@ class Trainer:
         if not share:
             return {}
         n = int(round(share * b))
-        if share < 0 or n < 1 or n * len(self.learners) > b:
-            raise ValueError(f"train.expert_share={share} must give 1 to {b // len(self.learners)} of the "
-                             f"{b} sub-envs per learner; pick a share in (0, {1 / len(self.learners):g}].")
+        learning = self.learning_agents
+        if share < 0 or n < 1 or n * len(learning) > b:
+            raise ValueError(f"train.expert_share={share} must give 1 to {b // len(learning)} of the "
+                             f"{b} sub-envs per learned side; pick a share in (0, {1 / len(learning):g}].")
         games = {}
-        for k, agent in enumerate(sorted(self.learners, key=AGENTS.index)):
+        for k, agent in enumerate(learning):
             rows = np.zeros(b, dtype=bool)
             rows[k * n:(k + 1) * n] = True
             games[agent] = rows
@@ -291,30 +329,35 @@ class Trainer:
         """Count a collected batch ``[B, T]``, track returns, extend the learners' buffers."""
         self.env_steps += data.numel()
         self._track_returns(data)
-        for agent, buffer in self.buffers.items():
-            learner = self.learners[agent]
-            rows = self._own_rows(agent)  # transitions where its own policy acted
+        for key, buffer in self.buffers.items():
+            learner = self.learners[key]
+            # transitions where its own policies acted on every side it plays
+            own = {agent: self._own_rows(agent) for agent in learner.agents}
+            rows = np.logical_and.reduce(list(own.values()))
             if learner.uses_demonstrations:
                 # plus the demonstrations: wherever its own policy did not act, the expert played
-                # its side; flagged
-                demos = ~rows
-                flags = torch.from_numpy(demos).reshape(-1, 1, 1).expand(*data.shape, 1)
-                data.set((agent, "expert"), flags.clone())
+                # that side; flagged per side
+                for agent, acted in own.items():
+                    flags = torch.from_numpy(~acted).reshape(-1, 1, 1).expand(*data.shape, 1)
+                    data.set((agent, "expert"), flags.clone())
                 rows = np.ones_like(rows)
+            # rows of [B, T] flattened sub-env by sub-env: each sub-env's steps stay in order
             buffer.extend(data[torch.from_numpy(rows)].reshape(-1).select(*learner.stored_keys()).clone())
+            learner.observe_collection(data.numel())
 
     def update_learners(self) -> list[dict]:
         """``updates_per_epoch`` updates of every learner whose buffer is full enough; the
         scalars of each update."""
         t = self.cfg.train
         done = []
-        for agent, learner in self.learners.items():
-            if len(self.buffers[agent]) < t.min_buffer:
+        for key, learner in self.learners.items():
+            if len(self.buffers[key]) < t.min_buffer:
                 continue
+            size = learner.replay_batch_size(t.batch_size)
             for _ in range(t.updates_per_epoch):
-                batch = self.buffers[agent].sample(t.batch_size).to(self.device)
+                batch = self.buffers[key].sample(size).to(self.device)
                 done.append(learner.update(batch))
-                self.updates[agent] += 1
+                self.updates[key] += 1
         return done
 
     def train(self) -> None:
@@ -374,10 +417,16 @@ class Trainer:
         from pebs.plots import learning_curves
 
         learning_curves(self.history, self.run_dir / "learning_curves.png")
-        for agent, buffer in self.buffers.items():
+        for key, buffer in self.buffers.items():
             if len(buffer) == 0:
                 continue
-            self.learners[agent].figures(buffer.sample(8).to(self.device), self.run_dir)
+            learner = self.learners[key]
+            learner.figures(buffer.sample(learner.replay_batch_size(8)).to(self.device), self.run_dir)
+
+
+def learner_key(learner) -> str:
+    """A learner's name in buffers, counters and checkpoints: the sides it plays, joined by ``+``."""
+    return "+".join(learner.agents)
 
 
 def other_agent(agent: str) -> str:
@@ -432,4 +481,4 @@ def run_training(cfg: DictConfig, run_dir: Path) -> Trainer:
     return trainer
 
 
-__all__ = ["Trainer", "run_training", "stage_reflex"]
+__all__ = ["Trainer", "run_training", "stage_reflex", "learner_key"]

@@ -102,7 +102,10 @@ def load_learner_state(learner: Learner, checkpoint: str | Path, component: str)
     except (KeyError, ValueError, RuntimeError, OSError) as error:
         raise ValueError(f"checkpoint '{path}' holds no readable {component} networks ({error}).") from None
     saved = holder["state"]["modules"]
-    mismatch = shape_mismatch(learner.state_dict(), saved)
+    expected = learner.state_dict()
+    if learner.acting_only:  # a player without critics: the policies' part of the saved networks
+        saved = {k: v for k, v in saved.items() if k in expected}
+    mismatch = shape_mismatch(expected, saved)
     if mismatch:
         raise ValueError(f"checkpoint '{path}' does not fit the {learner.name} networks of the {component}: "
                          f"{mismatch}; use the algo settings it was trained with.")
@@ -110,10 +113,11 @@ def load_learner_state(learner: Learner, checkpoint: str | Path, component: str)
 
 
 def learner_from_checkpoint(checkpoint: str | Path, agent: str, env_info: EnvInfo | None = None,
-                            algo: str | None = None) -> tuple[Learner, dict]:
+                            algo: str | None = None, acting_only: bool = False) -> tuple[Learner, dict]:
     """The learner that played ``agent`` in a checkpoint, rebuilt from its own metadata and
     loaded; returns it and the metadata. ``algo``: the algorithm the caller expects (an
-    error when the checkpoint's differs); ``env_info``: defaults to the checkpoint's."""
+    error when the checkpoint's differs); ``env_info``: defaults to the checkpoint's;
+    ``acting_only``: build only its policies (see :class:`~pebs.losses.base.Learner`)."""
     path = resolve_checkpoint(checkpoint)
     meta = checkpoint_metadata(path)
     player = meta["players"].get(agent)
@@ -124,13 +128,11 @@ def learner_from_checkpoint(checkpoint: str | Path, agent: str, env_info: EnvInf
     if algo is not None and algo != name:
         raise ValueError(f"checkpoint '{path}' holds a {name} {agent} but {agent}.algo={algo}; "
                          f"drop {agent}.algo (the checkpoint says which algorithm it is) or pick a {algo} run.")
-    saved_env = meta["env"]
     if env_info is None:
-        env_info = EnvInfo(int(saved_env["resolution"]), int(saved_env.get("action_repeat", 1)),
-                           float(saved_env.get("self_radius_px", 2.0)))
+        env_info = EnvInfo.from_saved(meta["env"])
     component = player.get("learner", agent)
     learner_agents = tuple(player.get("learner_agents", (agent,)))
-    learner = make_learner(player["algo"], learner_agents, env_info)
+    learner = make_learner(player["algo"], learner_agents, env_info, acting_only=acting_only)
     load_learner_state(learner, path, component)
     return learner, meta
 
@@ -161,7 +163,7 @@ class LearnedPlayer(TensorDictModuleBase):
                              f"parameters it was trained with.")
         self.agent = agent
         self.exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-        self.learner, _ = learner_from_checkpoint(path, agent, algo=algo)
+        self.learner, _ = learner_from_checkpoint(path, agent, algo=algo, acting_only=True)
         self.learner.eval()
         self.policy = self.learner.policy(agent, bank)
         self.in_keys = list(self.policy.in_keys)
@@ -202,6 +204,10 @@ class LearnedPlayer(TensorDictModuleBase):
         self._held_action = torch.where(decide.unsqueeze(-1), action, self._held_action)
         self._moves_since_decision = torch.where(decide, 1, self._moves_since_decision + 1)
         td.set(key, self._held_action.clone())
+
+    def env_transforms(self) -> list:
+        """Transforms its policy needs in the env it plays in (a recurrent policy's primer)."""
+        return self.learner.env_transforms(self.agent)
 
     @property
     def metrics(self) -> dict[str, float]:

@@ -459,6 +459,10 @@ class ScriptedPlayer(TensorDictModuleBase):
         """Scalars over the states it acted in (none for a scripted player; a learned one has some)."""
         return {}
 
+    def env_transforms(self) -> list:
+        """Transforms it needs in the env it plays in (none: it keeps its memory itself)."""
+        return []
+
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in vars(self.params).items())
         return f"{type(self).__name__}(agent={self.agent!r}, seed={self.seed}{', ' if params else ''}{params})"

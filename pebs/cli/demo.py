@@ -45,6 +45,7 @@ def train_and_evaluate(cfg: DictConfig, directory) -> None:
     from pebs.baselines.scripted import make_player
     from pebs.evaluation import play_episodes, summarize
     from pebs.io import atomic_write_json
+    from pebs.players import add_player_transforms
     from pebs.trainer import run_training
 
     train_cfg = compose(config_name="train", overrides=[f"experiment={cfg.demo.train_preset}"])
@@ -55,6 +56,7 @@ def train_and_evaluate(cfg: DictConfig, directory) -> None:
     config = env.base_env.config
     pursuer = LearnedPlayer("pursuer", env.base_env.bank, config, checkpoint=str(train_dir))
     evader = make_player("evader", "rash", env.base_env.bank, config, seed=1)
+    add_player_transforms(env, pursuer, evader)
     episodes, _ = play_episodes(env, pursuer, evader, cfg.demo.eval_episodes, seed=0, progress=False)
     summary = summarize(episodes)
     summary["pursuer_belief_iou"] = pursuer.belief_iou

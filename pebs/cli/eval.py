@@ -26,7 +26,7 @@ from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes, pooled_summary, summarize
 from pebs.io import atomic_write_json, atomic_write_text, code_commit
 from pebs.paper import PAPER_TABLES, paper_cell, paper_row
-from pebs.players import build_player, is_learned, needs_full_visibility
+from pebs.players import add_player_transforms, build_player, is_learned, needs_full_visibility
 
 
 def metric_cells(summary: dict) -> str:
@@ -101,6 +101,7 @@ def evaluate(cfg: DictConfig) -> dict:
     env = make_env(cfg.env, batch_size=min(cfg.env.batch_size, cfg.eval.episodes))
     pursuer = build_player(cfg.pursuer, "pursuer", env, cfg.eval.seed)
     evader = build_player(cfg.evader, "evader", env, cfg.eval.seed + 1)
+    add_player_transforms(env, pursuer, evader)
     episodes, recordings = play_episodes(env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed,
                                          record=cfg.eval.record, progress=cfg.eval.progress)
     summary = summarize(episodes)

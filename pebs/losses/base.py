@@ -9,10 +9,15 @@ A learner owns the networks, losses and optimisers of the side(s) it trains. The
 - :meth:`input_transform`: the transform that computes its inputs from the env's compact
   state (``"polygon_index"``, own position, bit-packed region), run on replay samples, and
   inside :meth:`policy` for inputs the env does not render itself (the env renders images);
-- :meth:`make_sampler`: its replay sampler (``None``: uniform);
+- :meth:`make_sampler`: its replay sampler (``None``: uniform) and :meth:`replay_batch_size`,
+  the transitions it samples for a requested batch (a sequence sampler takes whole slices);
 - :meth:`update`: one gradient step on a sampled batch -> scalars named ``"<agent>/<metric>"``;
 - :meth:`policy`: the acting module of one side (reads the env's tensordict, writes
-  ``(agent, "action")``);
+  ``(agent, "action")``), as evaluation plays it; :meth:`exploration_policy`, the one that
+  collects its training data (SAC samples its policy: the same module; DDPG adds noise),
+  and :meth:`observe_collection`, told the env-steps collected (noise annealing);
+- :meth:`env_transforms`: transforms its policy needs appended to the env it acts in (a
+  recurrent policy's hidden-state primer);
 - :meth:`training_state` / :meth:`load_training_state`: models, targets, optimisers;
 - optional :meth:`acting_metrics` (per-row scalars on the states it acted in, e.g. PEBS's
   held-out belief IoU) and :meth:`figures` (pictures from a sampled batch).
@@ -52,10 +57,23 @@ class EnvInfo:
     resolution: int  # raster size R of the images and regions (pixels)
     action_repeat: int = 1  # moves per decision the policy was trained with
     self_radius_px: float = 2.0  # own-position disk in the images (pixels)
+    max_steps: int = 150  # episode timeout T (moves)
 
     @classmethod
     def from_env_config(cls, env_config) -> "EnvInfo":
-        return cls(int(env_config.resolution), int(env_config.action_repeat), float(env_config.self_radius_px))
+        return cls(int(env_config.resolution), int(env_config.action_repeat), float(env_config.self_radius_px),
+                   int(env_config.max_steps))
+
+    @classmethod
+    def from_saved(cls, saved: Mapping) -> "EnvInfo":
+        """From a checkpoint's ``env`` metadata (older checkpoints lack the later fields)."""
+        known = {f.name for f in fields(cls)}
+        return cls(**{k: v for k, v in saved.items() if k in known})
+
+    @property
+    def decisions_per_episode(self) -> int:
+        """Decisions a player makes in an episode that times out (T / action_repeat, rounded up)."""
+        return -(-self.max_steps // self.action_repeat)
 
 
 class Learner(nn.Module):
@@ -65,6 +83,8 @@ class Learner(nn.Module):
         agents: the sides it trains, e.g. ``("pursuer",)``.
         env_info: :class:`EnvInfo` of the env it trains in.
         seed: seed of its own random draws (e.g. sampled inputs).
+        acting_only: build only what :meth:`policy` needs (a player in ``pebs-eval``: no
+            critics, targets or optimisers); it cannot :meth:`update`.
         **params: the fields of its ``Params`` dataclass.
     """
 
@@ -77,11 +97,13 @@ class Learner(nn.Module):
     #: whether one instance must own both sides (``maddpg``); per-player learners are built once per side
     owns_both_sides: ClassVar[bool] = False
 
-    def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, **params):
+    def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, acting_only: bool = False,
+                 **params):
         super().__init__()
         self.agents = tuple(agents)
         self.env_info = env_info
         self.seed = int(seed)
+        self.acting_only = bool(acting_only)
         self.params = self.Params(**params)
 
     # ------------------------------------------------------------------ declared
@@ -110,6 +132,10 @@ class Learner(nn.Module):
         """Its replay sampler (``None``: TorchRL's uniform ``RandomSampler``)."""
         return None
 
+    def replay_batch_size(self, requested: int) -> int:
+        """Transitions to sample when ``requested`` are asked for (a multiple of its slice length)."""
+        return requested
+
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One gradient step on ``batch`` (its inputs computed); scalars ``"<agent>/<metric>"``."""
         raise NotImplementedError
@@ -119,6 +145,17 @@ class Learner(nn.Module):
 
         ``bank``: the env's polygon bank, for inputs computed from the map (lidar)."""
         raise NotImplementedError
+
+    def exploration_policy(self, agent: str, bank=None) -> TensorDictModuleBase:
+        """The module that collects ``agent``'s training data (default: :meth:`policy`)."""
+        return self.policy(agent, bank)
+
+    def observe_collection(self, env_steps: int) -> None:
+        """Told after each collected batch how many env-steps it held (e.g. to anneal noise)."""
+
+    def env_transforms(self, agent: str) -> list:
+        """Transforms to append to an env that ``agent``'s policy acts in (default: none)."""
+        return []
 
     def training_state(self) -> dict:
         """Models, target networks and optimiser states."""
@@ -208,7 +245,8 @@ def _check_parameters(cls: type[Learner], name: str, keys) -> None:
                          f"valid parameters: {', '.join(valid)}.")
 
 
-def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed: int = 0) -> Learner:
+def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed: int = 0,
+                 acting_only: bool = False) -> Learner:
     """A learner from an algorithm config (``name``, optional ``_target_``, parameters)."""
     config = dict(config)
     name = config.pop("name")
@@ -217,4 +255,4 @@ def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed
     if cls.owns_both_sides and len(agents) != 2:
         raise ValueError(f"algorithm {name!r} trains both players; set pursuer=learned and evader=learned, "
                          f"both with {name}.")
-    return cls(agents, env_info, seed=seed, **config)
+    return cls(agents, env_info, seed=seed, acting_only=acting_only, **config)

@@ -10,7 +10,8 @@ gradient clipping. A subclass declares its inputs:
   base class changes);
 - :meth:`SACLearner.input_keys`: ``(actor keys, critic keys, feature size)``;
 - :meth:`SACLearner.encode`: fills those keys on a batch (and on ``batch["next"]`` without
-  gradients) before the losses;
+  gradients) before the losses (:meth:`SACLearner.prepare` calls it; a learner on
+  sequences overrides ``prepare``, see :mod:`pebs.losses.sac_recurrent`);
 - :meth:`SACLearner.auxiliary_loss`: an extra loss and its metrics (PEBS: the belief loss).
 
 Optional imitation (``imitation_weight`` > 0): on transitions a scripted expert played on
@@ -128,11 +129,17 @@ class SACLearner(Learner):
         """The input transform run inside the policy (the env renders images itself: ``None``)."""
         return None
 
-    def update(self, batch: TensorDictBase) -> dict[str, float]:
-        """One gradient step of the SAC (and auxiliary, imitation) losses on a batch."""
+    def prepare(self, batch: TensorDictBase) -> TensorDictBase:
+        """The sampled batch with the actor's and critics' inputs filled: the transitions the
+        losses run on (here all of them; gradients into the encoders from ``batch`` only)."""
         self.encode(batch)
         with torch.no_grad():
             self.encode(batch["next"])
+        return batch
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        """One gradient step of the SAC (and auxiliary, imitation) losses on a batch."""
+        batch = self.prepare(batch)
         auxiliary, metrics = self.auxiliary_loss(batch)
         sac_losses = self.sac(batch)
         imitation = self.imitation_loss(batch)

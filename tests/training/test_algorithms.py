@@ -19,6 +19,7 @@ from pebs.baselines.scripted import make_player
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.losses import ALGORITHMS
+from pebs.players import add_player_transforms
 from pebs.trainer import Trainer, run_training
 from training_helpers import assert_same_training_state
 
@@ -37,7 +38,8 @@ def test_every_conf_algo_file_is_a_registered_algorithm():
 
 
 # small encoders keep the test fast; each applies to the algorithms that have the key
-SMALL = {"encoder_channels": 8, "feature_dim": 16, "belief_dim": 16, "n_rays": 8, "n_samples": 8}
+SMALL = {"encoder_channels": 8, "feature_dim": 16, "belief_dim": 16, "n_rays": 8, "n_samples": 8, "rnn_hidden": 16,
+         "sequence_length": 8, "burn_in": 2}
 
 
 def small(name):
@@ -50,7 +52,9 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path):
     run_dir = tmp_path / "run"
     overrides = [f"algo={name}", "train.expert_share=0.25", "algo.imitation_weight=1", *small(name)]
     trainer = run_training(config(*overrides), run_dir)
-    assert trainer.epoch == 2 and trainer.updates == {"pursuer": 4, "evader": 4}
+    # one learner per side, or one for both (maddpg); 2 epochs x 2 updates after the first fills the buffer
+    keys = ["pursuer+evader"] if ALGORITHMS[name].owns_both_sides else ["pursuer", "evader"]
+    assert trainer.epoch == 2 and trainer.updates == {key: 4 for key in keys}
     for agent in ("pursuer", "evader"):
         assert trainer.sides[agent].name == name
     history = trainer.history[-1]
@@ -67,9 +71,11 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path):
                    polygon_order="sequential", max_steps=20)
     player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
     assert player.learner.name == name and player.label == f"{name}@{run_dir} (epoch 2)"
-    for (key, a), (_, b) in zip(trainer.sides["pursuer"].state_dict().items(), player.learner.state_dict().items()):
-        assert torch.equal(a, b), key
+    trained = trainer.sides["pursuer"].state_dict()
+    for key, value in player.learner.state_dict().items():  # a player may build less (no critics)
+        assert torch.equal(trained[key], value), key
     evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
+    add_player_transforms(env, player, evader)
     episodes, _ = play_episodes(env, player, evader, 2, seed=0, progress=False)
     assert len(episodes) == 2
 
@@ -99,6 +105,20 @@ def test_a_frozen_side_is_saved_with_the_run(tmp_path):
     for (key, a), (_, b) in zip(first.sides["evader"].state_dict().items(),
                                 second.sides["evader"].state_dict().items()):
         assert torch.equal(a, b), key
+
+
+@pytest.mark.parametrize("name", sorted(ALGORITHMS))
+def test_algorithm_trains_with_full_visibility(name, tmp_path):
+    """Table I's learned rows train with env.full_visibility=true (the region is the revealed disk)."""
+    trainer = Trainer(config(f"algo={name}", "env.full_visibility=true", *small(name)), tmp_path)
+    collector = trainer.make_collector()
+    data = next(iter(collector))
+    collector.shutdown()
+    assert bool(data["next", "pursuer", "observation"][..., 2].all())  # the opponent is always seen
+    trainer.store(data)
+    updates = trainer.update_learners()
+    trainer.close()
+    assert updates and all(torch.isfinite(torch.tensor(v)) for u in updates for v in u.values())
 
 
 def run_cli(*args, cwd):

@@ -1,0 +1,191 @@
+"""sac_cnn_rnn: slices within one episode, a hidden state that resets at is_init in collection
+and in pebs-eval, memory of the past (not of the future), and replay memory equal to the
+memory the policy acted with."""
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from tensordict import TensorDict
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+import pebs.players  # noqa: F401  (schemas)
+from pebs.baselines.learned import LearnedPlayer
+from pebs.baselines.scripted import make_player
+from pebs.cli.common import CONFIG_PATH
+from pebs.envs.pursuit_evasion import make_env
+from pebs.evaluation import play_episodes
+from pebs.losses.base import EnvInfo, algorithm_config, make_learner
+from pebs.losses.sac_recurrent import SLICE_END_KEY, TRAJECTORY_KEY
+from pebs.players import add_player_transforms
+from pebs.trainer import Trainer, run_training
+
+SMALL = ["algo=sac_cnn_rnn", "algo.encoder_channels=8", "algo.feature_dim=16", "algo.rnn_hidden=16",
+         "algo.sequence_length=6", "algo.burn_in=2"]
+BIN = Path(sys.executable).parent
+
+
+def config(*overrides):
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
+        return compose(config_name="train", overrides=["experiment=smoke", "train.eval_every=0", "train.plots=false",
+                                                       *SMALL, *overrides])
+
+
+def learner(**params):
+    cfg = algorithm_config("sac_cnn_rnn", overrides={"encoder_channels": 8, "feature_dim": 16, "rnn_hidden": 16,
+                                                     "hidden": 32, "sequence_length": 6, "burn_in": 2, **params})
+    torch.manual_seed(0)
+    return make_learner(cfg, ("pursuer",), EnvInfo(resolution=64, max_steps=20))
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+    """A trainer after 4 epochs of collection (partial resets every ~20 steps), and the data."""
+    trainer = Trainer(config(), tmp_path_factory.mktemp("rnn"))
+    collector = trainer.make_collector()
+    batches = iter(collector)
+    data = []
+    for _ in range(4):
+        with torch.no_grad():
+            batch = next(batches)
+        trainer.store(batch)
+        data.append(batch)
+    collector.shutdown()
+    yield trainer, torch.cat(data, dim=1)
+    trainer.close()
+
+
+def test_hidden_state_is_zero_at_every_is_init_in_collection(collected):
+    _, data = collected
+    first = data["is_init"].squeeze(-1)
+    assert first.sum() > first.shape[0]  # episodes restarted by partial resets too, not only the first
+    for agent in ("pursuer", "evader"):
+        state = data[agent, "recurrent_state"]
+        assert torch.equal(state[first], torch.zeros_like(state[first]))
+        assert bool((state[~first].abs().sum((-1, -2)) > 0).all())  # carried everywhere else
+        # the state a step starts from is the one the previous step wrote
+        nxt = data["next", agent, "recurrent_state"]
+        assert torch.equal(state[:, 1:][~first[:, 1:]], nxt[:, :-1][~first[:, 1:]])
+
+
+def test_sampled_slices_never_span_two_episodes(collected):
+    trainer, _ = collected
+    buffer, agent_learner = trainer.buffers["pursuer"], trainer.learners["pursuer"]
+    for _ in range(20):
+        batch = buffer.sample(agent_learner.replay_batch_size(48))
+        ends = batch.get(SLICE_END_KEY).reshape(-1)
+        assert bool(ends[-1])
+        starts = torch.cat([torch.ones(1, dtype=torch.bool), ends[:-1]])
+        slice_of = starts.long().cumsum(0) - 1
+        ids = batch.get(TRAJECTORY_KEY).reshape(-1)
+        done = batch["next", "pursuer", "done"].reshape(-1)
+        first = batch["is_init"].reshape(-1)
+        for k in range(int(slice_of.max()) + 1):
+            rows = slice_of == k
+            assert len(set(ids[rows].tolist())) == 1  # one trajectory
+            assert not bool(first[rows][1:].any())  # an episode starts only at a slice's first step
+            assert not bool(done[rows][:-1].any())  # and ends only at its last
+            assert int(rows.sum()) <= 6
+
+
+def _trajectory(n_steps, seed=0):
+    """A fake episode of the pursuer's inputs ``[n_steps]`` (images of 0/1, observations)."""
+    g = torch.Generator().manual_seed(seed)
+    pixels = torch.randint(0, 2, (n_steps + 1, 3, 64, 64), generator=g, dtype=torch.uint8)
+    observation = torch.rand(n_steps + 1, 5, generator=g)
+    return pixels, observation
+
+
+def _act(policy, pixels, observation, agent="pursuer"):
+    """Step the acting policy through a sequence from an episode start: actions, memories, states."""
+    state = torch.zeros(1, 1, 16)
+    actions, memories, states = [], [], []
+    with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        for t in range(pixels.shape[0]):
+            td = TensorDict({(agent, "pixels"): pixels[t:t + 1], (agent, "observation"): observation[t:t + 1],
+                             (agent, "recurrent_state"): state, "is_init": torch.tensor([[t == 0]])}, batch_size=[1])
+            td = policy(td)
+            states.append(state[0])
+            state = td["next", agent, "recurrent_state"]
+            actions.append(td[agent, "action"][0])
+            memories.append(td[agent, "memory"][0])
+    return torch.stack(actions), torch.stack(memories), torch.stack(states)
+
+
+def test_the_action_depends_on_earlier_steps_and_not_on_later_ones():
+    policy = learner().policy("pursuer")
+    pixels, observation = _trajectory(6)
+    actions, _, _ = _act(policy, pixels, observation)
+    changed = observation.clone()
+    changed[2] = torch.rand(5)
+    later, _, _ = _act(policy, pixels, changed)
+    assert torch.equal(actions[:2], later[:2])  # steps before the change do not see it
+    assert not torch.allclose(actions[3:], later[3:])  # steps after it remember it
+
+
+def test_replay_memory_equals_the_memory_the_policy_acted_with():
+    rnn = learner()
+    n = 6
+    pixels, observation = _trajectory(n)
+    _, memory, states = _act(rnn.policy("pursuer"), pixels, observation)
+    agent = "pursuer"
+    for episode_start in (True, False):  # a slice from the episode's start, and one from mid-episode
+        offset = 0 if episode_start else 1
+        steps = slice(offset, offset + n - 1)
+        nxt = slice(offset + 1, offset + n)
+        length = n - 1
+        batch = TensorDict({
+            (agent, "pixels"): pixels[steps], (agent, "observation"): observation[steps],
+            (agent, "recurrent_state"): states[steps], "is_init": torch.tensor([[episode_start]] + [[False]] * (length - 1)),
+            SLICE_END_KEY: torch.tensor([[False]] * (length - 1) + [[True]]),
+            ("next", agent, "pixels"): pixels[nxt], ("next", agent, "observation"): observation[nxt],
+        }, batch_size=[length])
+        with torch.no_grad():
+            train = rnn.prepare(batch)
+        trained = slice(offset, offset + length) if episode_start else slice(offset + 2, offset + length)  # burn-in 2
+        assert train.shape[0] == (length if episode_start else length - 2)
+        torch.testing.assert_close(train[agent, "memory"], memory[trained], rtol=0, atol=1e-5)
+        shifted = slice(trained.start + 1, trained.stop + 1)
+        torch.testing.assert_close(train["next", agent, "memory"], memory[shifted], rtol=0, atol=1e-5)
+
+
+def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_path):
+    run_training(config("train.epochs=2"), tmp_path / "run")
+    env = make_env(batch_size=3, pool_size=3, resolution=64, n_vertices=20, n_reflex=5, split="test",
+                   polygon_order="sequential", max_steps=20)
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(tmp_path / "run"))
+    evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
+    add_player_transforms(env, player, evader)
+    seen = []
+
+    def spy(td):
+        seen.append((td["is_init"].reshape(-1).clone(), td["pursuer", "recurrent_state"].clone()))
+        return player(td)
+
+    spy.in_keys = player.in_keys
+    play_episodes(env, spy, evader, 6, seed=0, progress=False)  # two rounds of three episodes
+    starts = [k for k, (first, _) in enumerate(seen) if bool(first.all())]
+    assert len(starts) == 2 and starts[0] == 0
+    for k, (first, state) in enumerate(seen):
+        assert torch.equal(state[first], torch.zeros_like(state[first]))
+        if k not in starts:
+            assert bool((state.abs().sum((-1, -2)) > 0).all())
+
+
+def run_cli(*args, cwd):
+    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def test_bad_sequence_lengths_are_one_sentence(tmp_path):
+    short = run_cli("pebs-train", "experiment=smoke", "algo=sac_cnn_rnn", "algo.sequence_length=4", "algo.burn_in=4",
+                    f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path)
+    assert short.returncode != 0 and "Traceback" not in short.stderr
+    assert short.stderr.strip() == ("error: sac_cnn_rnn: sequence_length=4 must be longer than burn_in=4 (and burn_in "
+                                    "at least 0); raise algo.sequence_length or lower algo.burn_in.")
+    long = run_cli("pebs-train", "experiment=smoke", "algo=sac_cnn_rnn", "algo.sequence_length=32",
+                   f"hydra.run.dir={tmp_path / 'b'}", cwd=tmp_path)
+    assert long.returncode != 0 and "Traceback" not in long.stderr
+    assert long.stderr.strip() == ("error: sac_cnn_rnn: sequence_length=32 is longer than an episode (20 decisions: "
+                                   "env.max_steps=20 / env.action_repeat=1); set algo.sequence_length to at most 20.")
