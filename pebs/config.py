@@ -11,7 +11,7 @@ from dataclasses import MISSING as DATACLASS_MISSING
 from dataclasses import dataclass, field, fields, make_dataclass
 
 from omegaconf import MISSING
-from typing import Any, Optional
+from typing import Any, List, Optional
 
 from hydra.core.config_store import ConfigStore
 
@@ -134,9 +134,36 @@ class TrainConfig:
     wandb: bool = True  # W&B logger (offline by default: no network)
     wandb_mode: str = "offline"  # offline | online | disabled
     wandb_project: str = "pebs"  # W&B project
-    tensorboard: bool = False  # TensorBoard logger
+    tensorboard: bool = True  # TensorBoard logger (tensorboard --logdir runs)
     progress: bool = True  # progress bar with ETA
     plots: bool = True  # learning curves and belief figure at the end
+    schedule: str = "self_play"  # self_play | two_step (paper §VI-C: evader vs expert, pursuer vs it frozen, both)
+    stage_shares: List[float] = field(default_factory=lambda: [0.25, 0.25, 0.5])  # two_step: share of train.epochs per stage
+
+
+@dataclass
+class TablesAppConfig:
+    """``pebs-tables``: train and evaluate every row of one of the paper's tables (pebs.tables)."""
+
+    table: str = "III"  # I | II | III | IV | crossplay
+    scale: str = "quick"  # smoke (tests) | quick (this CPU) | paper (a GPU or a cluster)
+    seeds: int = 1  # training seeds per method (0 .. seeds-1); crossplay uses seed 0
+    methods: Optional[List[str]] = None  # a subset of the table's methods (null: all of them)
+    sac_method: str = "sac_mlp"  # Table I's SAC row (the paper's best SAC state representation)
+    eval_seed: int = 7  # evaluation seed of every row (the same episodes for every method)
+    episodes: Optional[int] = None  # episodes per evaluation job (null: the scale's, 186 Gibson maps for IV)
+    map_set: str = "runs/maps/gibson"  # Table IV's imported maps (pebs-maps source=gibson out=...)
+    launcher: str = "joblib"  # Hydra launcher of the jobs: joblib | basic | submitit_slurm | submitit_local
+    parallel_jobs: int = 1  # joblib: jobs at once (1 on 2 cores: two trainings at once are ~5x slower each)
+    launcher_overrides: List[str] = field(default_factory=list)  # e.g. [hydra.launcher.partition=gpu]
+
+
+@dataclass
+class TablesJobAppConfig:
+    """``pebs-tables-job``: one job of a pebs-tables run (a Hydra multirun sweeps ``job``)."""
+
+    run: str = MISSING  # the pebs-tables run dir (its jobs.json)
+    job: str = MISSING  # the job's name
 
 
 def _train_env() -> EnvConfig:
@@ -193,6 +220,8 @@ def register_configs() -> None:
     cs.store(name="eval_app_schema", node=EvalAppConfig)
     cs.store(group="train", name="train_schema", node=TrainConfig)
     cs.store(name="train_app_schema", node=TrainAppConfig)
+    cs.store(name="tables_app_schema", node=TablesAppConfig)
+    cs.store(name="tables_job_app_schema", node=TablesJobAppConfig)
 
 
 register_configs()
@@ -207,6 +236,8 @@ __all__ = [
     "EvalAppConfig",
     "TrainConfig",
     "TrainAppConfig",
+    "TablesAppConfig",
+    "TablesJobAppConfig",
     "register_configs",
     "params_schema",
 ]

@@ -459,8 +459,16 @@ class ExpertMix(TensorDictModuleBase):
         return td
 
 
-def run_training(cfg: DictConfig, run_dir: Path) -> Trainer:
-    """Build a trainer in ``run_dir``, resume if asked, train, plot; returns the trainer."""
+def run_training(cfg: DictConfig, run_dir: Path) -> Trainer | None:
+    """Build a trainer in ``run_dir``, resume if asked, train, plot; returns the trainer
+    (``train.schedule=two_step``: the stages in turn, :mod:`pebs.schedule`; the last one's)."""
+    schedule = cfg.train.get("schedule", "self_play")
+    if schedule == "two_step":
+        from pebs.schedule import run_two_step
+
+        return run_two_step(cfg, run_dir, run_training)
+    if schedule != "self_play":
+        raise ValueError(f"train.schedule={schedule!r} is unknown; use self_play or two_step.")
     trainer = Trainer(cfg, run_dir)
     try:
         if cfg.resume:
@@ -471,6 +479,9 @@ def run_training(cfg: DictConfig, run_dir: Path) -> Trainer:
                         f"earlier run (hydra.run.dir=...) or add start_fresh_if_missing=true to start fresh."
                     )
                 print(f"note: no checkpoint in {run_dir / 'checkpoints'}; starting fresh as asked")
+            elif trainer.epoch >= cfg.train.epochs:
+                print(f"finished earlier: epoch {trainer.epoch} of {cfg.train.epochs} ({trainer.rotation.latest()})")
+                return trainer
             else:
                 print(f"resumed from epoch {trainer.epoch} ({trainer.rotation.latest()})")
         trainer.train()

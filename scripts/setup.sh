@@ -17,3 +17,12 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
   .venv/bin/python -m pip install -q --no-deps gibson-env-utilities==1.2.1
   echo "$want" > "$stamp"
 fi
+# a real headless browser for the report's test (pebs-report); Debian's chromium, as root only
+if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
+    (apt-get update -qq && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium) >/dev/null 2>&1 \
+      || echo "note: could not install chromium; the report's browser test will be skipped"
+  else
+    echo "note: chromium is missing (install it: apt-get install -y chromium); the report's browser test will be skipped"
+  fi
+fi

@@ -23,6 +23,8 @@ csv: true                   # CSV logger
 wandb: true                 # W&B logger
 wandb_mode: offline         # offline (no network) | online | disabled
 wandb_project: pebs         # W&B project
-tensorboard: false          # TensorBoard logger
+tensorboard: true           # TensorBoard logger (tensorboard --logdir runs: every run, scalars named as in the CSV)
 progress: true              # progress bar with ETA
 plots: true                 # learning curves + belief figure
+schedule: self_play         # self_play | two_step: the evader learns vs expert_pursuer, then a pursuer vs it frozen, then both
+stage_shares: [0.25, 0.25, 0.5]  # two_step: share of train.epochs per stage (each stage runs the curriculum in its length)

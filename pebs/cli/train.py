@@ -17,9 +17,14 @@ def main(cfg: DictConfig) -> None:
     reuse_freed_image_buffers()
     directory = run_dir()
     trainer = run_training(cfg, directory)
-    print(f"trained {trainer.epoch} epochs, {trainer.env_steps} env-steps; results in {directory}")
+    if trainer is not None:
+        print(f"trained {trainer.epoch} epochs, {trainer.env_steps} env-steps; results in {directory}")
+    else:
+        print(f"every stage had finished earlier; results in {directory}")
     print(f"  checkpoints: {directory / 'checkpoints'}   logs: {directory / 'logs'}")
-    print(f"  plots: {directory / 'learning_curves.png'}, {directory}/belief_*.png")
+    plots = sorted(str(path) for path in directory.glob("*.png"))  # learning curves, an algorithm's figures
+    if plots:
+        print(f"  plots: {', '.join(plots)}")
 
 
 if __name__ == "__main__":

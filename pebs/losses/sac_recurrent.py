@@ -27,9 +27,9 @@ shorter at a trajectory's ends; the sampler marks each slice's last step).
    and trains on every step; one that starts mid-episode starts from a stale stored state
    (written by older weights), so its first ``burn_in`` steps only warm the state up;
 3. the GRU runs with gradient over the trained steps from the warmed state (memory m_t),
-   and without gradient over their next observations from the state after each step's
-   first trained step (next-state memory for the SAC target); the SAC losses run on the
-   trained steps.
+   and without gradient over their next observations, starting from the state after the
+   slice's first trained step (the next-state memory of the SAC target); the SAC losses
+   run on the trained steps.
 """
 from __future__ import annotations
 

@@ -1,0 +1,159 @@
+"""``pebs-tables``: every row of one of the paper's tables from one command.
+
+    pebs-tables table=III scale=quick seeds=3        # train every method x seed, evaluate, tabulate
+    pebs-tables table=crossplay scale=quick           # every pursuer against every evader
+    pebs-tables table=III scale=paper launcher=submitit_slurm launcher_overrides=[hydra.launcher.partition=gpu]
+
+It plans the jobs (:mod:`pebs.tables`) into ``RUN/jobs.json``, then runs the trainings and
+then the evaluations, each phase as one Hydra multirun of ``pebs-tables-job`` (one job per
+method x seed, or per row x seed) through the chosen launcher: joblib here, submitit on a
+Slurm cluster. Every job is idempotent: a finished training (its last epoch checkpointed) or
+a complete ``eval.json`` is found and skipped, a killed training resumes from its last
+checkpoint, a corrupt or partial ``eval.json`` is evaluated again; so a killed runner, run
+again with the same arguments, picks up where it stopped. Finally it writes
+``table_<T>.md``, ``.csv`` and ``.tex`` (and, for cross-play, ``crossplay.md`` and
+``crossplay.png``) into RUN and prints the markdown.
+"""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+import pebs.config  # noqa: F401  (schemas)
+import pebs.players  # noqa: F401  (player and algorithm schemas)
+from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
+from pebs.io import atomic_write_text
+from pebs.tables import (crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
+                         markdown, plan, read_result, row_summary, save_plan, table_records, Row)
+
+PHASES = ("train", "eval")
+
+
+def training_finished(directory: Path) -> bool:
+    """A training job's run dir whose ``progress.json`` reached its last epoch, with a checkpoint."""
+    try:
+        progress = json.loads((directory / "progress.json").read_text())
+    except (OSError, ValueError):
+        return False
+    return (int(progress.get("epoch", -1)) >= int(progress.get("epochs", 1 << 30))
+            and any((directory / "checkpoints").glob("*/manifest.json")))
+
+
+def eval_episodes(job: dict) -> int:
+    return int(next(o.split("=", 1)[1] for o in job["overrides"] if o.startswith("eval.episodes=")))
+
+
+def job_finished(run: Path, phase: str, job: dict) -> bool:
+    directory = run / phase / job["name"]
+    if phase == "train":
+        return training_finished(directory)
+    return read_result(directory / "eval.json", eval_episodes(job)) is not None
+
+
+def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
+    """One Hydra multirun of ``pebs-tables-job`` over ``jobs`` through ``cfg.launcher``."""
+    command = [str(Path(sys.executable).parent / "pebs-tables-job"), "--multirun", f"run={run}",
+               "job=" + ",".join(j["name"] for j in jobs), f"hydra.sweep.dir={run / phase}",
+               "hydra.sweep.subdir=${job}", f"hydra/launcher={cfg.launcher}"]
+    if cfg.launcher == "joblib":
+        command.append(f"hydra.launcher.n_jobs={cfg.parallel_jobs}")
+    command += list(cfg.launcher_overrides)
+    print(f"{phase}: launching {len(jobs)} job(s) ({cfg.launcher}): {', '.join(j['name'] for j in jobs)}", flush=True)
+    done = subprocess.run(command)
+    if done.returncode != 0:
+        raise ValueError(f"a {phase} job of {run} failed (exit {done.returncode}); its error is printed above and "
+                         f"in {run / phase}/<job>/; fix it and run the same pebs-tables command again "
+                         f"(finished jobs are kept).")
+
+
+def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
+    """Gather each row's evaluations into the table files; returns the markdown."""
+    rows = [Row(**r) for r in planned["rows"]]
+    jobs = {j["name"]: j for j in planned["eval"]}
+    summaries = [row_summary(row, [read_result(run / "eval" / name / "eval.json", eval_episodes(jobs[name]))
+                                   for name in row.jobs]) for row in rows]
+    table = planned["meta"]["table"]
+    if table == "crossplay":
+        pursuers, evaders, sr, ct = crossplay_matrices(rows, summaries)
+        text = crossplay_markdown(pursuers, evaders, sr, ct)
+        atomic_write_text(run / "crossplay.md", text)
+        crossplay_heatmap(pursuers, evaders, sr, run / "crossplay.png")
+        atomic_write_text(run / "crossplay.csv", csv_text(table_records(table, rows, summaries)))
+        return text
+    records = table_records(table, rows, summaries)
+    text = markdown(table, records)
+    atomic_write_text(run / f"table_{table}.md", text)
+    atomic_write_text(run / f"table_{table}.csv", csv_text(records))
+    atomic_write_text(run / f"table_{table}.tex", latex(table, records))
+    return text
+
+
+@hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="tables")
+@user_errors_are_one_line
+def main(cfg: DictConfig) -> None:
+    run = run_dir()
+    methods = list(cfg.methods) if cfg.methods else None
+    trains, evals, rows = plan(cfg.table, cfg.scale, cfg.seeds, run, methods=methods, sac_method=cfg.sac_method,
+                               eval_seed=cfg.eval_seed, episodes=cfg.episodes, map_set=cfg.map_set)
+    meta = {"table": cfg.table, "scale": cfg.scale, "seeds": cfg.seeds,
+            "config": OmegaConf.to_container(cfg, resolve=True)}
+    save_plan(run, trains, evals, rows, meta)
+    planned = load_plan(run)
+    print(f"pebs-tables: table {cfg.table} at scale {cfg.scale}: {len(trains)} trainings, {len(evals)} evaluations "
+          f"in {run}", flush=True)
+    for phase in PHASES:
+        jobs = planned[phase]
+        pending = [j for j in jobs if not job_finished(run, phase, j)]
+        for job in jobs:
+            if job not in pending:
+                print(f"{phase} {job['name']}: found finished, skipped", flush=True)
+        if pending:
+            launch(cfg, run, phase, pending)
+    text = write_tables(cfg, run, planned)
+    print(f"\n{text}")
+    print(f"wrote {run}/" + ("crossplay.md, crossplay.png, crossplay.csv" if cfg.table == "crossplay"
+                              else f"table_{cfg.table}.md, .csv, .tex"))
+
+
+@hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="tables_job")
+@user_errors_are_one_line
+def job_main(cfg: DictConfig) -> None:
+    """One job of a pebs-tables run: a training (resumed if begun) or an evaluation."""
+    from hydra import compose
+
+    reuse_freed_image_buffers()
+    run = Path(cfg.run)
+    planned = load_plan(run)
+    jobs = {j["name"]: (phase, j) for phase in PHASES for j in planned[phase]}
+    if cfg.job not in jobs:
+        raise ValueError(f"job {cfg.job!r} is not in {run / 'jobs.json'}; its jobs: {', '.join(jobs)}.")
+    phase, job = jobs[cfg.job]
+    directory = run_dir()
+    start = time.perf_counter()
+    if job_finished(run, phase, job):
+        print(f"[pebs-tables] {phase} {job['name']}: found finished, skipped", flush=True)
+        return
+    if phase == "train":
+        from pebs.trainer import run_training
+
+        train_cfg = compose(config_name="train", overrides=[*job["overrides"], "resume=true",
+                                                            "start_fresh_if_missing=true", "train.progress=false"])
+        run_training(train_cfg, directory)
+        summary = ""
+    else:
+        from pebs.cli.eval import evaluate
+
+        result = evaluate(compose(config_name="eval", overrides=job["overrides"]))
+        summary = f": SR {result['success_rate']:.3f}, CT {result['capture_time']:.3f} ({result['episodes']} episodes)"
+    minutes = (time.perf_counter() - start) / 60
+    print(f"[pebs-tables] {phase} {job['name']}: done in {minutes:.1f} min{summary}", flush=True)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,337 @@
+"""The paper's tables as jobs: which methods to train, which match-ups to evaluate, and the
+tables (markdown, CSV, LaTeX) and cross-play matrix made from the results.
+
+A *method* is a training recipe (``sac_cnn``: ``algo=sac_cnn``; ``sac_pebs_two_step``:
+``algo=sac_pebs train.schedule=two_step``; a ``_full`` suffix trains with full visibility)
+at a *scale* (``smoke`` for tests, ``quick`` for a CPU, ``paper`` for a GPU or a cluster).
+A *job* is one training (method x training seed) or one evaluation (a row's match-up with
+one seed's players); :mod:`pebs.cli.tables` runs them as a Hydra multirun and gathers each
+row's evaluations into one line: CT and SR pooled over the seeds' episodes (mean, std, 95 %
+CI), the spread between training seeds (mean +- std of the per-seed means), the episodes and
+seeds used, and the paper's numbers beside them (:mod:`pebs.paper`).
+
+Rows (SPEC §6):
+
+- **I**: RLS and the SAC baseline (``sac_method``) against static, greedy (full visibility),
+  rash, the learned evader trained with full visibility and the one trained without;
+- **II**: each method's pursuer against the evader it was trained with;
+- **III**: each method's pursuer, and RLS, against the rash evader;
+- **IV**: Table III's pursuers (trained on polygons) against rash on the imported Gibson maps;
+- **crossplay**: every pursuer (RLS, random, each method's) against every evader (static,
+  rash, random, each method's), as an SR / CT matrix and a heatmap.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from pebs.evaluation import pooled_summary
+from pebs.paper import paper_cell, paper_row
+
+TABLES = ("I", "II", "III", "IV", "crossplay")
+SCALES = {  # training preset, evaluation episodes, the resolution scripted-only rows are played at
+    "smoke": {"train": ["experiment=smoke", "train.epochs=1", "train.eval_every=0"], "episodes": 4, "resolution": 64,
+              "eval": ["env.pool_size=4", "env.batch_size=4"]},
+    "quick": {"train": ["experiment=pebs_quick"], "episodes": 200, "resolution": 64, "eval": []},
+    "paper": {"train": ["experiment=pebs_paper"], "episodes": 200, "resolution": 128, "eval": []},
+}
+METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
+    "sac_pebs": ["algo=sac_pebs"],
+    "sac_pebs_two_step": ["algo=sac_pebs", "train.schedule=two_step"],
+    "sac_cnn": ["algo=sac_cnn"],
+    "sac_cnn_rnn": ["algo=sac_cnn_rnn"],
+    "sac_mlp": ["algo=sac_mlp"],
+    "sac_mlp_lidar": ["algo=sac_mlp_lidar"],
+    "sac_mlp_sampling": ["algo=sac_mlp_sampling"],
+    "maddpg": ["algo=maddpg"],
+}
+TABLE_METHODS = {
+    "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
+    "III": ["sac_mlp", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "maddpg", "sac_pebs",
+            "sac_pebs_two_step"],
+    "IV": ["maddpg", "sac_cnn", "sac_pebs"],
+    "crossplay": ["sac_mlp", "sac_cnn", "sac_pebs"],
+}
+FULL = "_full"  # method suffix: trained with env.full_visibility=true (Table I's rows 2 and 4)
+GIBSON_IMPORT = "pebs-maps source=gibson out={map_set}"
+
+
+@dataclass
+class Job:
+    name: str  # also its run dir's name under RUN/train or RUN/eval
+    kind: str  # "train" | "eval"
+    overrides: list[str]  # pebs-train / pebs-eval overrides
+
+
+@dataclass
+class Row:
+    pursuer: str  # the table's name for it: a method or a scripted player
+    evader: str
+    full_visibility: bool
+    jobs: list[str] = field(default_factory=list)  # its evaluation jobs, one per seed
+    paper_pursuer: str | None = None  # the paper's name of the pursuer (None: the table's)
+
+
+def method_overrides(method: str) -> list[str]:
+    base = method[: -len(FULL)] if method.endswith(FULL) else method
+    if base not in METHODS:
+        raise ValueError(f"unknown method {method!r}; known methods: {', '.join(METHODS)} "
+                         f"(a {FULL} suffix trains with full visibility).")
+    return [*METHODS[base], *(["env.full_visibility=true"] if method.endswith(FULL) else [])]
+
+
+def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | None = None,
+         sac_method: str = "sac_mlp", eval_seed: int = 7, episodes: int | None = None,
+         map_set: str = "runs/maps/gibson") -> tuple[list[Job], list[Job], list[Row]]:
+    """The training jobs, evaluation jobs and rows of ``table`` at ``scale``."""
+    if table not in TABLES:
+        raise ValueError(f"unknown table {table!r}; known tables: {', '.join(TABLES)}.")
+    if scale not in SCALES:
+        raise ValueError(f"unknown scale {scale!r}; known scales: {', '.join(SCALES)}.")
+    if seeds < 1:
+        raise ValueError(f"seeds={seeds} must be at least 1 (training seeds 0..seeds-1).")
+    s = SCALES[scale]
+    run = Path(run).resolve()
+    if table == "crossplay":
+        seeds = 1  # one player per method (training seed 0) in the matrix
+    n_episodes = int(episodes or s["episodes"])
+    common = [f"eval.seed={eval_seed}", "eval.progress=false", f"env.resolution={s['resolution']}", *s["eval"]]
+    if table == "IV":
+        if not (Path(map_set) / "index.json").exists():
+            raise ValueError(f"Table IV plays on the imported Gibson maps, but {map_set} holds no map set; "
+                             f"run `{GIBSON_IMPORT.format(map_set=map_set)}` first (or set map_set=DIR).")
+        common += [f"env.map_set={Path(map_set).resolve()}", "env.polygon_order=sequential", "env.batch_size=62"]
+        n_episodes = int(episodes or 186)  # one episode per imported map
+    common.append(f"eval.episodes={n_episodes}")
+    trained: dict[str, list[str]] = {}  # method -> its run dirs, one per seed
+
+    def train_dirs(method):
+        if method not in trained:
+            method_overrides(method)  # validates the name
+            trained[method] = [str(run / "train" / f"{method}_seed{k}") for k in range(seeds)]
+        return trained[method]
+
+    def side(agent, player, directory=None):
+        if directory is None:
+            return [f"{agent}={player}"]
+        return [f"{agent}=learned", f"{agent}.checkpoint={directory}"]
+
+    rows: list[Row] = []
+    evals: list[Job] = []
+
+    def add_row(pursuer, evader, full, sides_per_seed, paper_pursuer=None):
+        row = Row(pursuer, evader, full, paper_pursuer=paper_pursuer)
+        for k, sides in enumerate(sides_per_seed):
+            name = f"{table}__{pursuer}__vs__{evader}{'_full' if full else ''}__seed{k}"
+            visibility = ["env.full_visibility=true"] if full else []
+            record = ["eval.record=1"] if k == 0 and table != "crossplay" else []  # a game for the report
+            evals.append(Job(name, "eval", [*sides, *visibility, *common, *record]))
+            row.jobs.append(name)
+        rows.append(row)
+
+    chosen = list(methods) if methods else TABLE_METHODS.get(table, [])
+    if table in ("II", "III", "IV"):
+        if table in ("III", "IV"):
+            add_row("rls", "rash", False, [side("pursuer", "rls") + side("evader", "rash")])
+        for method in chosen:
+            dirs = train_dirs(method)
+            evader = "learned" if table == "II" else "rash"
+            add_row(method, evader, False,
+                    [side("pursuer", None, d) + (side("evader", None, d) if table == "II" else side("evader", "rash"))
+                     for d in dirs])
+    elif table == "I":
+        # the full-visibility rows (2 and 4) play the SAC players trained with full visibility
+        partial, full = train_dirs(sac_method), train_dirs(sac_method + FULL)
+        matchups = [("static", False, partial), ("greedy", True, full), ("rash", False, partial),
+                    ("learned", True, full), ("learned", False, partial)]
+        for evader, vis, dirs in matchups:
+            if evader == "learned":
+                add_row("rls", evader, vis, [side("pursuer", "rls") + side("evader", None, d) for d in dirs], "rls")
+            else:  # a scripted match-up is one job
+                add_row("rls", evader, vis, [side("pursuer", "rls") + side("evader", evader)], "rls")
+        for evader, vis, dirs in matchups:
+            opponent = (lambda d: side("evader", None, d)) if evader == "learned" else (lambda d: side("evader", evader))
+            add_row(sac_method, evader, vis, [side("pursuer", None, d) + opponent(d) for d in dirs], "sac")
+    else:  # crossplay: seed 0's players of each method, and the scripted ones
+        pursuers = [("rls", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
+        evaders = [("static", None), ("rash", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
+        for p_name, p_dir in pursuers:
+            for e_name, e_dir in evaders:
+                add_row(p_name, e_name, False, [side("pursuer", p_name, p_dir) + side("evader", e_name, e_dir)])
+    trains = [Job(Path(d).name, "train", [*s["train"], *method_overrides(m), f"train.seed={k}"])
+              for m, dirs in trained.items() for k, d in enumerate(dirs)]
+    return trains, evals, rows
+
+
+# ---------------------------------------------------------------------- results
+def read_result(path: Path, episodes: int | None = None) -> dict | None:
+    """An ``eval.json`` that is complete (parses, has every episode), else ``None``."""
+    try:
+        result = json.loads(Path(path).read_text())
+        detail = result["episodes_detail"]
+        if episodes is not None and len(detail) != episodes:
+            return None
+        if result["episodes"] != len(detail):
+            return None
+        return result
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def row_summary(row: Row, results: list[dict | None]) -> dict | None:
+    """A row's pooled numbers from its jobs' results (``None`` if any is missing)."""
+    if not results or any(r is None for r in results):
+        return None
+    return pooled_summary(results)
+
+
+def paper_numbers(table: str, row: Row) -> tuple[str, str]:
+    paper = paper_row(table, row.paper_pursuer or row.pursuer, row.evader, row.full_visibility) \
+        if table in ("I", "II", "III", "IV") else None
+    if paper is None:
+        return "—", "—"
+    return paper_cell(paper.capture_time, paper.capture_time_std), paper_cell(paper.success_rate, paper.success_rate_std)
+
+
+COLUMNS = ["pursuer", "evader", "visibility", "CT mean", "CT std", "CT CI low", "CT CI high", "SR mean", "SR std",
+           "SR CI low", "SR CI high", "CT over seeds", "CT seeds std", "SR over seeds", "SR seeds std", "episodes",
+           "seeds", "paper CT", "paper SR"]
+
+
+def table_records(table: str, rows: list[Row], summaries: list[dict | None]) -> list[dict]:
+    """One record per row with every column of :data:`COLUMNS` (``None`` where not evaluated)."""
+    records = []
+    for row, summary in zip(rows, summaries):
+        paper_ct, paper_sr = paper_numbers(table, row)
+        record = {"pursuer": row.pursuer, "evader": row.evader,
+                  "visibility": "full" if row.full_visibility else "partial", "paper CT": paper_ct, "paper SR": paper_sr}
+        if summary is not None:
+            record.update({
+                "CT mean": summary["capture_time"], "CT std": summary["capture_time_std"],
+                "CT CI low": summary["capture_time_ci95"][0], "CT CI high": summary["capture_time_ci95"][1],
+                "SR mean": summary["success_rate"], "SR std": summary["success_rate_std"],
+                "SR CI low": summary["success_rate_ci95"][0], "SR CI high": summary["success_rate_ci95"][1],
+                "CT over seeds": summary["capture_time_over_seeds"][0],
+                "CT seeds std": summary["capture_time_over_seeds"][1],
+                "SR over seeds": summary["success_rate_over_seeds"][0],
+                "SR seeds std": summary["success_rate_over_seeds"][1],
+                "episodes": summary["episodes"], "seeds": len(summary["seeds"])})
+        records.append({c: record.get(c) for c in COLUMNS})
+    return records
+
+
+def _cells(r: dict) -> list[str]:
+    if r["CT mean"] is None:
+        return ["not evaluated"] * 4
+    return [f"{r['CT mean']:.3f} ({r['CT std']:.2f}) [{r['CT CI low']:.3f}, {r['CT CI high']:.3f}]",
+            f"{r['SR mean']:.3f} ({r['SR std']:.2f}) [{r['SR CI low']:.3f}, {r['SR CI high']:.3f}]",
+            (f"{r['CT over seeds']:.3f} ± {r['CT seeds std']:.3f} / {r['SR over seeds']:.3f} ± {r['SR seeds std']:.3f}"
+             if r["seeds"] > 1 else "— (one seed)"),
+            f"{r['episodes']} / {r['seeds']}"]
+
+
+def markdown(table: str, records: list[dict]) -> str:
+    lines = [f"| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] "
+             f"| CT / SR over seeds (mean ± std) | episodes / seeds | paper CT | paper SR |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in records:
+        lines.append("| " + " | ".join([r["pursuer"], r["evader"], r["visibility"], *_cells(r), r["paper CT"],
+                                        r["paper SR"]]) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(records: list[dict]) -> str:
+    out = io.StringIO()
+    writer = csv.DictWriter(out, fieldnames=COLUMNS)
+    writer.writeheader()
+    writer.writerows(records)
+    return out.getvalue()
+
+
+def latex(table: str, records: list[dict]) -> str:
+    def esc(text):
+        return str(text).replace("_", r"\_").replace("±", r"$\pm$").replace("—", "--")
+
+    lines = [r"\begin{tabular}{lllllll}", r"\toprule",
+             r"pursuer & evader & vis. & CT mean (std) [95\% CI] & SR mean (std) [95\% CI] & paper CT & paper SR \\",
+             r"\midrule"]
+    for r in records:
+        ct, sr = _cells(r)[:2]
+        lines.append(" & ".join(esc(x) for x in (r["pursuer"], r["evader"], r["visibility"], ct, sr, r["paper CT"],
+                                                 r["paper SR"])) + r" \\")
+    lines += [r"\bottomrule", r"\end{tabular}"]
+    return f"% Table {table}: written by pebs-tables\n" + "\n".join(lines) + "\n"
+
+
+def crossplay_matrices(rows: list[Row], summaries: list[dict | None]):
+    """``(pursuers, evaders, SR [P][E], CT [P][E])`` (``None`` where not evaluated)."""
+    pursuers = list(dict.fromkeys(r.pursuer for r in rows))
+    evaders = list(dict.fromkeys(r.evader for r in rows))
+    sr = [[None] * len(evaders) for _ in pursuers]
+    ct = [[None] * len(evaders) for _ in pursuers]
+    for row, summary in zip(rows, summaries):
+        if summary is not None:
+            i, j = pursuers.index(row.pursuer), evaders.index(row.evader)
+            sr[i][j], ct[i][j] = summary["success_rate"], summary["capture_time"]
+    return pursuers, evaders, sr, ct
+
+
+def crossplay_markdown(pursuers, evaders, sr, ct) -> str:
+    lines = ["SR / CT of each pursuer (rows) against each evader (columns):", "",
+             "| pursuer \\ evader | " + " | ".join(evaders) + " |", "|---|" + "---|" * len(evaders)]
+    for i, p in enumerate(pursuers):
+        cells = [("—" if sr[i][j] is None else f"{sr[i][j]:.2f} / {ct[i][j]:.2f}") for j in range(len(evaders))]
+        lines.append(f"| {p} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def crossplay_heatmap(pursuers, evaders, sr, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    values = np.array([[np.nan if v is None else v for v in line] for line in sr], dtype=float)
+    fig, ax = plt.subplots(figsize=(1.1 * len(evaders) + 2.5, 0.6 * len(pursuers) + 1.8))
+    image = ax.imshow(values, vmin=0, vmax=1, cmap="viridis")
+    ax.set_xticks(range(len(evaders)), evaders, rotation=30, ha="right")
+    ax.set_yticks(range(len(pursuers)), pursuers)
+    for i in range(len(pursuers)):
+        for j in range(len(evaders)):
+            if not np.isnan(values[i, j]):
+                ax.text(j, i, f"{values[i, j]:.2f}", ha="center", va="center",
+                        color="white" if values[i, j] < 0.5 else "black", fontsize=8)
+    ax.set_xlabel("evader")
+    ax.set_ylabel("pursuer")
+    ax.set_title("success rate (pursuer captures the evader)")
+    fig.colorbar(image, ax=ax, fraction=0.04)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def save_plan(run: Path, trains: list[Job], evals: list[Job], rows: list[Row], meta: dict) -> Path:
+    from pebs.io import atomic_write_json
+
+    path = Path(run) / "jobs.json"
+    atomic_write_json(path, {"meta": meta, "train": [asdict(j) for j in trains], "eval": [asdict(j) for j in evals],
+                             "rows": [asdict(r) for r in rows]})
+    return path
+
+
+def load_plan(run: Path) -> dict:
+    path = Path(run) / "jobs.json"
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError) as error:
+        raise ValueError(f"'{path}' is not a pebs-tables job list ({error}); run pebs-tables first.") from None
+
+
+__all__ = ["TABLES", "SCALES", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "read_result", "row_summary",
+           "table_records", "markdown", "csv_text", "latex", "crossplay_matrices", "crossplay_markdown",
+           "crossplay_heatmap", "save_plan", "load_plan"]

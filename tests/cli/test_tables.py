@@ -1,0 +1,90 @@
+"""pebs-tables end to end at the smoke scale (Table III: every method, RLS, the paper's
+columns), idempotent re-runs, bad input, and pebs-report checked in a headless browser."""
+import csv
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+METHODS = ["sac_mlp", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "maddpg", "sac_pebs",
+           "sac_pebs_two_step"]
+
+
+def run(*args, cwd, timeout=900):
+    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+
+
+@pytest.fixture(scope="module")
+def table_run(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("tables") / "III_smoke"
+    out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
+              cwd=directory.parent)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return directory, out
+
+
+def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
+    directory, out = table_run
+    for method in METHODS:
+        progress = json.loads((directory / "train" / f"{method}_seed0" / "progress.json").read_text())
+        assert progress["epoch"] == progress["epochs"]
+    rows = list(csv.DictReader((directory / "table_III.csv").open()))
+    assert [r["pursuer"] for r in rows] == ["rls", *METHODS]
+    assert all(r["evader"] == "rash" and int(r["episodes"]) == 4 for r in rows)
+    paper = {r["pursuer"]: (r["paper CT"], r["paper SR"]) for r in rows}
+    assert paper["rls"] == ("0.51", "0.68") and paper["sac_pebs_two_step"] == ("0.433", "0.72")
+    assert paper["sac_mlp"] == ("—", "—")  # the paper has no such row
+    text = (directory / "table_III.md").read_text()
+    assert text in out.stdout and text.count("\n") == 2 + len(rows)
+    assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
+
+
+def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_run, tmp_path):
+    directory, _ = table_run
+    broken = directory / "eval" / "III__sac_mlp__vs__rash__seed0" / "eval.json"
+    broken.write_text('{"episodes": 4')
+    out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
+              cwd=directory.parent)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert all(f"train {m}_seed0: found finished, skipped" in out.stdout for m in METHODS)
+    assert "eval: launching 1 job(s) (basic): III__sac_mlp__vs__rash__seed0" in out.stdout
+    assert json.loads(broken.read_text())["episodes"] == 4
+
+
+@pytest.mark.parametrize("args, message", [
+    (["table=V"], "error: unknown table 'V'; known tables: I, II, III, IV, crossplay."),
+    (["scale=huge"], "error: unknown scale 'huge'; known scales: smoke, quick, paper."),
+    (["table=IV", "map_set=nowhere"], "error: Table IV plays on the imported Gibson maps, but nowhere holds no map "
+                                      "set; run `pebs-maps source=gibson out=nowhere` first (or set map_set=DIR)."),
+])
+def test_bad_input_is_one_sentence(args, message, tmp_path):
+    out = run("pebs-tables", *args, f"hydra.run.dir={tmp_path}", cwd=tmp_path, timeout=120)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip() == message
+
+
+def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_path):
+    directory, _ = table_run
+    out = run("pebs-report", str(directory), "--out", str(tmp_path / "report.html"), cwd=tmp_path, timeout=300)
+    assert out.returncode == 0, out.stderr
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("chromium is not installed (scripts/setup.sh installs it where it may: apt-get as root)")
+    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
+                          (tmp_path / "report.html").as_uri()], capture_output=True, text=True, timeout=120).stdout
+    loaded = dom.split('data-images-loaded="', 1)[1].split('"', 1)[0]
+    ok, total = map(int, loaded.split("/"))
+    assert total >= 4 and ok == total  # learning curves, strips, GIFs, belief figures: every one decoded
+    assert dom.count("<tr>") >= 1 + 9  # Table III: header and nine rows
+    assert "sac_pebs_two_step" in dom and "0.433" in dom and "learning curves" in dom
+    assert "evaluated at commit" in dom
+
+
+def test_report_of_a_missing_folder_is_one_sentence(tmp_path):
+    out = run("pebs-report", str(tmp_path / "nothing"), cwd=tmp_path, timeout=120)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert out.stderr.strip().startswith(f"error: '{tmp_path / 'nothing'}' is not a directory")
