@@ -183,26 +183,43 @@ class LearnedPlayer(TensorDictModuleBase):
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(self.exploration), torch.no_grad():
-            td = self.policy(td)
             if self.action_repeat > 1:
-                self._hold(td)
+                decide = self._decisions(td)
+                # state the policy carries to the next step (a recurrent state) moves only on a
+                # decision, as in training, where one env-step was one decision
+                carried = {key: td.get(key[1:]).clone() for key in self.policy.out_keys
+                           if isinstance(key, tuple) and key[0] == "next" and key[1:] in self.policy.in_keys}
+                td = self.policy(td)
+                self._hold(td, decide)
+                for key, before in carried.items():
+                    after = td.get(key)
+                    rows = decide.reshape(-1, *([1] * (after.ndim - 1)))
+                    td.set(key, torch.where(rows, after, before.to(after.device)))
+            else:
+                td = self.policy(td)
             for key, values in self.learner.acting_metrics(td, self.agent).items():
                 self._metric_sums[key] = self._metric_sums.get(key, 0.0) + float(values.sum())
                 self._metric_counts[key] = self._metric_counts.get(key, 0) + values.numel()
         return td
 
-    def _hold(self, td: TensorDictBase) -> None:
+    def _decisions(self, td: TensorDictBase) -> torch.Tensor:
+        """Rows ``[B]`` (bool) that decide this move: an episode's first, then every k-th."""
+        first = td.get("is_init").reshape(-1)
+        if self._moves_since_decision is None or self._moves_since_decision.shape != first.shape:
+            self._moves_since_decision = torch.zeros(first.shape[0], dtype=torch.long, device=first.device)
+            self._held_action = None
+            return torch.ones_like(first)
+        return first | (self._moves_since_decision.to(first.device) % self.action_repeat == 0)
+
+    def _hold(self, td: TensorDictBase, decide: torch.Tensor) -> None:
         """Keep the previous target where the decision interval has not run out."""
         key = (self.agent, "action")
         action = td.get(key)
-        first = td.get("is_init").reshape(-1)
-        if self._held_action is None or self._held_action.shape != action.shape:
+        decide = decide.to(action.device)
+        if self._held_action is None:
             self._held_action = action.clone()
-            self._moves_since_decision = torch.zeros(action.shape[0], dtype=torch.long, device=action.device)
-            first = torch.ones_like(first)
-        decide = first | (self._moves_since_decision % self.action_repeat == 0)
         self._held_action = torch.where(decide.unsqueeze(-1), action, self._held_action)
-        self._moves_since_decision = torch.where(decide, 1, self._moves_since_decision + 1)
+        self._moves_since_decision = torch.where(decide, 1, self._moves_since_decision.to(action.device) + 1)
         td.set(key, self._held_action.clone())
 
     def env_transforms(self) -> list:

@@ -172,6 +172,20 @@ def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_pa
         assert torch.equal(state[first], torch.zeros_like(state[first]))
         if k not in starts:
             assert bool((state.abs().sum((-1, -2)) > 0).all())
+    # a player that holds each decision for 3 moves steps its memory once a decision, as in training
+    holding = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(tmp_path / "run"),
+                            action_repeat=3)
+    seen.clear()
+
+    def spy_holding(td):
+        seen.append((td["is_init"].reshape(-1).clone(), td["pursuer", "recurrent_state"].clone()))
+        return holding(td)
+
+    spy_holding.in_keys = holding.in_keys
+    play_episodes(env, spy_holding, evader, 3, seed=0, progress=False)
+    states = torch.stack([state for _, state in seen])  # [moves, B, 1, H], one round from its reset
+    moved = (states[1:] != states[:-1]).flatten(2).any(-1)  # [moves - 1, B]: the state changed before move t + 1
+    assert bool(moved[::3].all()) and not bool(moved[1::3].any()) and not bool(moved[2::3].any())
 
 
 def run_cli(*args, cwd):
