@@ -25,7 +25,8 @@ shorter at a trajectory's ends; the sampler marks each slice's last step).
    each of its steps (a one-layer GRU's output *is* its next state);
 2. a slice that starts at an episode's first decision starts from the exact (zero) state
    and trains on every step; one that starts mid-episode starts from a stale stored state
-   (written by older weights), so its first ``burn_in`` steps only warm the state up;
+   (written by older weights), so its first ``burn_in`` steps only warm the state up (in
+   the rare batch where that leaves no step at all, every step trains);
 3. the GRU runs with gradient over the trained steps from the warmed state (memory m_t),
    and without gradient over their next observations, starting from the state after the
    slice's first trained step (the next-state memory of the SAC target); the SAC losses
@@ -148,6 +149,8 @@ class SACCNNRNNLearner(SACCNNLearner):
         position = index - first
         exact = batch.get("is_init").reshape(-1)[first]  # the slice starts an episode
         trained = exact | (position >= burn_in)
+        if not bool(trained.any()):  # every slice starts mid-episode and is shorter than the burn-in:
+            trained = torch.ones_like(trained)  # train on their stale-state steps rather than on none
         stored = batch.get((agent, "recurrent_state"))[:, 0]
         stored = torch.where(exact.unsqueeze(-1), torch.zeros_like(stored), stored)
 

@@ -203,3 +203,20 @@ def test_bad_sequence_lengths_are_one_sentence(tmp_path):
     assert long.returncode != 0 and "Traceback" not in long.stderr
     assert long.stderr.strip() == ("error: sac_cnn_rnn: sequence_length=32 is longer than an episode (20 decisions: "
                                    "env.max_steps=20 / env.action_repeat=1); set algo.sequence_length to at most 20.")
+
+
+def test_a_batch_of_slices_shorter_than_the_burn_in_still_trains():
+    """Every slice mid-episode and shorter than the burn-in (seen at epoch 114 of a pebs_quick
+    run): the update trains on all of their steps instead of failing on none."""
+    rnn = learner()
+    pixels, observation = _trajectory(4)
+    agent = "pursuer"
+    batch = TensorDict({
+        (agent, "pixels"): pixels[:4], (agent, "observation"): observation[:4],
+        (agent, "recurrent_state"): torch.rand(4, 1, 16), "is_init": torch.zeros(4, 1, dtype=torch.bool),
+        SLICE_END_KEY: torch.tensor([[False], [True], [False], [True]]),  # two slices of 2 < burn-in 2 + 1
+        ("next", agent, "pixels"): pixels[1:5], ("next", agent, "observation"): observation[1:5],
+    }, batch_size=[4])
+    train = rnn.prepare(batch)
+    assert train.shape[0] == 4 and bool(torch.isfinite(train[agent, "memory"]).all())
+
