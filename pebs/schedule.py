@@ -32,13 +32,15 @@ def stage_dirs(run_dir: Path) -> list[Path]:
     return [run_dir / "stages" / STAGES[0], run_dir / "stages" / STAGES[1], run_dir]
 
 
-def finished(run_dir: Path, epochs: int) -> bool:
-    """Whether a training run dir holds a checkpoint of its last epoch."""
+def finished(run_dir: Path, epochs: int | None = None) -> bool:
+    """Whether a training run dir reached ``epochs`` (default: the epochs its ``progress.json``
+    names) and holds a checkpoint."""
     try:
         progress = json.loads((Path(run_dir) / "progress.json").read_text())
     except (OSError, ValueError):
         return False
-    return int(progress.get("epoch", -1)) >= epochs and any((Path(run_dir) / "checkpoints").glob("*/manifest.json"))
+    target = int(progress.get("epochs", 1 << 30)) if epochs is None else epochs
+    return int(progress.get("epoch", -1)) >= target and any((Path(run_dir) / "checkpoints").glob("*/manifest.json"))
 
 
 def stage_configs(cfg: DictConfig, run_dir: Path) -> list[DictConfig]:

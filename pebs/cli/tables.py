@@ -16,7 +16,6 @@ again with the same arguments, picks up where it stopped. Finally it writes
 """
 from __future__ import annotations
 
-import json
 import subprocess
 import sys
 import time
@@ -29,20 +28,11 @@ import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.io import atomic_write_text
+from pebs.schedule import finished
 from pebs.tables import (crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
                          markdown, plan, read_result, row_summary, save_plan, table_records, Row)
 
 PHASES = ("train", "eval")
-
-
-def training_finished(directory: Path) -> bool:
-    """A training job's run dir whose ``progress.json`` reached its last epoch, with a checkpoint."""
-    try:
-        progress = json.loads((directory / "progress.json").read_text())
-    except (OSError, ValueError):
-        return False
-    return (int(progress.get("epoch", -1)) >= int(progress.get("epochs", 1 << 30))
-            and any((directory / "checkpoints").glob("*/manifest.json")))
 
 
 def eval_episodes(job: dict) -> int:
@@ -52,7 +42,7 @@ def eval_episodes(job: dict) -> int:
 def job_finished(run: Path, phase: str, job: dict) -> bool:
     directory = run / phase / job["name"]
     if phase == "train":
-        return training_finished(directory)
+        return finished(directory)
     return read_result(directory / "eval.json", eval_episodes(job)) is not None
 
 
