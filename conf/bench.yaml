@@ -1,6 +1,7 @@
 # pebs-bench: throughput of the env (and later of training). Last stdout line is JSON.
 #   pebs-bench env.batch_size=256 env.n_vertices=40 bench.steps=200
 #   pebs-bench bench.target=train experiment=pebs_quick
+#   pebs-bench bench.target=player player=planner     (decisions/s at B = 64, RLS timed in turn)
 defaults:
   - bench_app_schema
   - env: default
@@ -13,6 +14,9 @@ defaults:
   - train: default
   - _self_
   - experiment: null        # a training preset, for bench.target=train
+
+player: rls                 # bench.target=player: the registered scripted pursuer timed (player=planner)
+player_params: {}           # bench.target=player: its parameters, e.g. +player_params.lookahead=2
 
 hydra:
   run:

@@ -53,7 +53,7 @@ class EnvConfig:
 class BenchConfig:
     """``pebs-bench``: throughput measurements."""
 
-    target: str = "env"  # what to measure: "env" (the batched env) or "train" (collection + updates)
+    target: str = "env"  # what to measure: "env" (the batched env), "train" (collection + updates), "player"
     train_epochs: int = 3  # target=train: timed epochs (after filling the buffer to train.min_buffer)
     steps: int = 200  # batched env steps timed (after warm-up)
     warmup: int = 10  # batched steps run before timing (numba compilation, caches)
@@ -61,6 +61,9 @@ class BenchConfig:
     naive_env_steps: int = 256  # naive-loop env-steps per repeat, timed in turn with the env (0: skip)
     turns: int = 8  # slices a repeat: env and naive loop alternate, so both see the machine as it is
     out: Optional[str] = None  # also write the JSON result to this file
+    player_batch: int = 64  # target=player: sub-envs (decisions per call of the player)
+    opponent: str = "rash"  # target=player: the scripted evader it plays against
+    baseline: Optional[str] = "rls"  # target=player: the pursuer timed in turn with it (null: none)
 
 
 @dataclass
@@ -159,6 +162,20 @@ class TablesAppConfig:
 
 
 @dataclass
+class ExploitAppConfig:
+    """``pebs-exploit``: a best-response evader trained against a frozen pursuer (pebs.cli.exploit)."""
+
+    pursuer: Any = None  # the pursuer exploited: a pursuer group entry (pursuer=planner, pursuer=learned ...)
+    algo: Any = None  # the best response's algorithm (an algo group entry)
+    scale: str = "quick"  # the best response's training preset: smoke | quick | paper (as pebs-tables)
+    train_seed: int = 0  # the best response's training seed
+    eval_seed: int = 7  # evaluation seed: the same episodes against every evader
+    episodes: Optional[int] = None  # episodes per evaluation (null: the scale's, 200 at quick)
+    opponents: List[str] = field(default_factory=lambda: ["best_response", "rash", "random"])  # evaders played
+    train_overrides: List[str] = field(default_factory=list)  # more pebs-train overrides for the best response
+
+
+@dataclass
 class TablesJobAppConfig:
     """``pebs-tables-job``: one job of a pebs-tables run (a Hydra multirun sweeps ``job``)."""
 
@@ -191,6 +208,8 @@ class BenchAppConfig(TrainAppConfig):
     env: EnvConfig = field(default_factory=EnvConfig)
     pursuer: Any = None
     evader: Any = None
+    player: str = "rls"  # target=player: the registered scripted pursuer timed (player=planner)
+    player_params: dict = field(default_factory=dict)  # target=player: its parameters, e.g. player_params.lookahead=2
     bench: BenchConfig = field(default_factory=BenchConfig)
 
 
@@ -222,6 +241,7 @@ def register_configs() -> None:
     cs.store(name="train_app_schema", node=TrainAppConfig)
     cs.store(name="tables_app_schema", node=TablesAppConfig)
     cs.store(name="tables_job_app_schema", node=TablesJobAppConfig)
+    cs.store(name="exploit_app_schema", node=ExploitAppConfig)
 
 
 register_configs()

@@ -86,12 +86,30 @@ def read_scalar_csv(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return np.array(steps), np.array(values)
 
 
+def find_files(root: Path, pattern: str) -> list[Path]:
+    """Files under ``root`` whose name matches ``pattern`` (a glob), sorted, following
+    symlinked folders (a table run may link a training that was made elsewhere), each real
+    folder once."""
+    import fnmatch
+    import os
+
+    found, seen = [], set()
+    for folder, dirs, files in os.walk(root, followlinks=True):
+        real = os.path.realpath(folder)
+        if real in seen:
+            dirs[:] = []
+            continue
+        seen.add(real)
+        found += [Path(folder) / f for f in files if fnmatch.fnmatch(f, pattern)]
+    return sorted(found)
+
+
 def training_runs(root: Path) -> dict[str, list[Path]]:
     """Training run dirs under ``root`` (a ``progress.json`` next to ``logs/``), grouped by
     method: ``<method>_seed<k>`` dirs of one method together. Two-step stage dirs are left out
     (their run dir holds the last stage)."""
     groups: dict[str, list[Path]] = defaultdict(list)
-    for progress in sorted(root.rglob("progress.json")):
+    for progress in find_files(root, "progress.json"):
         run = progress.parent
         if "stages" in run.relative_to(root).parts or not (run / "logs").is_dir():
             continue
@@ -153,7 +171,7 @@ def _checkpoint_commit(checkpoint: str | None) -> str | None:
 def provenance_html(root: Path) -> str:
     """One line per evaluation: players, seed, episodes, commits, config (collapsed)."""
     items = []
-    for result_file in sorted(root.rglob("eval.json")):
+    for result_file in find_files(root, "eval.json"):
         try:
             result = json.loads(result_file.read_text())
         except (OSError, ValueError):
@@ -197,7 +215,7 @@ def build_report(root: Path, out: Path | None = None) -> Path:
         raise FileNotFoundError(f"'{root}' is not a directory; give a pebs-tables run dir or a runs/ folder.")
     out = Path(out) if out else root / "report.html"
     sections = []
-    tables = sorted(root.rglob("table_*.md"))
+    tables = find_files(root, "table_*.md")
     if tables:
         parts = []
         for table in tables:
@@ -205,11 +223,11 @@ def build_report(root: Path, out: Path | None = None) -> Path:
             parts.append(f"<h3>{html.escape(name)} <small>({html.escape(str(table.relative_to(root)))})</small></h3>"
                          + markdown_table_html(table.read_text()))
         sections.append("<h2>Tables</h2>" + "\n".join(parts))
-    crossplay = sorted(root.rglob("crossplay.md"))
+    crossplay = find_files(root, "crossplay.md")
     if crossplay:
         parts = [markdown_table_html(c.read_text()) for c in crossplay]
         parts += [_img(p, f"cross-play success rates ({p.relative_to(root)})", 900)
-                  for p in sorted(root.rglob("crossplay.png"))]
+                  for p in find_files(root, "crossplay.png")]
         sections.append("<h2>Cross-play</h2>" + "\n".join(parts))
     groups = training_runs(root)
     if groups:
@@ -222,13 +240,13 @@ def build_report(root: Path, out: Path | None = None) -> Path:
         listing = "".join(f"<li>{html.escape(m)}: {', '.join(html.escape(str(r.relative_to(root))) for r in runs)}</li>"
                           for m, runs in sorted(groups.items()))
         sections.append(f"<h2>Training</h2>{curves}<ul>{listing}</ul>")
-    strips = sorted(root.rglob("episode_*_strip.png"))
-    gifs = sorted(root.rglob("episode_*.gif"))[:MAX_GIFS]
+    strips = find_files(root, "episode_*_strip.png")
+    gifs = find_files(root, "episode_*.gif")[:MAX_GIFS]
     if strips or gifs:
         figures = [_img(p, f"recorded game ({p.parent.relative_to(root)})", 900) for p in strips]
         figures += [_img(p, f"animation ({p.parent.relative_to(root)})", 320) for p in gifs]
         sections.append("<h2>Recorded games (the paper's Fig. 5)</h2>" + "\n".join(figures))
-    beliefs = [p for p in sorted(root.rglob("belief_*.png")) if "stages" not in p.relative_to(root).parts]
+    beliefs = [p for p in find_files(root, "belief_*.png") if "stages" not in p.relative_to(root).parts]
     if beliefs:
         sections.append("<h2>Belief figures</h2>" + "\n".join(
             _img(p, f"{p.stem} ({p.parent.relative_to(root)})", 600) for p in beliefs))

@@ -58,6 +58,7 @@ __all__ = [
     "fan_targets",
     "reach_point",
     "farthest_point_within",
+    "corner_points",
 ]
 
 PURSUERS: dict[str, type["ScriptedPlayer"]] = {}
@@ -128,7 +129,7 @@ class CachedPolygon:
         self.leaf_array = np.array(sorted(self.leaves), dtype=np.int64)
         self._rooted: dict[int, RootedTree] = {}
         self._vertex_ids = {(float(x), float(y)): i for i, (x, y) in enumerate(paths.vertices)}
-        self.corner_targets = _corner_targets(paths.vertices)
+        self.corner_targets = corner_points(paths.vertices)
 
     @property
     def vertices(self) -> np.ndarray:
@@ -159,9 +160,9 @@ class CachedPolygon:
         return out
 
 
-def _corner_targets(vertices: np.ndarray) -> np.ndarray:
-    """``(V, 2)``: each vertex moved ``CORNER_OFFSET`` along the bisector of its interior angle
-    (less, for a sliver corner where that point would be outside W)."""
+def corner_points(vertices: np.ndarray, offset: float = CORNER_OFFSET) -> np.ndarray:
+    """``(V, 2)``: each vertex moved ``offset`` (unit-square units) along the bisector of its
+    interior angle (less, for a sliver corner where that point would be outside W)."""
     nxt = np.roll(vertices, -1, axis=0) - vertices
     prv = np.roll(vertices, 1, axis=0) - vertices
     out_angle = np.arctan2(nxt[:, 1], nxt[:, 0])
@@ -173,7 +174,7 @@ def _corner_targets(vertices: np.ndarray) -> np.ndarray:
     out = vertices.copy()
     for i in range(vertices.shape[0]):
         for scale in (1.0, 0.1, 0.01):
-            point = vertices[i] + scale * CORNER_OFFSET * direction[i]
+            point = vertices[i] + scale * offset * direction[i]
             if point_in_polygon(vertices, point[0], point[1]):
                 out[i] = point
                 break
@@ -387,6 +388,7 @@ class EpisodeMemory:
     last_position: np.ndarray | None = None  # own position at the previous observation
     wanted_move: bool = False  # the previous action aimed away from the own position
     stuck: bool = False  # it did, but the own position did not change (a wall stopped the step)
+    contaminated: np.ndarray | None = None  # (R, W) uint64: the own region now (players that read it)
 
 
 class ScriptedPlayer(TensorDictModuleBase):
@@ -407,6 +409,9 @@ class ScriptedPlayer(TensorDictModuleBase):
     name: str = ""
     role: str = ""
     needs_full_visibility: bool = False
+    # True: it also reads its own ``(agent, "contaminated")`` region (``[B, R, W]`` bit words,
+    # the player's information state, not a peek at the opponent) into ``memory.contaminated``
+    reads_contaminated: bool = False
 
     @dataclass
     class Params:
@@ -443,6 +448,8 @@ class ScriptedPlayer(TensorDictModuleBase):
         self.rng = np.random.default_rng(self.seed)
         self.cache = PolygonCache.for_bank(bank)
         self.in_keys = [(agent, "observation"), "polygon_index", "is_init"]
+        if self.reads_contaminated:
+            self.in_keys.append((agent, "contaminated"))
         self.out_keys = [(agent, "action")]
         self._memory: list[EpisodeMemory | None] = []
         # None: act in every sub-env; a bool array (B,): act only there (others: stay put),
@@ -483,6 +490,13 @@ class ScriptedPlayer(TensorDictModuleBase):
         fresh = np.zeros(n, bool) if is_init is None else is_init.cpu().numpy().reshape(n).astype(bool)
         if len(self._memory) != n:
             self._memory = [None] * n
+        regions = None
+        if self.reads_contaminated:
+            bits = tensordict.get((self.agent, "contaminated"), None)
+            if bits is None:
+                raise ValueError(f"the {self.role} {self.name!r} plans on its contaminated region, but the tensordict "
+                                 f"has no ({self.agent!r}, 'contaminated'); play it in a PursuitEvasionEnv.")
+            regions = bits.detach().cpu().numpy().view(np.uint64).reshape(n, *bits.shape[-2:])
         targets = obs[:, 0:2].copy()  # rows not played stay put
         rows = range(n) if self.active_rows is None else np.flatnonzero(self.active_rows)
         for b in rows:
@@ -491,6 +505,8 @@ class ScriptedPlayer(TensorDictModuleBase):
                 memory = self._memory[b] = self.Memory(int(index[b]))
             own = obs[b, 0:2]
             memory.stuck = memory.wanted_move and bool(np.hypot(*(own - memory.last_position)) < STUCK_TOLERANCE)
+            if regions is not None:
+                memory.contaminated = regions[b]
             targets[b] = self.act(obs[b], memory)
             memory.last_position = own.copy()
             memory.wanted_move = bool(np.hypot(*(targets[b] - own)) > 1e-6)

@@ -1,6 +1,7 @@
 """``pebs-bench``: throughput of the env against the naive loop, measured in one run.
 
     pebs-bench env.batch_size=256 env.n_vertices=40 bench.steps=200
+    pebs-bench bench.target=player player=planner        # a scripted pursuer's decisions/s, RLS in turn
 
 One env-step = both players moved, sight, capture, both contaminated regions and both
 3 x R x R images. The env and the naive loop are timed in turn (``bench.turns`` slices of
@@ -135,6 +136,66 @@ def bench_train(cfg: DictConfig) -> dict:
             "resolution": cfg.env.resolution, "device": cfg.device, "torch_threads": torch.get_num_threads()}
 
 
+def bench_player(cfg: DictConfig) -> dict:
+    """Decisions per second of a scripted pursuer (``player=planner``) at ``bench.player_batch``
+    sub-envs against ``bench.opponent``, and of ``bench.baseline`` (RLS) timed in turn with it
+    in the same games: only the players' calls are timed, not the env."""
+    from pebs.baselines.scripted import PURSUERS, make_player
+
+    if cfg.player not in PURSUERS:
+        raise ValueError(f"bench.target=player times a scripted pursuer; player={cfg.player!r} is not one of "
+                         f"{', '.join(sorted(PURSUERS))}.")
+    with open_dict(cfg):
+        cfg.env.batch_size = cfg.bench.player_batch
+    params = OmegaConf.to_container(cfg.player_params, resolve=True)
+    names = [cfg.player] + ([cfg.bench.baseline] if cfg.bench.baseline not in (None, cfg.player) else [])
+    games = {}  # name -> [env, its pursuer, its evader, tensordict]: the same seeds, so the same polygons and starts
+    for name in names:
+        env = make_env(cfg.env)
+        bank, env_config = env.base_env.bank, env.base_env.config
+        pursuer = make_player("pursuer", name, bank, env_config, seed=cfg.env.seed,
+                              **(params if name == cfg.player else {}))
+        evader = make_player("evader", cfg.bench.opponent, bank, env_config, seed=cfg.env.seed)
+        games[name] = [env, pursuer, evader, env.reset()]
+    b = cfg.env.batch_size
+    timed = {name: [] for name in names}
+
+    def run(name: str, n_steps: int) -> float:
+        """Seconds the pursuer ``name`` spent deciding over ``n_steps`` batched steps."""
+        env, pursuer, evader, td = games[name]
+        seconds = 0.0
+        for _ in range(n_steps):
+            start = time.perf_counter()
+            pursuer(td)
+            seconds += time.perf_counter() - start
+            evader(td)
+            td = env.step_and_maybe_reset(td)[1]
+        games[name][3] = td
+        return seconds
+
+    for name in names:
+        run(name, cfg.bench.warmup)
+    slices = _split(cfg.bench.steps, max(1, cfg.bench.turns))
+    for r in range(cfg.bench.repeats):
+        seconds = dict.fromkeys(names, 0.0)
+        for n in tqdm(slices, leave=False, desc=f"timing {r + 1}/{cfg.bench.repeats}"):
+            for name in names:  # in turn: both see the machine as it was in the same second
+                seconds[name] += run(name, n)
+        for name in names:
+            timed[name].append(cfg.bench.steps * b / seconds[name])
+    result = {"player": cfg.player, "decisions_per_s": statistics.median(timed[cfg.player]),
+              "decisions_per_s_repeats": timed[cfg.player]}
+    baseline = cfg.bench.baseline
+    if baseline in timed and baseline != cfg.player:
+        ratios = [a / c for a, c in zip(timed[cfg.player], timed[baseline])]
+        result.update({"baseline": baseline, "baseline_decisions_per_s": statistics.median(timed[baseline]),
+                       "baseline_decisions_per_s_repeats": timed[baseline],
+                       "ratio_to_baseline": statistics.median(ratios)})
+    result.update(batch_size=b, opponent=cfg.bench.opponent, n_vertices=cfg.env.n_vertices,
+                  resolution=cfg.env.resolution)
+    return result
+
+
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="bench")
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
@@ -143,8 +204,10 @@ def main(cfg: DictConfig) -> None:
         result = bench_env(cfg)
     elif cfg.bench.target == "train":
         result = bench_train(cfg)
+    elif cfg.bench.target == "player":
+        result = bench_player(cfg)
     else:
-        raise ValueError(f"bench.target={cfg.bench.target!r} is unknown; valid targets: env, train")
+        raise ValueError(f"bench.target={cfg.bench.target!r} is unknown; valid targets: env, train, player")
     result["config"] = OmegaConf.to_container(cfg, resolve=True)
     line = json.dumps(result)
     if cfg.bench.out:

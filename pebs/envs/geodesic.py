@@ -45,7 +45,7 @@ from pebs.envs.geometry import (
     reflex_vertex_mask,
 )
 
-__all__ = ["PolygonPaths", "DistanceField", "point_along_path", "path_length"]
+__all__ = ["PolygonPaths", "DistanceField", "PreparedPoints", "point_along_path", "path_length"]
 
 # A query point closer than this to an edge counts as lying on it (unit-square units).
 _ON_BOUNDARY_EPS = 1e-12
@@ -298,11 +298,31 @@ def point_along_path(path: np.ndarray, s: float) -> np.ndarray:
     return path[i] + u * (path[i + 1] - path[i])
 
 
+class PreparedPoints:
+    """Query points with their sight tests to the graph vertices done once
+    (:meth:`PolygonPaths.prepare_points`): a :class:`DistanceField` of any source then
+    answers for them with one sight test per point (a player's fixed viewpoints)."""
+
+    def __init__(self, paths: "PolygonPaths", points):
+        self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
+        self.snapped, self.kinds, self.indices, self.offset = paths._prepare(self.points)
+        if paths.graph_ids.shape[0]:
+            sees = _points_see_vertices(paths.vertices, self.snapped, self.kinds, self.indices, paths.graph_ids)
+            d_node = np.hypot(
+                self.snapped[:, None, 0] - paths.graph_points[None, :, 0],
+                self.snapped[:, None, 1] - paths.graph_points[None, :, 1],
+            )  # (K, G)
+            self.to_nodes = np.where(sees, d_node, np.inf)  # (K, G): straight to each graph vertex
+        else:
+            self.to_nodes = np.zeros((self.points.shape[0], 0))
+
+
 class DistanceField:
     """Geodesic distances from one source point to any points of W.
 
     Built by :meth:`PolygonPaths.distance_field`; holds the source's distance to every
-    graph vertex so each query costs only the sight tests of the query points.
+    graph vertex so each query costs only the sight tests of the query points (only one
+    each for :class:`PreparedPoints`).
     """
 
     def __init__(self, paths: "PolygonPaths", source):
@@ -329,31 +349,32 @@ class DistanceField:
     def _solve(self, points):
         """Per point: distance (snapped ends), best last graph node (-1: straight), prep."""
         p = self.paths
-        snapped, kinds, indices, offset = p._prepare(points)
+        prepared = points if isinstance(points, PreparedPoints) else PreparedPoints(p, points)
+        snapped = prepared.snapped
         direct = _point_sees_points(
             p.vertices, self.snapped[0], self.snapped[1], self.kind, self.index,
-            snapped, kinds, indices,
+            snapped, prepared.kinds, prepared.indices,
         )
         dist = np.where(direct, np.hypot(*(snapped - self.snapped).T), np.inf)
-        last = np.full(points.shape[0], -1, dtype=np.int64)
+        last = np.full(snapped.shape[0], -1, dtype=np.int64)
         if self.via.shape[0]:
-            sees = _points_see_vertices(p.vertices, snapped, kinds, indices, p.graph_ids)
-            d_node = np.hypot(
-                snapped[:, None, 0] - p.graph_points[None, :, 0],
-                snapped[:, None, 1] - p.graph_points[None, :, 1],
-            )  # (K, G)
-            total = np.where(sees, d_node, np.inf) + self.via[None, :]
+            total = prepared.to_nodes + self.via[None, :]
             j = np.argmin(total, axis=1)
-            best = total[np.arange(points.shape[0]), j]
+            best = total[np.arange(snapped.shape[0]), j]
             better = best < dist
             dist = np.where(better, best, dist)
             last = np.where(better, j, -1)
-        return dist, last, snapped, offset
+        return dist, last, snapped, prepared.offset
 
     def __call__(self, points) -> np.ndarray:
-        """Geodesic distances ``(K,)`` from the source to ``points`` ``(K, 2)``."""
-        points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-        dist, _, snapped, offset = self._solve(points)
+        """Geodesic distances ``(K,)`` from the source to ``points`` ``(K, 2)`` (or to
+        :class:`PreparedPoints`)."""
+        if isinstance(points, PreparedPoints):
+            dist, _, snapped, offset = self._solve(points)
+            points = points.points
+        else:
+            points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+            dist, _, snapped, offset = self._solve(points)
         bad = ~np.isfinite(dist)
         for k in np.nonzero(bad)[0]:  # float trouble only: walk the triangle channel
             dist[k] = path_length(self.paths._channel_path(self.snapped, snapped[k]))
@@ -706,6 +727,10 @@ class PolygonPaths:
     def distance_field(self, source) -> DistanceField:
         """Precompute geodesics from ``source`` ``(2,)``; call the result on ``(K, 2)`` points."""
         return DistanceField(self, source)
+
+    def prepare_points(self, points) -> PreparedPoints:
+        """``points`` ``(K, 2)`` made ready for many distance fields (see :class:`PreparedPoints`)."""
+        return PreparedPoints(self, points)
 
     def geodesic_distances(self, a, points) -> np.ndarray:
         """Geodesic distances ``(K,)`` from ``a`` ``(2,)`` to each of ``points`` ``(K, 2)``."""

@@ -54,6 +54,12 @@ _START_CANDIDATES = 256
 _SPLIT_SEED_OFFSET = {"train": 0, "test": 1 << 40}
 
 
+def growth_steps(config: EnvConfig, resolution: int) -> int:
+    """Pixel steps the contaminated region grows per move: the opponent moves at most v, i.e.
+    v * R pixels, plus the config's safety margin."""
+    return int(math.ceil(config.step_length * resolution + config.growth_margin_px))
+
+
 def region_pixels(bits: np.ndarray) -> np.ndarray:
     """Pixels set in each bit-packed region ``(B, R, W)`` -> ``(B,)`` int64 (signed: differences)."""
     return np.bitwise_count(bits).sum(axis=(1, 2), dtype=np.int64)
@@ -95,8 +101,7 @@ class PursuitEvasionEnv(EnvBase):
         self._steps = np.zeros(b, dtype=np.int64)
         self._polygon_index = np.zeros(b, dtype=np.int64)
         self._next_sequential = 0
-        # growth per step: the opponent moves at most v, i.e. v*R pixels, plus a safety margin
-        self.growth_steps = int(math.ceil(config.step_length * self.resolution + config.growth_margin_px))
+        self.growth_steps = growth_steps(config, self.resolution)
         self.pool: np.ndarray = np.zeros(0, dtype=np.int64)
         self._pool_reflex: int | None = None
         self._make_specs()
@@ -383,4 +388,4 @@ def as_env_config(config=None, **overrides) -> EnvConfig:
     return replace(base, **overrides)
 
 
-__all__ = ["AGENTS", "PursuitEvasionEnv", "make_env", "as_env_config", "polygon_seed"]
+__all__ = ["AGENTS", "PursuitEvasionEnv", "make_env", "as_env_config", "polygon_seed", "growth_steps", "region_pixels"]

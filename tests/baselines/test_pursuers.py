@@ -336,12 +336,12 @@ def test_random_pursuer_is_deterministic_per_seed_and_keeps_its_targets():
 
 
 def test_registry_names_and_unknown_name_error():
-    assert sorted(PURSUERS) == ["greedy", "random", "rls"]
+    assert sorted(PURSUERS) == ["greedy", "planner", "random", "rls"]
     assert sorted(EVADERS) == ["greedy", "random", "rash", "static"]
     env = small_env(transform=False)
     with pytest.raises(ValueError) as error:
         make_player("pursuer", "foo", env.bank, env.config)
-    assert str(error.value) == "unknown pursuer 'foo'; valid pursuers: greedy, random, rls"
+    assert str(error.value) == "unknown pursuer 'foo'; valid pursuers: greedy, planner, random, rls"
     with pytest.raises(ValueError, match="valid evaders: greedy, random, rash, static"):
         make_player("evader", "rls", env.bank, env.config)
     with pytest.raises(ValueError, match="unknown parameter.*valid parameters: n_headings"):
