@@ -9,18 +9,25 @@ chooses where to look next:
 - **Viewpoints.** Per polygon, the reflex corners (moved ``inset_px`` pixels into W along
   their bisectors) and the triangle centroids, each with the mask of pixels it surely sees
   (the env's own rule: free space minus shadows and window halos), and the geodesic
-  distances between them. Per plan, ``region_samples`` pixels of C and the evader's last
-  seen position are added.
+  distances between them. Per plan, ``region_samples`` pixels of C (0 by default) and the
+  evader's last seen position are added.
 - **Scores.** A viewpoint k reached in ``t_k`` moves (geodesic distance over v) clears
   ``|grow(C, t_k) & V_k|`` pixels, where ``grow`` is the env's geodesic growth over those
   moves. A plan is a sequence of ``1 + lookahead`` viewpoints, scored by pixels cleared per
   move; the region after each viewpoint is the env's update ``grow(C, t) \\ V``. The
   ``beam`` best viewpoints by a cheap screen (cleared now, per move) are expanded at each
   level. A viewpoint is scored by the best plan that starts with it.
+- **Rounds.** A pixel of C cleared earlier in the round and contaminated again (by the
+  growth) is worth ``recontaminated_weight``, one never cleared in the round 1; and a plan
+  must start at a viewpoint that sees a never-cleared one while any is left (else the
+  cheap nearby re-clearing of what grew back wins over the far, never-seen corner: the
+  pursuer circles). When no fixed viewpoint sees such a pixel (they hide in window halos),
+  pixels of it are tried as viewpoints; when none is left, a new round starts
+  (:func:`update_explored`).
 - **Choice.** Uniform among the scored viewpoints within a factor ``1 - randomisation`` of
   the best (0: always the best; 1: any with a positive score), from the player's seeded
   generator, so that its route is not one fixed, exploitable sequence. The target is kept
-  until reached, until nothing of C is left in its view, or ``replan_every`` moves.
+  until reached, until nothing it was chosen for is left in its view, or ``replan_every`` moves.
 - **Chase.** When the evader is observed it chases it with RLS's lion's strategy; when
   sight is lost, C is the revealed disk growing each move, and the plans go after it.
 
@@ -159,7 +166,7 @@ def _best_rate(region, explored, at, gained, moves, masks, distances, move_lengt
 
 @numba.njit(cache=True)
 def plan_scores(region, explored, masks, own_distances, distances, move_length, lookahead, beam, passable, free,
-                n_grow, weight):
+                n_grow, weight, require_fresh):
     """Score every viewpoint as the first of a plan (see the module docstring).
 
     Args:
@@ -174,6 +181,8 @@ def plan_scores(region, explored, masks, own_distances, distances, move_length, 
         passable, free: the polygon's ``(4, R, W)`` and ``(R, W)`` rasters (the env's growth).
         n_grow: pixel steps of growth per move (:func:`~pebs.envs.pursuit_evasion.growth_steps`).
         weight: value of a contaminated pixel inside ``explored`` (an unexplored one is worth 1).
+        require_fresh: only viewpoints that see a contaminated pixel outside ``explored`` may
+            start a plan (the round is finished first).
 
     Returns ``(K,)`` float64: value per move of the best plan starting there; -1 for
     viewpoints outside the first level's beam or that would see nothing of the region.
@@ -183,6 +192,8 @@ def plan_scores(region, explored, masks, own_distances, distances, move_length, 
     screen = np.empty(n)
     for k in range(n):
         g = _value(region, explored, masks[k], weight)
+        if require_fresh and _value(region, explored, masks[k], 0.0) == 0:
+            g = 0.0
         screen[k] = g / _moves(own_distances[k], move_length) if g > 0 else -1.0
     scores = np.full(n, -1.0)
     order = np.argsort(-screen)
@@ -242,6 +253,7 @@ class _PlannerMemory(_RLSMemory):
     planned_at: int = 0  # step of the last plan
     last_seen_mask: np.ndarray | None = None  # (R, W): what the last seen position surely sees
     explored: np.ndarray | None = None  # (R, W): pixels cleared in this round (see update_explored)
+    fresh_plan: bool = False  # the target was chosen for pixels this round has not cleared yet
 
 
 @register_player("pursuer", "planner")
@@ -375,12 +387,38 @@ class PlannerPursuer(RLSPursuer):
             return True
         if self.params.replan_every and memory.step - memory.planned_at >= self.params.replan_every:
             return True
+        if memory.fresh_plan:  # nothing left there that this round has not cleared
+            return _value(region, memory.explored, memory.target_mask, 0.0) == 0
         return _gain(region, memory.target_mask) == 0  # nothing left to see there
 
-    def _plan(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray, region: np.ndarray,
-              samples: int | None = None) -> None:
+    def _plan(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray, region: np.ndarray) -> None:
+        """Choose the next target: first among viewpoints that see a pixel not yet cleared in
+        this round (then also from such pixels themselves, when no fixed viewpoint sees one:
+        they hide in window halos); only when none is left, by the weighted value."""
+        fresh = region & ~memory.explored
+        attempts = ((fresh, self.params.region_samples, True), (fresh, FALLBACK_SAMPLES, True),
+                    (region, FALLBACK_SAMPLES, False))
+        for sample_from, samples, require_fresh in attempts:
+            points, masks, own_field, scores = self._scores(polygon, memory, own, region, sample_from, samples,
+                                                            require_fresh)
+            if scores.max() > 0.0:
+                break
+        memory.planned_at, memory.stuck_steps = memory.step, 0
+        if scores.max() <= 0.0:
+            memory.target = memory.target_mask = memory.path = None
+            return
+        near_best = np.flatnonzero(scores >= (1.0 - self.params.randomisation) * scores.max())
+        near_best = near_best[scores[near_best] > 0.0]
+        k = int(near_best[self.rng.integers(len(near_best))]) if len(near_best) > 1 else int(near_best[0])
+        memory.target, memory.target_mask, memory.fresh_plan = points[k].copy(), masks[k], require_fresh
+        memory.path = self.polygon_path(polygon, own_field, memory.target)
+
+    def _scores(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray, region: np.ndarray,
+                sample_from: np.ndarray, samples: int, require_fresh: bool):
+        """The candidates (the fixed viewpoints, ``samples`` pixels of ``sample_from``, the last
+        seen position while it sees any of C) and their :func:`plan_scores`."""
         fixed = self.viewpoints(memory.polygon_index, polygon)
-        extra = self._sampled_points(region, self.params.region_samples if samples is None else samples)
+        extra = self._sampled_points(sample_from, samples)
         extra_masks = [self._masks(memory.polygon_index, extra)] if len(extra) else []
         if memory.last_seen_mask is not None and _gain(region, memory.last_seen_mask) > 0:
             extra = np.concatenate([extra, memory.last_seen[None]])
@@ -405,19 +443,9 @@ class PlannerPursuer(RLSPursuer):
             own_distances[np.all(points == memory.target, axis=1)] = np.inf  # try another one
         scores = plan_scores(region, memory.explored, masks, own_distances, distances, self.move_length,
                              self.params.lookahead, self.params.beam, self.bank.passable[memory.polygon_index],
-                             self.bank.free[memory.polygon_index], self.n_grow, self.params.recontaminated_weight)
-        memory.planned_at, memory.stuck_steps = memory.step, 0
-        if scores.max() <= 0.0:
-            memory.target = memory.target_mask = memory.path = None
-            if samples is None and not self.params.region_samples:
-                # no fixed viewpoint clears a pixel (C hides in window halos): look from C itself
-                self._plan(polygon, memory, own, region, samples=FALLBACK_SAMPLES)
-            return
-        near_best = np.flatnonzero(scores >= (1.0 - self.params.randomisation) * scores.max())
-        near_best = near_best[scores[near_best] > 0.0]
-        k = int(near_best[self.rng.integers(len(near_best))]) if len(near_best) > 1 else int(near_best[0])
-        memory.target, memory.target_mask = points[k].copy(), masks[k]
-        memory.path = self.polygon_path(polygon, own_field, memory.target)
+                             self.bank.free[memory.polygon_index], self.n_grow, self.params.recontaminated_weight,
+                             require_fresh)
+        return points, masks, own_field, scores
 
     @staticmethod
     def polygon_path(polygon: CachedPolygon, field, target: np.ndarray) -> np.ndarray:

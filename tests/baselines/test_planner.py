@@ -50,7 +50,8 @@ def test_a_visit_is_the_envs_region_update_exactly():
 
 def test_scores_are_the_value_per_move_of_each_viewpoint_without_lookahead():
     """lookahead=0, a beam over every viewpoint: each score is (pixels of the grown region
-    it sees, explored ones weighted) / moves, computed here with numpy."""
+    it sees, explored ones weighted) / moves, computed here with numpy; with require_fresh
+    only the viewpoints that see an unexplored pixel of C keep theirs."""
     env = small_env(transform=False, n_vertices=24, n_reflex=8, seed=1)
     bank, config = env.bank, env.config
     td = env.reset()
@@ -66,7 +67,12 @@ def test_scores_are_the_value_per_move_of_each_viewpoint_without_lookahead():
     distances = polygon.paths.geodesic_distances(own, views.points)
     v, n_grow, weight = config.step_length, growth_steps(config, bank.resolution), 0.3
     scores = plan_scores(region, explored, views.masks, distances, views.distances, v, 0, len(views.points),
-                         passable, free, n_grow, weight)
+                         passable, free, n_grow, weight, False)
+    first = plan_scores(region, explored, views.masks, distances, views.distances, v, 0, len(views.points),
+                        passable, free, n_grow, weight, True)
+    sees_fresh = np.array([unpack_bits(region & ~explored & m, bank.resolution).any() for m in views.masks])
+    assert sees_fresh.any() and not sees_fresh.all()
+    assert np.array_equal(first[sees_fresh], scores[sees_fresh]) and np.all(first[~sees_fresh] == -1.0)
     positive = 0
     for k in range(len(views.points)):
         moves = max(1.0, np.ceil(distances[k] / v - 1e-9))

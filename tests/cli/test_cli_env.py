@@ -5,6 +5,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 BIN = Path(sys.executable).parent
 
 
@@ -36,6 +38,21 @@ def test_bench_prints_json_last(tmp_path):
     ratios = [r / n for r, n in zip(rates, naive_rates)]
     assert result["speedup_vs_naive_repeats"] == ratios
     assert result["speedup_vs_naive"] == sorted(ratios)[1]
+
+
+def test_bench_player_times_a_scripted_pursuer_beside_rls(tmp_path):
+    out = run("pebs-bench", f"hydra.run.dir={tmp_path}", "bench.target=player", "player=planner",
+              "+player_params.lookahead=0", "bench.player_batch=4", "env.pool_size=2", "env.n_vertices=16",
+              "env.n_reflex=4", "env.resolution=64", "bench.steps=4", "bench.warmup=1", "bench.repeats=2",
+              "bench.turns=2", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert result["player"] == "planner" and result["baseline"] == "rls" and result["batch_size"] == 4
+    assert result["config"]["player_params"] == {"lookahead": 0}
+    ratios = [a / b for a, b in zip(result["decisions_per_s_repeats"], result["baseline_decisions_per_s_repeats"])]
+    assert len(ratios) == 2 and result["ratio_to_baseline"] == pytest.approx(sum(ratios) / 2)
+    bad = run("pebs-bench", f"hydra.run.dir={tmp_path}", "bench.target=player", "player=lion", cwd=tmp_path)
+    assert bad.returncode != 0 and "player='lion' is not one of greedy, planner, random, rls" in bad.stderr
 
 
 def test_bench_turns_below_one_is_a_one_line_error(tmp_path):
