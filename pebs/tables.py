@@ -15,9 +15,9 @@ Rows (SPEC §6):
 - **I**: RLS and the SAC baseline (``sac_method``) against static, greedy (full visibility),
   rash, the learned evader trained with full visibility and the one trained without;
 - **II**: each method's pursuer against the evader it was trained with;
-- **III**: each method's pursuer, and RLS, against the rash evader;
+- **III**: each method's pursuer, and RLS and the planner (beyond the paper), against the rash evader;
 - **IV**: Table III's pursuers (trained on polygons) against rash on the imported Gibson maps;
-- **crossplay**: every pursuer (RLS, random, each method's) against every evader (static,
+- **crossplay**: every pursuer (RLS, the planner, random, each method's) against every evader (static,
   rash, random, each method's), as an SR / CT matrix and a heatmap.
 """
 from __future__ import annotations
@@ -136,6 +136,8 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
     if table in ("II", "III", "IV"):
         if table in ("III", "IV"):
             add_row("rls", "rash", False, [side("pursuer", "rls") + side("evader", "rash")])
+            # beyond the paper: the pursuer that plans on its own contaminated region
+            add_row("planner", "rash", False, [side("pursuer", "planner") + side("evader", "rash")])
         for method in chosen:
             dirs = train_dirs(method)
             evader = "learned" if table == "II" else "rash"
@@ -156,7 +158,7 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
             opponent = (lambda d: side("evader", None, d)) if evader == "learned" else (lambda d: side("evader", evader))
             add_row(sac_method, evader, vis, [side("pursuer", None, d) + opponent(d) for d in dirs], "sac")
     else:  # crossplay: seed 0's players of each method, and the scripted ones
-        pursuers = [("rls", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
+        pursuers = [("rls", None), ("planner", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
         evaders = [("static", None), ("rash", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
         for p_name, p_dir in pursuers:
             for e_name, e_dir in evaders:

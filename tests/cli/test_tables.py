@@ -33,11 +33,11 @@ def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
         progress = json.loads((directory / "train" / f"{method}_seed0" / "progress.json").read_text())
         assert progress["epoch"] == progress["epochs"]
     rows = list(csv.DictReader((directory / "table_III.csv").open()))
-    assert [r["pursuer"] for r in rows] == ["rls", *METHODS]
+    assert [r["pursuer"] for r in rows] == ["rls", "planner", *METHODS]
     assert all(r["evader"] == "rash" and int(r["episodes"]) == 4 for r in rows)
     paper = {r["pursuer"]: (r["paper CT"], r["paper SR"]) for r in rows}
     assert paper["rls"] == ("0.51", "0.68") and paper["sac_pebs_two_step"] == ("0.433", "0.72")
-    assert paper["sac_mlp"] == ("—", "—")  # the paper has no such row
+    assert paper["sac_mlp"] == paper["planner"] == ("—", "—")  # the paper has no such rows
     text = (directory / "table_III.md").read_text()
     assert text in out.stdout and text.count("\n") == 2 + len(rows)
     assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
@@ -79,7 +79,7 @@ def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_
     loaded = dom.split('data-images-loaded="', 1)[1].split('"', 1)[0]
     ok, total = map(int, loaded.split("/"))
     assert total >= 4 and ok == total  # learning curves, strips, GIFs, belief figures: every one decoded
-    assert dom.count("<tr>") >= 1 + 9  # Table III: header and nine rows
+    assert dom.count("<tr>") >= 1 + 10  # Table III: header and ten rows
     assert "sac_pebs_two_step" in dom and "0.433" in dom and "learning curves" in dom
     assert "evaluated at commit" in dom
 
