@@ -14,7 +14,7 @@ chooses where to look next:
 - **Scores.** A viewpoint k reached in ``t_k`` moves (geodesic distance over v) clears
   ``|grow(C, t_k) & V_k|`` pixels, where ``grow`` is the env's geodesic growth over those
   moves. A plan is a sequence of ``1 + lookahead`` viewpoints, scored by pixels cleared per
-  move; the region after each viewpoint is the env's update ``grow(C, t) \\ V``. The
+  move (weighted, see Rounds); the region after each viewpoint is the env's update ``grow(C, t) \\ V``. The
   ``beam`` best viewpoints by a cheap screen (cleared now, per move) are expanded at each
   level. A viewpoint is scored by the best plan that starts with it.
 - **Rounds.** A pixel of C cleared earlier in the round and contaminated again (by the
@@ -52,7 +52,7 @@ from pebs.envs.raster import grow_bits, hidden_bits
 
 __all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]
 
-FALLBACK_SAMPLES = 4  # pixels of C tried as viewpoints when no fixed one clears anything
+FALLBACK_SAMPLES = 4  # pixels of C tried as viewpoints when no fixed one sees what the plan needs
 
 
 # --------------------------------------------------------------------------------------
@@ -411,7 +411,7 @@ class PlannerPursuer(RLSPursuer):
         near_best = near_best[scores[near_best] > 0.0]
         k = int(near_best[self.rng.integers(len(near_best))]) if len(near_best) > 1 else int(near_best[0])
         memory.target, memory.target_mask, memory.fresh_plan = points[k].copy(), masks[k], require_fresh
-        memory.path = self.polygon_path(polygon, own_field, memory.target)
+        memory.path = polygon.inset_path(own_field.path_to(memory.target))
 
     def _scores(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray, region: np.ndarray,
                 sample_from: np.ndarray, samples: int, require_fresh: bool):
@@ -446,10 +446,6 @@ class PlannerPursuer(RLSPursuer):
                              self.bank.free[memory.polygon_index], self.n_grow, self.params.recontaminated_weight,
                              require_fresh)
         return points, masks, own_field, scores
-
-    @staticmethod
-    def polygon_path(polygon: CachedPolygon, field, target: np.ndarray) -> np.ndarray:
-        return polygon.inset_path(field.path_to(target))
 
     def _sampled_points(self, region: np.ndarray, count: int) -> np.ndarray:
         """``count`` pixel centres of the region, uniform among its pixels."""

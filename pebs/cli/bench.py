@@ -34,9 +34,6 @@ def _split(total: int, parts: int) -> list[int]:
 
 
 def bench_env(cfg: DictConfig) -> dict:
-    if cfg.bench.turns < 1:
-        raise ValueError(f"bench.turns={cfg.bench.turns} must be at least 1 (slices of the env and "
-                         "the naive loop a repeat).")
     env = make_env(cfg.env)
     b = env.batch_size[0]
     torch.manual_seed(cfg.env.seed)
@@ -175,7 +172,7 @@ def bench_player(cfg: DictConfig) -> dict:
 
     for name in names:
         run(name, cfg.bench.warmup)
-    slices = _split(cfg.bench.steps, max(1, cfg.bench.turns))
+    slices = _split(cfg.bench.steps, cfg.bench.turns)
     for r in range(cfg.bench.repeats):
         seconds = dict.fromkeys(names, 0.0)
         for n in tqdm(slices, leave=False, desc=f"timing {r + 1}/{cfg.bench.repeats}"):
@@ -200,6 +197,9 @@ def bench_player(cfg: DictConfig) -> dict:
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
     reuse_freed_image_buffers()
+    if cfg.bench.turns < 1:
+        raise ValueError(f"bench.turns={cfg.bench.turns} must be at least 1 (slices a repeat, in which the "
+                         "timed parts take turns).")
     if cfg.bench.target == "env":
         result = bench_env(cfg)
     elif cfg.bench.target == "train":

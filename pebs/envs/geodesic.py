@@ -328,17 +328,14 @@ class DistanceField:
     def __init__(self, paths: "PolygonPaths", source):
         self.paths = paths
         self.source = np.asarray(source, dtype=np.float64).reshape(2).copy()
-        snapped, kinds, indices, offset = paths._prepare(self.source[None])
-        self.snapped = snapped[0]
-        self.kind = int(kinds[0])
-        self.index = int(indices[0])
-        self.offset = float(offset[0])  # |source - snapped source| (0 inside W)
+        prepared = PreparedPoints(paths, self.source)
+        self.snapped = prepared.snapped[0]
+        self.kind = int(prepared.kinds[0])
+        self.index = int(prepared.indices[0])
+        self.offset = float(prepared.offset[0])  # |source - snapped source| (0 inside W)
         g = paths.graph_ids.shape[0]
         if g:
-            sees = _points_see_vertices(paths.vertices, snapped, kinds, indices, paths.graph_ids)[0]
-            to_node = np.where(
-                sees, np.hypot(*(paths.graph_points - self.snapped).T), np.inf
-            )  # (G,)
+            to_node = prepared.to_nodes[0]  # (G,)
             total = to_node[:, None] + paths.graph_dist  # (G entry, G node)
             self.entry = np.argmin(total, axis=0)  # (G,) first graph vertex of the path
             self.via = total[self.entry, np.arange(g)]  # (G,) distance source -> node
