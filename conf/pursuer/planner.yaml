@@ -12,7 +12,7 @@ lookahead: 1                # viewpoints planned after the first (0: the best cl
 beam: 6                     # viewpoints expanded at each level of the plan
 randomisation: 0.1          # choose among viewpoints scoring >= (1 - this) x the best: 0 greedy, 1 any (seeded)
 recontaminated_weight: 0.1  # value of a pixel cleared earlier this round and contaminated again (an unseen one: 1)
-region_samples: 0           # pixels of C added as viewpoints per plan (0: only when no fixed viewpoint clears any)
+region_samples: 0           # pixels of C added as viewpoints per plan (0: only when no fixed viewpoint sees what is needed)
 replan_every: 0             # moves after which the target is re-planned anyway (0: on arrival only)
 inset_px: 1.0               # how far into W the reflex-corner viewpoints sit (pixels)
 n_headings: 32              # headings simulated when a straight step cannot follow the path (count)

@@ -48,7 +48,7 @@ from pebs.baselines.pursuers import RLSPursuer, _RLSMemory, arc_length_at
 from pebs.baselines.scripted import CachedPolygon, corner_points, geodesic_step, register_player
 from pebs.envs.geodesic import PreparedPoints, point_along_path
 from pebs.envs.pursuit_evasion import growth_steps
-from pebs.envs.raster import grow_bits, hidden_bits
+from pebs.envs.raster import grow_bits, hidden_bits, unpack_bits
 
 __all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]
 
@@ -270,7 +270,7 @@ class PlannerPursuer(RLSPursuer):
         beam: int = 6  # viewpoints expanded at each level of the plan (count)
         randomisation: float = 0.1  # choose among viewpoints scoring >= (1 - this) x the best: 0 greedy, 1 any
         recontaminated_weight: float = 0.1  # value of a pixel cleared earlier this round and contaminated again (0..1)
-        region_samples: int = 0  # pixels of C added as viewpoints per plan (count; 0: only when no fixed one clears any)
+        region_samples: int = 0  # pixels of C added as viewpoints per plan (count; 0: only when no fixed one will do)
         replan_every: int = 0  # moves after which the target is re-planned anyway (0: on arrival only)
         inset_px: float = 1.0  # how far into W the reflex-corner viewpoints sit (pixels)
         n_headings: int = 32  # headings simulated when a straight step cannot follow the path (count)
@@ -452,7 +452,7 @@ class PlannerPursuer(RLSPursuer):
         if not count:
             return np.zeros((0, 2))
         resolution = self.bank.resolution
-        rows, cols = np.nonzero(np.unpackbits(region.view(np.uint8), axis=-1, bitorder="little")[:, :resolution])
+        rows, cols = np.nonzero(unpack_bits(region, resolution))
         if rows.shape[0] == 0:
             return np.zeros((0, 2))
         pick = self.rng.choice(rows.shape[0], size=min(count, rows.shape[0]), replace=False)
