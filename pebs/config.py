@@ -55,6 +55,7 @@ class BenchConfig:
 
     target: str = "env"  # what to measure: "env" (the batched env), "train" (collection + updates), "player"
     train_epochs: int = 3  # target=train: timed epochs (after filling the buffer to train.min_buffer)
+    train_warmup_epochs: int = 1  # target=train: untimed epochs before them (compilation, caches)
     steps: int = 200  # batched env steps timed (after warm-up)
     warmup: int = 10  # batched steps run before timing (numba compilation, caches)
     repeats: int = 5  # timed repeats (env and naive loop in turn); medians are reported

@@ -5,6 +5,7 @@ defaults:
 
 target: env                 # what to measure: env | train | player
 train_epochs: 3             # target=train: timed epochs after the buffer holds train.min_buffer
+train_warmup_epochs: 1      # target=train: untimed epochs before them (torch.compile, caches)
 steps: 200                  # batched env steps timed per repeat (after warm-up)
 warmup: 10                  # batched steps before timing (compilation, caches)
 repeats: 5                  # timed repeats (env and naive loop in turn); medians are reported

@@ -12,6 +12,7 @@ env:
   exploration_reward: 1.0   # pursuer shaping: share of W cleared for the first time in an episode
 algo:
   imitation_weight: 1.0     # behaviour cloning of the experts' actions (the RLS pursuer's, the rash evader's)
+  compile: true             # torch.compile the belief encoder in updates (about 30 s once; README, Training speed)
 device: cpu                 # models and updates on the CPU
 train:
   epochs: 200               # 4 curriculum stages of 50 epochs

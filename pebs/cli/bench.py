@@ -115,16 +115,19 @@ def bench_train(cfg: DictConfig) -> dict:
                 trainer.store(next(batches))
         collect_s = update_s = 0.0
         frames = updates = 0
-        for _ in tqdm(range(cfg.bench.train_epochs), desc="epochs", leave=False):
+        warmup, timed = cfg.bench.train_warmup_epochs, cfg.bench.train_epochs
+        for epoch in tqdm(range(warmup + timed), desc="epochs", leave=False):
             start = time.perf_counter()
             with torch.no_grad():
                 data = next(batches)
-            collect_s += time.perf_counter() - start
-            frames += data.numel()
+            collect_time = time.perf_counter() - start
             trainer.store(data)
             start = time.perf_counter()
-            updates += len(trainer.update_learners())
-            update_s += time.perf_counter() - start
+            done = len(trainer.update_learners())
+            update_time = time.perf_counter() - start
+            if epoch >= warmup:
+                collect_s, update_s = collect_s + collect_time, update_s + update_time
+                frames, updates = frames + data.numel(), updates + done
         collector.shutdown()
         trainer.close()
     return {"updates_per_s": updates / update_s, "env_steps_per_s": frames / collect_s,

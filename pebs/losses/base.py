@@ -45,7 +45,7 @@ from torch import nn
 from pebs.config import params_schema
 
 __all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner",
-           "algorithm_config", "ComputeInputs"]
+           "algorithm_config", "ComputeInputs", "adam"]
 
 ALGORITHMS: dict[str, type["Learner"]] = {}
 
@@ -74,6 +74,13 @@ class EnvInfo:
     def decisions_per_episode(self) -> int:
         """Decisions a player makes in an episode that times out (T / action_repeat, rounded up)."""
         return -(-self.max_steps // self.action_repeat)
+
+
+def adam(parameters, lr: float) -> torch.optim.Optimizer:
+    """The learners' Adam: torch's fused kernel (one pass over all tensors instead of a
+    Python loop of small ops per parameter; about 1 ms less per update and optimiser at the
+    ``pebs_quick`` shapes on the CPU), the same update rule up to float rounding."""
+    return torch.optim.Adam(parameters, lr=lr, fused=True)
 
 
 class Learner(nn.Module):

@@ -40,7 +40,7 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from pebs.envs.pursuit_evasion import AGENTS
 from pebs.envs.transforms import BeliefImages
-from pebs.losses.base import Learner, register_algorithm
+from pebs.losses.base import Learner, adam, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM
 from pebs.modules.actor_critic import ACTION_DIM
 from pebs.modules.belief import BeliefEncoder
@@ -113,9 +113,9 @@ class MADDPGLearner(Learner):
             loss.make_value_estimator(ValueEstimators.TD0, gamma=p.gamma)
             self.losses[agent] = loss
             self.target_updaters[agent] = SoftUpdate(loss, tau=p.tau)
-            self.optimizers[f"actor_{agent}"] = torch.optim.Adam(
+            self.optimizers[f"actor_{agent}"] = adam(
                 loss.actor_network_params.flatten_keys().values(), lr=p.actor_lr)
-            self.optimizers[f"critic_{agent}"] = torch.optim.Adam(
+            self.optimizers[f"critic_{agent}"] = adam(
                 loss.value_network_params.flatten_keys().values(), lr=p.critic_lr)
 
     def _make_actor(self, agent: str) -> TensorDictSequential:
@@ -184,8 +184,8 @@ class MADDPGLearner(Learner):
             optimizer.zero_grad(set_to_none=True)
         total.backward()
         for agent, loss in self.losses.items():
-            nn.utils.clip_grad_norm_(loss.actor_network_params.flatten_keys().values(), p.max_grad_norm)
-            nn.utils.clip_grad_norm_(loss.value_network_params.flatten_keys().values(), p.max_grad_norm)
+            nn.utils.clip_grad_norm_(loss.actor_network_params.flatten_keys().values(), p.max_grad_norm, foreach=True)
+            nn.utils.clip_grad_norm_(loss.value_network_params.flatten_keys().values(), p.max_grad_norm, foreach=True)
         for optimizer in self.optimizers.values():
             optimizer.step()
         for updater in self.target_updaters.values():

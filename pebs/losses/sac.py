@@ -29,7 +29,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from pebs.losses.base import ComputeInputs, EnvInfo, Learner
+from pebs.losses.base import ComputeInputs, EnvInfo, Learner, adam
 from pebs.modules.actor_critic import make_actor, make_qvalue, sac_loss_keys
 
 OBSERVATION_DIM = 5
@@ -75,9 +75,9 @@ class SACLearner(Learner):
         _ = self.sac.target_entropy  # created lazily otherwise; a checkpoint must find it
         self.target_updater = SoftUpdate(self.sac, tau=p.tau)
         self.optimizers = {
-            "actor": torch.optim.Adam(self.sac.actor_network_params.flatten_keys().values(), lr=p.actor_lr),
-            "critic": torch.optim.Adam(self.sac.qvalue_network_params.flatten_keys().values(), lr=p.critic_lr),
-            "alpha": torch.optim.Adam([self.sac.log_alpha], lr=p.alpha_lr),
+            "actor": adam(self.sac.actor_network_params.flatten_keys().values(), lr=p.actor_lr),
+            "critic": adam(self.sac.qvalue_network_params.flatten_keys().values(), lr=p.critic_lr),
+            "alpha": adam([self.sac.log_alpha], lr=p.alpha_lr),
             **self.input_optimizers(),
         }
 
@@ -150,7 +150,7 @@ class SACLearner(Learner):
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
         total.backward()
-        nn.utils.clip_grad_norm_(self.parameters(), self.params.max_grad_norm)
+        nn.utils.clip_grad_norm_(self.parameters(), self.params.max_grad_norm, foreach=True)
         for optimizer in self.optimizers.values():
             optimizer.step()
         self.target_updater.step()
@@ -170,17 +170,21 @@ class SACLearner(Learner):
 
         Demonstrations are transitions a scripted expert played on this player's side,
         flagged ``(agent, "expert")`` by the trainer. The expert's target point is clamped
-        just inside (-1, 1), where the TanhNormal's density is finite.
+        just inside (-1, 1), where the TanhNormal's density is finite. The log-likelihood is
+        taken on every row and averaged over the flagged ones: the batch keeps its shape (no
+        copy of its images by a boolean index, and fixed shapes for a compiled update).
         """
         key = (self.agent, "expert")
         flags = batch.get(key, None)
-        if not self.params.imitation_weight or flags is None or not bool(flags.any()):
+        if not self.params.imitation_weight or flags is None:
             return torch.zeros((), device=batch.device)
-        demos = self.demonstration_inputs(batch[flags.reshape(-1)])
+        flags = flags.reshape(-1)
+        demos = self.demonstration_inputs(batch.clone(False))
         with self.sac.actor_network_params.to_module(self.sac.actor_network, preserve_module_state=False):
-            dist = self.sac.actor_network.get_dist(demos.clone(False))
+            dist = self.sac.actor_network.get_dist(demos)
         action = demos.get((self.agent, "action")).clamp(-1 + 1e-3, 1 - 1e-3)
-        return -dist.log_prob(action).mean()
+        log_prob = torch.where(flags, dist.log_prob(action).reshape(-1), 0.0)
+        return -log_prob.sum() / flags.sum().clamp_min(1)
 
 
 def detached(agent: str, key: str) -> TensorDictModule:

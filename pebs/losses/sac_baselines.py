@@ -20,7 +20,7 @@ from torch import nn
 
 from pebs.envs.observations import LidarRanges, RegionPoints
 from pebs.envs.transforms import BeliefImages
-from pebs.losses.base import register_algorithm
+from pebs.losses.base import adam, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM, SACLearner
 from pebs.modules.belief import BeliefEncoder
 
@@ -119,7 +119,7 @@ class SACCNNLearner(SACLearner):
         return keys, keys, self.params.feature_dim + OBSERVATION_DIM
 
     def input_optimizers(self):
-        return {"encoder": torch.optim.Adam(self.encoder.parameters(), lr=self.params.encoder_lr)}
+        return {"encoder": adam(self.encoder.parameters(), lr=self.params.encoder_lr)}
 
     def input_transform(self, bank):
         return BeliefImages(bank, self_radius_px=self.env_info.self_radius_px, agents=(self.agent,))

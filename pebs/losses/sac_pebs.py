@@ -27,7 +27,7 @@ import torch
 from tensordict import TensorDictBase
 
 from pebs.envs.transforms import BeliefImages
-from pebs.losses.base import register_algorithm
+from pebs.losses.base import adam, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM, SACLearner, detached
 from pebs.modules.belief import belief_image_loss, belief_iou, make_belief_module
 
@@ -46,6 +46,7 @@ class SACPEBSLearner(SACLearner):
         rl_into_belief: bool = False  # let the critic loss train the belief encoder too
         belief_mask_free: bool = True  # rendered belief times the free space I(W) (walls hold no opponent)
         imitation_into_belief: bool = True  # the cloning gradient also trains the belief encoder (it learns the walls)
+        compile: bool = False  # torch.compile the belief encoder where updates run it (acting stays eager)
 
     def build_inputs(self) -> None:
         agent, p = self.agent, self.params
@@ -54,6 +55,9 @@ class SACPEBSLearner(SACLearner):
                                          mask_free=p.belief_mask_free)
         self.encoder = self.belief[0]  # pixels -> belief only, for acting
         self._stop_gradient = detached(agent, "belief")
+        # the encoder as updates run it: fixed batch shapes (the replay batch), so one compiled
+        # graph with gradients and one without; a plain function, so not a second module
+        self._update_encoder = torch.compile(self.encoder.module.forward) if p.compile else self.encoder.module
 
     def input_keys(self):
         belief_key = (self.agent, "belief") if self.params.rl_into_belief else (self.agent, "belief_sg")
@@ -61,7 +65,7 @@ class SACPEBSLearner(SACLearner):
         return keys, keys, self.params.belief_dim + OBSERVATION_DIM
 
     def input_optimizers(self):
-        return {"belief": torch.optim.Adam(self.belief.parameters(), lr=self.params.belief_lr)}
+        return {"belief": adam(self.belief.parameters(), lr=self.params.belief_lr)}
 
     def input_transform(self, bank):
         return BeliefImages(bank, self_radius_px=self.env_info.self_radius_px, agents=(self.agent,))
@@ -70,8 +74,10 @@ class SACPEBSLearner(SACLearner):
         return [self.encoder, self._stop_gradient]
 
     def encode(self, td: TensorDictBase) -> TensorDictBase:
-        # with gradients: the whole belief (its image for the loss); without: the encoder only
-        (self.belief if torch.is_grad_enabled() else self.encoder)(td)
+        agent = self.agent
+        td.set((agent, "belief"), self._update_encoder(td.get((agent, "pixels"))))
+        if torch.is_grad_enabled():  # with gradients: the belief image too, for the belief loss
+            self.belief[1:](td)
         return self._stop_gradient(td)
 
     def auxiliary_loss(self, batch: TensorDictBase):

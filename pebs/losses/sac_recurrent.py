@@ -43,7 +43,7 @@ from torch import nn
 from torchrl.data import SliceSampler
 from torchrl.modules import GRUModule, set_recurrent_mode
 
-from pebs.losses.base import register_algorithm
+from pebs.losses.base import adam, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM
 from pebs.losses.sac_baselines import SACCNNLearner
 
@@ -99,7 +99,7 @@ class SACCNNRNNLearner(SACCNNLearner):
 
     def input_optimizers(self):
         parameters = [*self.encoder.parameters(), *self.gru.parameters()]
-        return {"encoder": torch.optim.Adam(parameters, lr=self.params.encoder_lr)}
+        return {"encoder": adam(parameters, lr=self.params.encoder_lr)}
 
     def acting_modules(self):
         return [self.encoder, self.rnn_input, self.gru]

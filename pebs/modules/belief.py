@@ -31,12 +31,38 @@ def _flatten_batch(x: torch.Tensor, event_dims: int) -> tuple[torch.Tensor, torc
     return x.reshape(-1, *x.shape[x.ndim - event_dims :]), batch_shape
 
 
+class ChannelNorm(nn.Module):
+    """Instance norm with a learned scale and shift per channel: ``InstanceNorm2d(channels,
+    affine=True)`` (same parameters, ``weight`` and ``bias``, same initialisation), computed as
+    a group norm with one group per channel.
+
+    Why not ``InstanceNorm2d``: it runs as a batch norm over a [1, B * C, H, W] view, which
+    copies a channels-last input back to NCHW and its gradient again; the CPU group-norm
+    kernel keeps channels-last tensors as they are.
+
+    Input and output: [B, C, H, W] float.
+    """
+
+    def __init__(self, channels: int, eps: float = 1e-5) -> None:
+        super().__init__()
+        self.eps = eps
+        self.weight = nn.Parameter(torch.ones(channels))
+        self.bias = nn.Parameter(torch.zeros(channels))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.group_norm(x, x.shape[-3], self.weight, self.bias, self.eps)
+
+
 class BeliefEncoder(nn.Module):
     """CNN F: player image -> belief vector b (paper §V.B, §V.E).
 
     Four conv layers (``channels`` each, kernel 4, stride 2, padding 1: every layer halves the
-    side), each followed by InstanceNorm2d(affine=True) and ReLU, then flatten and one linear
-    layer to ``belief_dim``.
+    side), each followed by an instance norm with affine parameters (:class:`ChannelNorm`) and
+    ReLU, then flatten and one linear layer to ``belief_dim``.
+
+    The convolutions run on channels-last tensors: on the CPU (oneDNN) a forward and backward
+    pass of the four layers take about half the time they take on NCHW tensors at R = 64,
+    batch 64 (README, Training speed). The numbers are the NCHW ones up to float rounding.
 
     Args:
         resolution: canvas side R in pixels (64 and 128 are the presets; any R >= 32 works).
@@ -68,7 +94,7 @@ class BeliefEncoder(nn.Module):
         for _ in range(4):
             layers += [
                 nn.Conv2d(c_in, channels, kernel_size=4, stride=2, padding=1),
-                nn.InstanceNorm2d(channels, affine=True),
+                ChannelNorm(channels),
                 nn.ReLU(),
             ]
             c_in = channels
@@ -87,7 +113,8 @@ class BeliefEncoder(nn.Module):
             )
         x, batch_shape = _flatten_batch(pixels, 3)
         x = x.to(self.head.weight.dtype)  # uint8 {0, 1} -> float in [0, 1]
-        x = self.conv(x).flatten(1)
+        x = self.conv(x.contiguous(memory_format=torch.channels_last))
+        x = x.flatten(1)  # in (channel, row, column) order whatever the memory layout
         b = self.head(x)
         return b.reshape(*batch_shape, b.shape[-1])  # reshape, not unflatten: unbatched input has ()
 

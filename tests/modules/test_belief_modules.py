@@ -53,6 +53,33 @@ def test_encoder_uint8_equals_float_and_batch_dims_are_independent():
     torch.testing.assert_close(from_uint8[1, 2], encoder(pixels[1, 2]))
 
 
+def test_encoder_equals_an_nchw_instance_norm_reference():
+    """The channels-last encoder with ChannelNorm computes what conv + InstanceNorm2d(affine)
+    + ReLU compute on NCHW tensors, values and gradients; the parameter names are the
+    InstanceNorm2d ones, so checkpoints of either load into the other."""
+    torch.manual_seed(0)
+    encoder = BeliefEncoder(64, belief_dim=16, channels=8)
+    layers = []
+    for k in range(4):
+        layers += [torch.nn.Conv2d(3 if k == 0 else 8, 8, 4, stride=2, padding=1),
+                   torch.nn.InstanceNorm2d(8, affine=True), torch.nn.ReLU()]
+    reference = torch.nn.ModuleDict({"conv": torch.nn.Sequential(*layers), "head": torch.nn.Linear(8 * 4 * 4, 16)})
+    reference.load_state_dict(encoder.state_dict())  # strict: the same keys
+    with torch.no_grad():  # a trained-looking affine part, not the ones / zeros it starts with
+        for norm in (m for m in encoder.conv if not isinstance(m, (torch.nn.Conv2d, torch.nn.ReLU))):
+            norm.weight.uniform_(0.5, 1.5)
+            norm.bias.uniform_(-0.5, 0.5)
+    reference.load_state_dict(encoder.state_dict())
+    pixels = torch.randint(0, 2, (5, 3, 64, 64), dtype=torch.uint8)
+    out = encoder(pixels)
+    expected = reference["head"](reference["conv"](pixels.float()).flatten(1))
+    torch.testing.assert_close(out, expected, rtol=1e-5, atol=1e-5)
+    out.square().sum().backward()
+    expected.square().sum().backward()
+    for (name, a), b in zip(encoder.named_parameters(), reference.parameters()):
+        torch.testing.assert_close(a.grad, b.grad, rtol=1e-4, atol=1e-5, msg=name)
+
+
 def test_encoder_rejects_a_wrong_resolution_with_a_clear_message():
     encoder = BeliefEncoder(64, channels=8)
     with pytest.raises(ValueError, match="resolution"):

@@ -209,3 +209,59 @@ def test_imitation_gradient_reaches_the_encoder_only_when_asked(into_belief):
         assert all(g is not None and g.abs().sum() > 0 for g in encoder_grads)
     else:  # the belief stays the image loss's alone
         assert all(g is None for g in encoder_grads)
+
+
+def test_imitation_loss_is_the_mean_log_likelihood_over_the_expert_rows_alone():
+    from pebs.losses.sac_pebs import SACPEBSLearner
+
+    torch.manual_seed(0)
+    learner = SACPEBSLearner(("pursuer",), EnvInfo(64), imitation_weight=1.0)
+    env = make_env(batch_size=6, pool_size=2, resolution=64, n_reflex=5)
+    batch = env.reset()
+    batch["pursuer", "action"] = torch.rand(6, 2) * 2 - 1
+    flags = torch.tensor([True, False, True, True, False, False])
+    batch["pursuer", "expert"] = flags.unsqueeze(-1)
+    learner.encode(batch)
+    loss = learner.imitation_loss(batch)
+    # the reference: the actor's log-density on the flagged rows only
+    rows = batch[flags]
+    dist = learner.actor.get_dist(rows.set(("pursuer", "belief_sg"), rows["pursuer", "belief"]))
+    expected = -dist.log_prob(rows["pursuer", "action"].clamp(-1 + 1e-3, 1 - 1e-3)).mean()
+    torch.testing.assert_close(loss, expected)
+    batch["pursuer", "expert"] = torch.zeros(6, 1, dtype=torch.bool)  # no demonstration: no loss
+    assert float(learner.imitation_loss(batch).detach()) == 0.0
+
+
+def test_a_compiled_update_equals_the_eager_one():
+    """algo.compile=true (torch.compile of the belief encoder in updates) changes the speed,
+    not the numbers: the same batch gives the same losses and parameters."""
+    from pebs.envs.transforms import BeliefImages
+    from pebs.losses.sac_pebs import SACPEBSLearner
+
+    env = make_env(batch_size=8, pool_size=2, resolution=32, n_vertices=16, n_reflex=3)
+    td = env.reset()
+    for agent in ("pursuer", "evader"):
+        td[agent, "action"] = torch.rand(8, 2) * 2 - 1
+    batch = env.step(td)
+    batch["pursuer", "expert"] = torch.tensor([True, False] * 4).unsqueeze(-1)
+    batch = BeliefImages(env.bank, agents=("pursuer",))(batch.exclude(("pursuer", "pixels"),
+                                                                       ("next", "pursuer", "pixels")))
+    learners = []
+    for compiled in (False, True):
+        torch.manual_seed(0)
+        learners.append(SACPEBSLearner(("pursuer",), EnvInfo(32), imitation_weight=1.0, encoder_channels=8,
+                                       hidden=32, compile=compiled))
+    metrics = []
+    for learner in learners:
+        torch.manual_seed(1)  # the SAC loss samples actions
+        metrics.append([learner.update(batch.clone()) for _ in range(2)])
+    for eager, compiled in zip(*metrics):
+        for key in eager:
+            assert compiled[key] == pytest.approx(eager[key], rel=1e-4, abs=1e-5), key
+    for (name, a), b in zip(learners[0].named_parameters(), learners[1].parameters()):
+        layer = name.split(".conv.")[1].split(".")[0] if ".conv." in name else None
+        if layer is not None and int(layer) % 3 == 0 and name.endswith(".bias"):  # conv, norm, relu, conv, ...
+            # a conv bias just before an instance norm has no effect and a zero gradient up to
+            # float noise, which Adam scales to a full step: its value is that noise's sign
+            continue
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5, msg=name)
