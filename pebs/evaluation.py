@@ -80,12 +80,15 @@ def summarize(episodes: list[EpisodeRecord]) -> dict:
 
 
 def pooled_summary(results: list[dict]) -> dict:
-    """One row from several evaluation jobs of the same match-up (different eval seeds).
+    """One row from several evaluation jobs of the same match-up (different eval seeds, or
+    learned players trained with different seeds).
 
-    ``results`` are ``pebs-eval`` results (``eval.json``: ``seed``, ``episodes_detail``).
-    Returns :func:`summarize` over all their episodes pooled, plus the spread between seeds:
-    ``seeds``, ``success_rate_over_seeds`` / ``capture_time_over_seeds`` ``[mean, std]`` of
-    the per-seed means (std 0 for one seed).
+    ``results`` are ``pebs-eval`` results (``eval.json``: ``seed``, ``episodes_detail``, and per
+    learned player ``players.<side>.train_seed``). Returns :func:`summarize` over all their
+    episodes pooled, plus the spread between the jobs: ``seeds`` (eval seeds), ``train_seeds``
+    (per job, its learned players' training seeds; only when some player was learned),
+    ``success_rate_over_seeds`` / ``capture_time_over_seeds`` ``[mean, std]`` of the per-job
+    means (std 0 for one job).
     """
     if not results:
         raise ValueError("no evaluation results to pool")
@@ -93,6 +96,10 @@ def pooled_summary(results: list[dict]) -> dict:
     per_seed = [summarize([EpisodeRecord(**e) for e in r["episodes_detail"]]) for r in results]
     out = summarize(episodes)
     out["seeds"] = [r["seed"] for r in results]
+    train_seeds = [[p["train_seed"] for p in r.get("players", {}).values() if p.get("train_seed") is not None]
+                   for r in results]
+    if any(train_seeds):
+        out["train_seeds"] = [seeds[0] if len(seeds) == 1 else seeds for seeds in train_seeds]
     for key in ("success_rate", "capture_time"):
         values = np.array([s[key] for s in per_seed])
         out[f"{key}_over_seeds"] = [float(values.mean()), float(values.std())]

@@ -1,9 +1,12 @@
 # @package _global_
 # SAC-PEBS on the CPU: 64x64 images, the curriculum compressed (5 -> 20 reflex vertices in
 # 4 stages), with decisions every 6 moves, scripted experts in half the games and imitation
-# of them (the cloning gradient also trains the belief, algo.imitation_into_belief); about
-# 32-36 minutes on a 2-core machine (README: why each).
+# of them (the cloning gradient also trains the belief, algo.imitation_into_belief), the
+# planner as the pursuer's expert; about 33 minutes on a 2-core machine (README: why each).
 #   pebs-train experiment=pebs_quick
+#   pebs-train experiment=pebs_quick pursuer@expert_pursuer=rls   (the expert before issue 17)
+defaults:
+  - override /pursuer@expert_pursuer: planner   # the cloned pursuer expert: SR vs rash 0.230 with RLS, 0.375 with it (README)
 env:
   batch_size: 32            # sub-envs collecting
   resolution: 64            # 64x64 images

@@ -70,6 +70,35 @@ def checkpoint_metadata(path: Path) -> dict:
     return meta
 
 
+#: config keys that say how a run was driven, not what it trained
+_RUN_ONLY_KEYS = ("resume", "start_fresh_if_missing")
+_RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard")
+
+
+def training_setup(run: Path) -> tuple[int | None, str | None]:
+    """``(train.seed, what the run trained without its seed)`` from a pebs-train run dir's
+    saved config (``.hydra/config.yaml``); ``(None, None)`` for a run without one.
+
+    Two runs with equal setups differ only in their training seed: ``pebs-eval``'s multirun
+    summary pools them into one row with the spread between those seeds. The setup is the
+    run's config as JSON, without the training seed and the keys that only drive the run
+    (resume, progress bars, loggers).
+    """
+    config_file = Path(run) / ".hydra" / "config.yaml"
+    if not config_file.exists():
+        return None, None
+    from omegaconf import OmegaConf
+
+    config = OmegaConf.to_container(OmegaConf.load(config_file), resolve=False)
+    train = dict(config.get("train") or {})
+    seed = train.get("seed")
+    for key in _RUN_ONLY_TRAIN_KEYS:
+        train.pop(key, None)
+    setup = {k: v for k, v in config.items() if k not in _RUN_ONLY_KEYS and k != "train"}
+    setup["train"] = train
+    return (None if seed is None else int(seed)), json.dumps(setup, sort_keys=True, default=str)
+
+
 def shape_mismatch(expected: dict, saved: dict) -> str:
     """First difference between two state dicts' keys or shapes ('' when they fit)."""
     missing = sorted(set(expected) - set(saved))
@@ -169,6 +198,7 @@ class LearnedPlayer(TensorDictModuleBase):
         self.in_keys = list(self.policy.in_keys)
         self.out_keys = list(self.policy.out_keys)
         run = path.parent.parent if path.parent.name == "checkpoints" else path
+        self.train_seed, self.training = training_setup(run)
         self.step = meta.get("epoch")
         self.label = f"{self.learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
         self.checkpoint = str(path)

@@ -111,7 +111,8 @@ def evaluate(cfg: DictConfig) -> dict:
             summary[f"{agent}_{key}"] = value
         players[agent] = {"name": player_cfg.name, "label": player.label}
         if is_learned(player_cfg):
-            players[agent].update(algo=player.learner.name, checkpoint=player.checkpoint, step=player.step)
+            players[agent].update(algo=player.learner.name, checkpoint=player.checkpoint, step=player.step,
+                                  train_seed=player.train_seed, training=player.training)
     directory = run_dir()
     result: dict[str, Any] = {
         "pursuer": cfg.pursuer.name, "evader": cfg.evader.name, "players": players,
@@ -157,7 +158,15 @@ def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> s
     return (f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
             f"| {variant or '—'} {metric_cells(pooled)}"
             f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "
-            f"| {pooled['episodes']} | {', '.join(str(x) for x in pooled['seeds'])} | {paper_ct} | {paper_sr} |")
+            f"| {pooled['episodes']} | {seeds_cell(pooled)} | {paper_ct} | {paper_sr} |")
+
+
+def seeds_cell(pooled: dict) -> str:
+    """The seeds a pooled row spans: its eval seeds, and its learned players' training seeds."""
+    evals = ", ".join(str(x) for x in dict.fromkeys(pooled["seeds"]))
+    if not pooled.get("train_seeds"):
+        return evals
+    return f"eval {evals}; train {', '.join(str(x) for x in dict.fromkeys(map(str, pooled['train_seeds'])))}"
 
 
 def _job_overrides(job_dir: Path) -> tuple[str, ...]:
@@ -167,10 +176,30 @@ def _job_overrides(job_dir: Path) -> tuple[str, ...]:
     return tuple(o for o in overrides if not o.startswith(("eval.seed=", "eval.out=", "eval.progress=")))
 
 
+def _match_up(job_dir: Path, result: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """``(group key, shown overrides)`` of a job: its overrides without the eval seed, where a
+    learned side's checkpoint counts as the training setup of its run (the run's config
+    without ``train.seed``), so the runs of one setup with different training seeds pool."""
+    overrides = _job_overrides(job_dir)
+    key, shown = [], []
+    for override in overrides:
+        name = override.split("=", 1)[0].lstrip("+~")
+        agent = name.split(".")[0]
+        setup = result.get("players", {}).get(agent, {}).get("training") if name.endswith(".checkpoint") else None
+        if setup is not None:
+            key.append(f"{agent}.training={setup}")
+            shown.append(f"{agent}.checkpoint=<{result['players'][agent]['algo']} runs, by train seed>")
+        else:
+            key.append(override)
+            shown.append(override)
+    return tuple(key), tuple(shown)
+
+
 class MultirunSummary(Callback):
     """After a sweep, collect every job's ``row.md`` into ``summary.md`` in the sweep dir, and
-    pool the jobs that differ only in ``eval.seed`` into one row each (``pooled.md``,
-    ``pooled.json``), beside the paper's numbers of ``eval.paper_table``."""
+    pool the jobs that differ only in ``eval.seed`` or in the training seed of a learned side's
+    run (``pursuer.checkpoint=RUN_SEED0,RUN_SEED1,RUN_SEED2``) into one row each
+    (``pooled.md``, ``pooled.json``), beside the paper's numbers of ``eval.paper_table``."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep = Path(config.hydra.sweep.dir)
@@ -181,15 +210,19 @@ class MultirunSummary(Callback):
         atomic_write_text(sweep / "summary.md", table)
         print(f"\nsummary of {len(rows)} jobs ({sweep / 'summary.md'}):\n{table}")
         groups: dict[tuple[str, ...], list[dict]] = {}
+        shown: dict[tuple[str, ...], tuple[str, ...]] = {}
         for result_file in sorted(sweep.glob("*/eval.json"), key=lambda f: int(f.parent.name.split("_")[0])):
-            groups.setdefault(_job_overrides(result_file.parent), []).append(json.loads(result_file.read_text()))
+            result = json.loads(result_file.read_text())
+            key, overrides = _match_up(result_file.parent, result)
+            groups.setdefault(key, []).append(result)
+            shown.setdefault(key, overrides)
         if not any(len(results) > 1 for results in groups.values()):
             return
-        shared = set.intersection(*(set(overrides) for overrides in groups))
+        shared = set.intersection(*(set(overrides) for overrides in shown.values()))
         paper_table = config.eval.get("paper_table")
         pooled_rows, pooled_json = [], []
-        for overrides, results in groups.items():
-            variant = " ".join(o for o in overrides if o not in shared)  # what the sweep varied
+        for key, results in groups.items():
+            variant = " ".join(o for o in shown[key] if o not in shared)  # what the sweep varied
             pooled = pooled_summary(results)
             pooled_rows.append(pooled_row(results[0], pooled, variant, paper_table))
             pooled_json.append({"variant": variant, "pursuer": results[0]["pursuer"], "evader": results[0]["evader"],
@@ -198,7 +231,7 @@ class MultirunSummary(Callback):
         atomic_write_text(sweep / "pooled.md", table)
         atomic_write_json(sweep / "pooled.json", pooled_json)
         beside = f", the paper's Table {paper_table} beside" if paper_table else ""
-        print(f"\npooled over eval seeds{beside} ({sweep / 'pooled.md'}):\n{table}")
+        print(f"\npooled over seeds{beside} ({sweep / 'pooled.md'}):\n{table}")
 
 
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="eval")

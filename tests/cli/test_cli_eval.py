@@ -75,3 +75,51 @@ def test_unknown_paper_table_is_one_sentence(tmp_path):
     out = run("pebs-eval", "eval.paper_table=V", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2
     assert out.stderr.strip() == "error: eval.paper_table='V' is not a table of the paper; use one of I, II, III, IV or null."
+
+
+def _job(directory, overrides, seed, train_seed, setup, captured):
+    """A finished pebs-eval job dir: its overrides and an eval.json of one learned pursuer."""
+    (directory / ".hydra").mkdir(parents=True)
+    (directory / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    episodes = [{"episode": k, "polygon": f"test/{k}", "captured": bool(c), "steps": 75 if c else 150,
+                 "capture_time": 0.5 if c else 1.0} for k, c in enumerate(captured)]
+    result = {"seed": seed, "episodes_detail": episodes, "pursuer": "learned", "evader": "rash",
+              "full_visibility": False,
+              "players": {"pursuer": {"algo": "sac_pebs", "label": "sac_pebs@run", "train_seed": train_seed,
+                                      "training": setup}, "evader": {"name": "rash", "label": "rash"}}}
+    (directory / "eval.json").write_text(json.dumps(result))
+
+
+def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path):
+    from omegaconf import OmegaConf
+
+    from pebs.baselines.learned import training_setup
+    from pebs.cli.eval import MultirunSummary
+    runs = {}
+    for name, seed, weight in (("a_seed0", 0, 1.0), ("a_seed1", 1, 1.0), ("b_seed0", 0, 0.5)):
+        (tmp_path / name / ".hydra").mkdir(parents=True)
+        config = {"algo": {"name": "sac_pebs", "imitation_weight": weight}, "resume": seed == 1,
+                  "train": {"seed": seed, "epochs": 200, "progress": seed == 0}}
+        OmegaConf.save(OmegaConf.create(config), tmp_path / name / ".hydra" / "config.yaml")
+        runs[name] = training_setup(tmp_path / name)
+    assert runs["a_seed0"][0] == 0 and runs["a_seed1"][0] == 1
+    assert runs["a_seed0"][1] == runs["a_seed1"][1]  # the seed and how the run was driven do not count
+    assert runs["b_seed0"][1] != runs["a_seed0"][1]  # a training parameter does
+    assert training_setup(tmp_path / "nowhere") == (None, None)
+
+    sweep = tmp_path / "sweep"
+    outcomes = {"a_seed0": [1, 1, 0, 0], "a_seed1": [1, 0, 0, 0], "b_seed0": [1, 1, 1, 1]}
+    for k, name in enumerate(outcomes):
+        _job(sweep / f"{k}_learned_vs_rash", ["pursuer=learned", f"pursuer.checkpoint=runs/{name}", "evader=rash"],
+             7, runs[name][0], runs[name][1], outcomes[name])
+    config = OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}, "eval": {"paper_table": None}})
+    (sweep / "0_learned_vs_rash" / "row.md").write_text("| a |\n")
+    MultirunSummary().on_multirun_end(config)
+    pooled = json.loads((sweep / "pooled.json").read_text())
+    assert len(pooled) == 2
+    both = next(p for p in pooled if p["episodes"] == 8)
+    assert both["train_seeds"] == [0, 1] and both["seeds"] == [7, 7]
+    assert both["success_rate"] == 3 / 8
+    assert both["success_rate_over_seeds"] == [0.375, 0.125]  # per-seed 0.5 and 0.25: mean and spread
+    rows = (sweep / "pooled.md").read_text()
+    assert "eval 7; train 0, 1" in rows
