@@ -291,10 +291,14 @@ class Trainer:
         return {"eval/success_rate": summary["success_rate"], "eval/capture_time": summary["capture_time"]}
 
     def _expert_games(self) -> dict[str, np.ndarray]:
-        """Rows ``(B,)`` of the sub-envs where each learner meets its scripted expert.
+        """Rows ``(B,)`` of the sub-envs where a side meets the scripted expert of the other.
 
         ``train.expert_share`` of the batch per learner, in fixed blocks (the pursuer's
-        first, then the evader's); the rest is self-play (or the configured opponent).
+        first, then the evader's); the rest is self-play (or the configured opponent). With
+        ``train.demonstration_games``, a learner that clones its expert and whose opponent
+        does not learn (frozen, or scripted) gets a block too where its own expert plays its
+        side against that opponent: keyed by the opponent, these are the learner's
+        demonstrations (otherwise it has none: its expert only ever plays a learning opponent).
         """
         share = float(self.cfg.train.expert_share)
         b = self.cfg.env.batch_size
@@ -302,11 +306,16 @@ class Trainer:
             return {}
         n = int(round(share * b))
         learning = self.learning_agents
-        if share < 0 or n < 1 or n * len(learning) > b:
-            raise ValueError(f"train.expert_share={share} must give 1 to {b // len(learning)} of the "
-                             f"{b} sub-envs per learned side; pick a share in (0, {1 / len(learning):g}].")
+        sides = list(learning)
+        if self.cfg.train.demonstration_games:
+            sides += [other_agent(a) for a in learning if other_agent(a) not in learning
+                      and self.learners[learner_key(self.sides[a])].uses_demonstrations]
+        if share < 0 or n < 1 or n * len(sides) > b:
+            raise ValueError(f"train.expert_share={share} must give 1 to {b // len(sides)} of the "
+                             f"{b} sub-envs per expert block ({', '.join(sides)}); pick a share in "
+                             f"(0, {1 / len(sides):g}].")
         games = {}
-        for k, agent in enumerate(learning):
+        for k, agent in enumerate(sides):
             rows = np.zeros(b, dtype=bool)
             rows[k * n:(k + 1) * n] = True
             games[agent] = rows

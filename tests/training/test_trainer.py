@@ -154,6 +154,25 @@ def test_expert_share_too_large_is_a_clear_error(tmp_path):
         Trainer(smoke_config("train.expert_share=0.75"), tmp_path)
 
 
+@pytest.mark.parametrize("demonstration_games", [True, False])
+def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_path, demonstration_games):
+    """The two-step schedule's stage 2 (a pursuer against a frozen evader) and any scripted
+    opponent: its expert only ever played a learning opponent, so without these games the
+    pursuer would have no demonstrations at all."""
+    cfg = smoke_config("evader=static", "train.expert_share=0.25", "algo.imitation_weight=1.0",
+                       f"train.demonstration_games={str(demonstration_games).lower()}")
+    trainer = Trainer(cfg, tmp_path)
+    assert trainer.expert_games["pursuer"].tolist() == [True, True] + [False] * 6  # vs the rash evader
+    data = collect_and_store(trainer)
+    flags = trainer.buffers["pursuer"][:]["pursuer", "expert"].reshape(8, data.shape[1])
+    if demonstration_games:  # RLS plays the pursuer against the static evader in rows 2-3
+        assert trainer.expert_games["evader"].tolist() == [False, False, True, True] + [False] * 4
+        assert flags[2:4].all() and not flags[:2].any() and not flags[4:].any()
+    else:
+        assert "evader" not in trainer.expert_games and not flags.any()
+    trainer.close()
+
+
 def test_learned_player_holds_its_target_for_the_trained_decision_interval(trained):
     _, run_dir, _ = trained
     env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=5)
