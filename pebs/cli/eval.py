@@ -155,6 +155,10 @@ def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> s
     paper_ct = paper_cell(paper.capture_time, paper.capture_time_std) if paper else "—"
     paper_sr = paper_cell(paper.success_rate, paper.success_rate_std) if paper else "—"
     labels = {agent: result.get("players", {}).get(agent, {}).get("label", result[agent]) for agent in names}
+    if len(set(map(str, pooled.get("train_seeds", [])))) > 1:  # several runs: name the setup, not the first run
+        for agent in names:
+            if result.get("players", {}).get(agent, {}).get("train_seed") is not None:
+                labels[agent] = f"{names[agent]} ({len(set(map(str, pooled['train_seeds'])))} training seeds)"
     return (f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
             f"| {variant or '—'} {metric_cells(pooled)}"
             f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "

@@ -122,4 +122,4 @@ def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path
     assert both["success_rate"] == 3 / 8
     assert both["success_rate_over_seeds"] == [0.375, 0.125]  # per-seed 0.5 and 0.25: mean and spread
     rows = (sweep / "pooled.md").read_text()
-    assert "eval 7; train 0, 1" in rows
+    assert "| sac_pebs (2 training seeds) | rash |" in rows and "eval 7; train 0, 1" in rows
