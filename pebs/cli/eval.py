@@ -155,22 +155,27 @@ def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> s
     paper_ct = paper_cell(paper.capture_time, paper.capture_time_std) if paper else "—"
     paper_sr = paper_cell(paper.success_rate, paper.success_rate_std) if paper else "—"
     labels = {agent: result.get("players", {}).get(agent, {}).get("label", result[agent]) for agent in names}
-    if len(set(map(str, pooled.get("train_seeds", [])))) > 1:  # several runs: name the setup, not the first run
+    train_seeds = _distinct_train_seeds(pooled)
+    if len(train_seeds) > 1:  # several runs: name the setup, not the first run
         for agent in names:
             if result.get("players", {}).get(agent, {}).get("train_seed") is not None:
-                labels[agent] = f"{names[agent]} ({len(set(map(str, pooled['train_seeds'])))} training seeds)"
+                labels[agent] = f"{names[agent]} ({len(train_seeds)} training seeds)"
     return (f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
             f"| {variant or '—'} {metric_cells(pooled)}"
             f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "
             f"| {pooled['episodes']} | {seeds_cell(pooled)} | {paper_ct} | {paper_sr} |")
 
 
+def _distinct_train_seeds(pooled: dict) -> list[str]:
+    """The learned players' training seeds of a pooled row, each once, in job order."""
+    return list(dict.fromkeys(map(str, pooled.get("train_seeds", []))))
+
+
 def seeds_cell(pooled: dict) -> str:
     """The seeds a pooled row spans: its eval seeds, and its learned players' training seeds."""
     evals = ", ".join(str(x) for x in dict.fromkeys(pooled["seeds"]))
-    if not pooled.get("train_seeds"):
-        return evals
-    return f"eval {evals}; train {', '.join(str(x) for x in dict.fromkeys(map(str, pooled['train_seeds'])))}"
+    train_seeds = _distinct_train_seeds(pooled)
+    return f"eval {evals}; train {', '.join(train_seeds)}" if train_seeds else evals
 
 
 def _job_overrides(job_dir: Path) -> tuple[str, ...]:
