@@ -87,6 +87,13 @@ class Trainer:
         self.device = torch.device(cfg.device)
         if self.device.type == "cuda" and not torch.cuda.is_available():
             raise ValueError("device=cuda but no CUDA device is available; use device=cpu")
+        play_every = cfg.train.get("play_action_repeat")
+        if play_every is not None and int(play_every) < 1:
+            raise ValueError(f"train.play_action_repeat={play_every} must be at least 1 (moves per decision), "
+                             "or null for env.action_repeat.")
+        # the interval the players decide at when they play (pebs-eval and the evaluations here),
+        # which may be shorter than the one they train at: README, "What makes the pursuer learn"
+        self.play_action_repeat = int(play_every or cfg.env.action_repeat)
         torch.manual_seed(cfg.train.seed)
         np.random.seed(cfg.train.seed)
         with open_dict(cfg):
@@ -200,7 +207,8 @@ class Trainer:
         players = {agent: {"algo": learner.describe(), "learner": learner_key(learner),
                            "learner_agents": list(learner.agents), "frozen": agent not in self.learning_agents}
                    for agent, learner in self.sides.items()}
-        return {"players": players, "env": vars(self.env_info), "agents": sorted(self.learning_agents),
+        return {"players": players, "env": vars(self.env_info), "play_action_repeat": self.play_action_repeat,
+                "agents": sorted(self.learning_agents),
                 "epoch": self.epoch, "env_steps": self.env_steps, "commit": code_commit()}
 
     def save(self) -> Path:
@@ -269,12 +277,15 @@ class Trainer:
                 self._running_return[b] = 0.0
 
     def evaluate(self) -> dict:
-        """SR / CT of the current players against each other on unseen test polygons."""
+        """SR / CT of the current players against each other on unseen test polygons, played as
+        ``pebs-eval`` plays a checkpoint: sampling their policies, deciding every
+        ``train.play_action_repeat`` moves (an env whose step is that many moves)."""
         cfg = self.cfg
         if self._eval_env is None:
             # the SPEC §4 test set: unseen 40-vertex polygons with 15-20 reflex vertices
             self._eval_env = make_env(cfg.env, batch_size=min(cfg.train.eval_episodes, 50), split="test",
                                       n_vertices=40, n_reflex=15, n_reflex_max=20,
+                                      action_repeat=self.play_action_repeat,
                                       pool_size=cfg.train.eval_episodes, polygon_order="sequential", seed=0)
             # players that read the map read the eval env's bank, not the training env's
             for k, agent in enumerate(AGENTS):
@@ -284,7 +295,7 @@ class Trainer:
                         self._eval_env.append_transform(transform)
                 else:
                     self._eval_players[agent] = build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k)
-        with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
+        with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():
             episodes, _ = play_episodes(self._eval_env, self._eval_players["pursuer"], self._eval_players["evader"],
                                         cfg.train.eval_episodes, seed=1234, progress=False)
         summary = summarize(episodes)

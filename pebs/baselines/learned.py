@@ -12,8 +12,10 @@ behind a wall, and a step towards it stops there (README).
 
 A player trained with ``env.action_repeat=k`` decided every k moves; it keeps that decision
 interval here (it holds its target point for k moves, restarting at each episode's first
-step), so a k = 1 evaluation env plays it exactly as it was trained. ``action_repeat``
-overrides the interval saved in the checkpoint.
+step), so a k = 1 evaluation env plays it exactly as it was trained, unless its run set
+``train.play_action_repeat`` (saved in the checkpoint): then it decides at that interval
+(``pebs_quick``: trained every 6 moves, plays every move, which captures the rash evader
+in 0.63 of the games instead of 0.38; README). ``action_repeat`` overrides both.
 """
 from __future__ import annotations
 
@@ -72,7 +74,9 @@ def checkpoint_metadata(path: Path) -> dict:
 
 #: config keys that say how a run was driven, not what it trained
 _RUN_ONLY_KEYS = ("resume", "start_fresh_if_missing")
-_RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard")
+# train.play_action_repeat too: it sets how the trained players play, not what they learn
+_RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard",
+                        "play_action_repeat")
 
 
 def training_setup(run: Path) -> tuple[int | None, str | None]:
@@ -81,8 +85,8 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
 
     Two runs with equal setups differ only in their training seed: ``pebs-eval``'s multirun
     summary pools them into one row with the spread between those seeds. The setup is the
-    run's config as JSON, without the training seed and the keys that only drive the run
-    (resume, progress bars, loggers).
+    run's config as JSON, without the training seed, the keys that only drive the run
+    (resume, progress bars, loggers) and ``train.play_action_repeat`` (how its players play).
     """
     config_file = Path(run) / ".hydra" / "config.yaml"
     if not config_file.exists():
@@ -204,7 +208,9 @@ class LearnedPlayer(TensorDictModuleBase):
         self.checkpoint = str(path)
         self._metric_sums: dict[str, float] = {}
         self._metric_counts: dict[str, int] = {}
-        saved_repeat = int(meta["env"].get("action_repeat", 1))
+        self.trained_action_repeat = int(meta["env"].get("action_repeat", 1))
+        # the run's train.play_action_repeat (older checkpoints: the interval it was trained at)
+        saved_repeat = int(meta.get("play_action_repeat") or self.trained_action_repeat)
         self.action_repeat = int(saved_repeat if action_repeat is None else action_repeat)
         if self.action_repeat < 1:
             raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")

@@ -99,11 +99,13 @@ def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path
     for name, seed, weight in (("a_seed0", 0, 1.0), ("a_seed1", 1, 1.0), ("b_seed0", 0, 0.5)):
         (tmp_path / name / ".hydra").mkdir(parents=True)
         config = {"algo": {"name": "sac_pebs", "imitation_weight": weight}, "resume": seed == 1,
-                  "train": {"seed": seed, "epochs": 200, "progress": seed == 0}}
+                  "train": {"seed": seed, "epochs": 200, "progress": seed == 0,
+                            "play_action_repeat": None if seed == 0 else 1}}
         OmegaConf.save(OmegaConf.create(config), tmp_path / name / ".hydra" / "config.yaml")
         runs[name] = training_setup(tmp_path / name)
     assert runs["a_seed0"][0] == 0 and runs["a_seed1"][0] == 1
-    assert runs["a_seed0"][1] == runs["a_seed1"][1]  # the seed and how the run was driven do not count
+    # the seed, how the run was driven and how its players play do not count
+    assert runs["a_seed0"][1] == runs["a_seed1"][1]
     assert runs["b_seed0"][1] != runs["a_seed0"][1]  # a training parameter does
     assert training_setup(tmp_path / "nowhere") == (None, None)
 

@@ -189,6 +189,25 @@ def test_learned_player_holds_its_target_for_the_trained_decision_interval(train
     assert not torch.equal(actions[4][0], actions[3][0])  # a new episode decides at once
 
 
+@pytest.mark.parametrize("play_every, override, expected", [(None, None, 3), (1, None, 1), (1, 2, 2)])
+def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, play_every, override, expected):
+    """Trained every 3 moves: it plays every 3 unless the run set train.play_action_repeat
+    (saved in the checkpoint); the player's own action_repeat overrides both."""
+    overrides = ["env.action_repeat=3"] + ([f"train.play_action_repeat={play_every}"] if play_every else [])
+    trainer = Trainer(smoke_config(*overrides), tmp_path)
+    checkpoint = trainer.save()
+    trainer.close()
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
+                           action_repeat=override)
+    assert player.trained_action_repeat == 3 and player.action_repeat == expected
+
+
+def test_a_play_interval_below_one_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match=r"train.play_action_repeat=0 must be at least 1 \(moves per decision\)"):
+        Trainer(smoke_config("train.play_action_repeat=0"), tmp_path)
+
+
 def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path):
     cfg = smoke_config("train.expert_share=0.25", "algo.imitation_weight=1.0")
     trainer = Trainer(cfg, tmp_path)
