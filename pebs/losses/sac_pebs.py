@@ -56,8 +56,10 @@ class SACPEBSLearner(SACLearner):
         self.encoder = self.belief[0]  # pixels -> belief only, for acting
         self._stop_gradient = detached(agent, "belief")
         # the encoder as updates run it: fixed batch shapes (the replay batch), so one compiled
-        # graph with gradients and one without; a plain function, so not a second module
-        self._update_encoder = torch.compile(self.encoder.module.forward) if p.compile else self.encoder.module
+        # graph with gradients and one without; a plain function either way, not a second
+        # module (which would add its parameters to the checkpoint under a second name)
+        forward = self.encoder.module.forward
+        self._update_encoder = torch.compile(forward) if p.compile else forward
 
     def input_keys(self):
         belief_key = (self.agent, "belief") if self.params.rl_into_belief else (self.agent, "belief_sg")

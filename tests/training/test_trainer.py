@@ -289,6 +289,9 @@ def test_a_compiled_update_equals_the_eager_one():
         torch.manual_seed(0)
         learners.append(SACPEBSLearner(("pursuer",), EnvInfo(32), imitation_weight=1.0, encoder_channels=8,
                                        hidden=32, compile=compiled))
+    # one checkpoint format: a run trained either way (or before algo.compile existed) loads
+    assert list(learners[0].state_dict()) == list(learners[1].state_dict())
+    assert not any(key.startswith("_update_encoder") for key in learners[0].state_dict())
     metrics = []
     for learner in learners:
         torch.manual_seed(1)  # the SAC loss samples actions
