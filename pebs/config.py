@@ -134,6 +134,7 @@ class TrainConfig:
     keep_checkpoints: int = 3  # newest checkpoints kept
     expert_share: float = 0.0  # share of the sub-envs where each learner plays the scripted expert_* opponent (0: pure self-play)
     demonstration_games: bool = True  # a cloning learner whose opponent does not learn: its own expert plays its side in expert_share of the sub-envs
+    expert_labels: bool = False  # DAgger: in the games a cloning learner plays itself, its expert (expert_<side>) labels each state with its own action, cloned too
     play_action_repeat: Optional[int] = None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
     seed: int = 0  # seed of torch, numpy and the env
     csv: bool = True  # CSV logger (always on in presets)

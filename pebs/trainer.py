@@ -118,14 +118,23 @@ class Trainer:
             else:
                 policies[agent] = build_player(cfg[agent], agent, self.env, cfg.train.seed + AGENTS.index(agent))
         self.expert_games = self._expert_games()
+        self.label_rows = self._label_rows()
+        # per side, the rows where its expert plays it (the other side's expert games) and the
+        # rows where it only labels the moves of that side's own policy (train.expert_labels)
+        plays = {other_agent(learner_agent): rows for learner_agent, rows in self.expert_games.items()}
         collecting = dict(policies)
-        for learner_agent, rows in self.expert_games.items():
-            opponent = other_agent(learner_agent)
-            if cfg.get(f"expert_{opponent}") is None:
-                raise ValueError(f"train.expert_share={cfg.train.expert_share} needs an expert_{opponent} config; "
-                                 f"add '{opponent}@expert_{opponent}: <player>' to the config's defaults.")
-            expert = build_player(cfg[f"expert_{opponent}"], opponent, self.env, cfg.train.seed + 10)
-            collecting[opponent] = ExpertMix(opponent, policies[opponent], expert, rows)
+        for side in AGENTS:
+            if side not in plays and side not in self.label_rows:
+                continue
+            if cfg.get(f"expert_{side}") is None:
+                asked = (f"train.expert_share={cfg.train.expert_share}" if side in plays
+                         else "train.expert_labels=true")
+                raise ValueError(f"{asked} needs an expert_{side} config; "
+                                 f"add '{side}@expert_{side}: <player>' to the config's defaults.")
+            expert = build_player(cfg[f"expert_{side}"], side, self.env, cfg.train.seed + 10)
+            none = np.zeros(cfg.env.batch_size, dtype=bool)
+            collecting[side] = ExpertMix(side, policies[side], expert, plays.get(side, none),
+                                         self.label_rows.get(side))
         self.policy = TensorDictSequential(collecting["pursuer"], collecting["evader"])
         self.buffers = {
             key: TensorDictReplayBuffer(
@@ -332,6 +341,18 @@ class Trainer:
             games[agent] = rows
         return games
 
+    def _label_rows(self) -> dict[str, np.ndarray]:
+        """Rows ``(B,)`` per side where its expert labels the moves of its learner's own policy
+        (``train.expert_labels``, DAgger): every cloning learner, in every game it plays itself."""
+        if not self.cfg.train.get("expert_labels", False):
+            return {}
+        labelled = {agent: self._own_rows(agent) for agent in self.learning_agents
+                    if self.learners[learner_key(self.sides[agent])].uses_demonstrations}
+        if not labelled:
+            raise ValueError("train.expert_labels=true labels the states of a cloning learner, and no learner "
+                             "clones; set algo.imitation_weight above 0 (or train.expert_labels=false).")
+        return labelled
+
     def _own_rows(self, agent: str) -> np.ndarray:
         """Rows ``(B,)`` where ``agent``'s own policy acts (not replaced by an expert)."""
         rows = np.ones(self.cfg.env.batch_size, dtype=bool)
@@ -356,10 +377,14 @@ class Trainer:
             rows = np.logical_and.reduce(list(own.values()))
             if learner.uses_demonstrations:
                 # plus the demonstrations: wherever its own policy did not act, the expert played
-                # that side; flagged per side
+                # that side; flagged per side, with the expert's action to clone (there: the action
+                # played; in rows it only labelled: what it would have played)
                 for agent, acted in own.items():
-                    flags = torch.from_numpy(~acted).reshape(-1, 1, 1).expand(*data.shape, 1)
+                    labelled = self.label_rows.get(agent, np.zeros_like(acted))
+                    flags = torch.from_numpy(~acted | labelled).reshape(-1, 1, 1).expand(*data.shape, 1)
                     data.set((agent, "expert"), flags.clone())
+                    if (agent, "expert_action") not in data.keys(True):
+                        data.set((agent, "expert_action"), data.get((agent, "action")))
                 rows = np.ones_like(rows)
             # rows of [B, T] flattened sub-env by sub-env: each sub-env's steps stay in order
             buffer.extend(data[torch.from_numpy(rows)].reshape(-1).select(*learner.stored_keys()).clone())
@@ -456,26 +481,32 @@ def other_agent(agent: str) -> str:
 class ExpertMix(TensorDictModuleBase):
     """One side of a batch: a scripted expert's action in ``rows``, the policy's elsewhere.
 
-    Both act on the whole batch tensordict (the expert computes only its own rows, see
-    ``ScriptedPlayer.active_rows``); ``(agent, "action")`` is taken row by row.
+    Both act on the whole batch tensordict (the expert computes only the rows it plays or
+    labels, see ``ScriptedPlayer.active_rows``); ``(agent, "action")`` is taken row by row.
+    With ``label_rows`` (``train.expert_labels``) the expert also computes its action where
+    the policy plays and writes it, unplayed, to ``(agent, "expert_action")`` ``[B, 2]``.
     """
 
-    def __init__(self, agent: str, policy, expert, rows: np.ndarray):
+    def __init__(self, agent: str, policy, expert, rows: np.ndarray, label_rows: np.ndarray | None = None):
         super().__init__()
         self.agent = agent
         self.policy = policy
         self.expert = expert
-        expert.active_rows = rows
+        self.labels = label_rows is not None and bool(label_rows.any())
+        expert.active_rows = rows | label_rows if self.labels else rows
         self.register_buffer("rows", torch.from_numpy(rows).unsqueeze(-1), persistent=False)
         self.in_keys = list(dict.fromkeys([*policy.in_keys, *expert.in_keys]))
-        self.out_keys = list(policy.out_keys)
+        self.out_keys = list(policy.out_keys) + ([(agent, "expert_action")] if self.labels else [])
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         key = (self.agent, "action")
         td = self.policy(td)
         learned = td.get(key)
         td = self.expert(td)
-        td.set(key, torch.where(self.rows.to(learned.device), td.get(key).to(learned.device), learned))
+        expert_action = td.get(key).to(learned.device)
+        if self.labels:
+            td.set((self.agent, "expert_action"), expert_action)
+        td.set(key, torch.where(self.rows.to(learned.device), expert_action, learned))
         return td
 
 

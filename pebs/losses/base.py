@@ -117,7 +117,9 @@ class Learner(nn.Module):
     @property
     def uses_demonstrations(self) -> bool:
         """Whether its buffer also keeps the transitions a scripted expert played on its side,
-        flagged ``(agent, "expert")`` (behaviour cloning)."""
+        flagged ``(agent, "expert")``, with the expert's action ``(agent, "expert_action")``
+        (behaviour cloning; with ``train.expert_labels`` also its own moves, the expert's
+        action there the one it would have played)."""
         return False
 
     def stored_keys(self) -> list[NestedKey]:
@@ -128,7 +130,7 @@ class Learner(nn.Module):
                      ("next", agent, "observation"), ("next", agent, "contaminated"),
                      ("next", agent, "reward"), ("next", agent, "done"), ("next", agent, "terminated")]
             if self.uses_demonstrations:
-                keys.append((agent, "expert"))
+                keys += [(agent, "expert"), (agent, "expert_action")]
         return keys
 
     def input_transform(self, bank):

@@ -199,7 +199,7 @@ class MADDPGLearner(Learner):
         if not self.params.imitation_weight or flags is None or not bool(flags.any()):
             return torch.zeros((), device=batch.device)
         demos = batch[flags.reshape(-1)]
-        expert = demos.get((agent, "action"))
+        expert = demos.get((agent, "expert_action"), demos.get((agent, "action")))
         loss = self.losses[agent]
         with loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False):
             action = loss.actor_network(demos.select(*loss.actor_network.in_keys).clone(False)).get((agent, "action"))

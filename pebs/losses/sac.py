@@ -168,8 +168,9 @@ class SACLearner(Learner):
     def imitation_loss(self, batch: TensorDictBase) -> torch.Tensor:
         """-log pi(a_expert | s), averaged over the batch's demonstration rows (0 if none).
 
-        Demonstrations are transitions a scripted expert played on this player's side,
-        flagged ``(agent, "expert")`` by the trainer. The expert's target point is clamped
+        Demonstrations are transitions a scripted expert played on this player's side, or
+        labelled (``train.expert_labels``), flagged ``(agent, "expert")`` by the trainer, its
+        action in ``(agent, "expert_action")``. The expert's target point is clamped
         just inside (-1, 1), where the TanhNormal's density is finite. The log-likelihood is
         taken on every row and averaged over the flagged ones: the batch keeps its shape (no
         copy of its images by a boolean index, and fixed shapes for a compiled update).
@@ -182,7 +183,8 @@ class SACLearner(Learner):
         demos = self.demonstration_inputs(batch.clone(False))
         with self.sac.actor_network_params.to_module(self.sac.actor_network, preserve_module_state=False):
             dist = self.sac.actor_network.get_dist(demos)
-        action = demos.get((self.agent, "action")).clamp(-1 + 1e-3, 1 - 1e-3)
+        action = demos.get((self.agent, "expert_action"), demos.get((self.agent, "action")))
+        action = action.clamp(-1 + 1e-3, 1 - 1e-3)
         log_prob = torch.where(flags, dist.log_prob(action).reshape(-1), 0.0)
         return -log_prob.sum() / flags.sum().clamp_min(1)
 

@@ -5,6 +5,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from hydra import compose, initialize_config_dir
@@ -225,6 +226,59 @@ def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path):
     losses = [learner.update(batch.clone())["pursuer/loss_imitation"] for _ in range(15)]
     assert losses[-1] < losses[0]  # the actor moves towards the expert's targets
     trainer.close()
+
+
+def test_expert_mix_plays_its_rows_and_labels_the_policys():
+    from tensordict import TensorDict
+    from tensordict.nn import TensorDictModuleBase
+
+    from pebs.trainer import ExpertMix
+
+    class Constant(TensorDictModuleBase):
+        """Target point ``value`` in its active rows, ``-1`` (a corner) elsewhere."""
+        in_keys, out_keys = [("pursuer", "observation")], [("pursuer", "action")]
+
+        def __init__(self, value):
+            super().__init__()
+            self.value, self.active_rows = value, None
+
+        def forward(self, td):
+            rows = torch.ones(4, dtype=torch.bool) if self.active_rows is None else torch.from_numpy(self.active_rows)
+            td.set(("pursuer", "action"), torch.where(rows.unsqueeze(-1), self.value, -1.0).expand(4, 2).clone())
+            return td
+
+    expert = Constant(0.5)
+    mix = ExpertMix("pursuer", Constant(-0.25), expert, rows=np.array([True, False, False, False]),
+                    label_rows=np.array([False, True, True, False]))
+    assert expert.active_rows.tolist() == [True, True, True, False]  # it computes where it plays or labels
+    td = mix(TensorDict({("pursuer", "observation"): torch.zeros(4, 5)}, batch_size=[4]))
+    assert td["pursuer", "action"][:, 0].tolist() == [0.5, -0.25, -0.25, -0.25]  # it plays only its rows
+    assert td["pursuer", "expert_action"][:3, 0].tolist() == [0.5, 0.5, 0.5]  # and labels the policy's
+    assert ("pursuer", "expert_action") in mix.out_keys
+
+
+def test_expert_labels_flag_every_own_move_with_the_experts_action(tmp_path):
+    """train.expert_labels (DAgger): the pursuer's own games are demonstrations too, labelled
+    with what its expert (RLS in the smoke preset) would have played there."""
+    cfg = smoke_config("train.expert_share=0.25", "algo.imitation_weight=1.0", "train.expert_labels=true")
+    trainer = Trainer(cfg, tmp_path)
+    data = collect_and_store(trainer)
+    rows = data.shape[1]
+    stored = trainer.buffers["pursuer"][:].reshape(8, rows)
+    assert stored["pursuer", "expert"].all()  # its own games (0-1 vs rash, 4-7 self-play) and RLS's (2-3)
+    played, labels = stored["pursuer", "action"], stored["pursuer", "expert_action"]
+    assert torch.equal(labels[2:4], played[2:4])  # where RLS played, its label is what it played
+    own = torch.cat([labels[:2], labels[4:]]), torch.cat([played[:2], played[4:]])
+    assert not torch.allclose(*own) and own[0].abs().max() <= 1  # elsewhere what it would have played
+    # the evader learner clones too (the same algo config): rash labels its own moves
+    assert trainer.label_rows["evader"].tolist() == [False, False] + [True] * 6
+    assert trainer.buffers["evader"][:]["evader", "expert"].all()
+    trainer.close()
+
+
+def test_expert_labels_without_a_cloning_learner_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match=r"train.expert_labels=true labels the states of a cloning learner"):
+        Trainer(smoke_config("train.expert_labels=true", "algo.imitation_weight=0"), tmp_path)
 
 
 @pytest.mark.parametrize("into_belief", [True, False])
