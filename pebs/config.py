@@ -98,6 +98,7 @@ class EvalConfig:
     wandb_project: str = "pebs"  # W&B project name
     wandb_mode: str = "offline"  # W&B mode: offline (no network) | online | disabled
     paper_table: Optional[str] = None  # a multirun's pooled rows show this table's paper numbers beside ours (I-IV)
+    pool_ignore: List[str] = field(default_factory=list)  # a multirun also pools learned runs whose setups differ in these config keys (e.g. [train.demonstration_games]: added after some runs, no effect on theirs)
 
 
 def _eval_env() -> EnvConfig:

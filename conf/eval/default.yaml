@@ -13,3 +13,4 @@ wandb: false                # one W&B run per job
 wandb_project: pebs         # W&B project
 wandb_mode: offline         # offline (no network) | online | disabled
 paper_table: null          # a multirun pools seeds per match-up and prints this paper table beside (I, II, III, IV)
+pool_ignore: []             # a multirun also pools learned runs whose training setups differ only in these keys, e.g. [train.demonstration_games]

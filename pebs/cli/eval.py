@@ -187,10 +187,24 @@ def _job_overrides(job_dir: Path) -> tuple[str, ...]:
     return tuple(o for o in overrides if not o.startswith(("eval.seed=", "eval.out=", "eval.progress=")))
 
 
-def _match_up(job_dir: Path, result: dict) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def _setup_without(setup: str, ignored: list[str]) -> str:
+    """A training setup (JSON of a run's config) without the dotted keys ``ignored``."""
+    config = json.loads(setup)
+    for dotted in ignored:
+        *parents, last = dotted.split(".")
+        node = config
+        for part in parents:
+            node = node.get(part) if isinstance(node, dict) else None
+        if isinstance(node, dict):
+            node.pop(last, None)
+    return json.dumps(config, sort_keys=True)
+
+
+def _match_up(job_dir: Path, result: dict, ignored: list[str] = ()) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``(group key, shown overrides)`` of a job: its overrides without the eval seed, where a
     learned side's checkpoint counts as the training setup of its run (the run's config
-    without ``train.seed``), so the runs of one setup with different training seeds pool."""
+    without ``train.seed`` and the keys ``ignored``, ``eval.pool_ignore``), so the runs of one
+    setup with different training seeds pool."""
     overrides = _job_overrides(job_dir)
     key, shown = [], []
     for override in overrides:
@@ -198,7 +212,7 @@ def _match_up(job_dir: Path, result: dict) -> tuple[tuple[str, ...], tuple[str, 
         agent = name.split(".")[0]
         setup = result.get("players", {}).get(agent, {}).get("training") if name.endswith(".checkpoint") else None
         if setup is not None:
-            key.append(f"{agent}.training={setup}")
+            key.append(f"{agent}.training={_setup_without(setup, list(ignored))}")
             shown.append(f"{agent}.checkpoint=<{result['players'][agent]['algo']} runs, by train seed>")
         else:
             key.append(override)
@@ -224,7 +238,7 @@ class MultirunSummary(Callback):
         shown: dict[tuple[str, ...], tuple[str, ...]] = {}
         for result_file in sorted(sweep.glob("*/eval.json"), key=lambda f: int(f.parent.name.split("_")[0])):
             result = json.loads(result_file.read_text())
-            key, overrides = _match_up(result_file.parent, result)
+            key, overrides = _match_up(result_file.parent, result, list(config.eval.get("pool_ignore") or []))
             groups.setdefault(key, []).append(result)
             shown.setdefault(key, overrides)
         if not any(len(results) > 1 for results in groups.values()):

@@ -125,3 +125,8 @@ def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path
     assert both["success_rate_over_seeds"] == [0.375, 0.125]  # per-seed 0.5 and 0.25: mean and spread
     rows = (sweep / "pooled.md").read_text()
     assert "| sac_pebs (2 training seeds) | rash |" in rows and "eval 7; train 0, 1" in rows
+    # eval.pool_ignore: a key the user knows has no effect (here the one that told b apart)
+    config.eval.pool_ignore = ["algo.imitation_weight", "train.not_a_key"]
+    MultirunSummary().on_multirun_end(config)
+    pooled = json.loads((sweep / "pooled.json").read_text())
+    assert len(pooled) == 1 and pooled[0]["episodes"] == 12 and pooled[0]["train_seeds"] == [0, 1, 0]
