@@ -328,8 +328,7 @@ class Trainer:
         learning = self.learning_agents
         sides = list(learning)
         if self.cfg.train.demonstration_games:
-            sides += [other_agent(a) for a in learning if other_agent(a) not in learning
-                      and self.learners[learner_key(self.sides[a])].uses_demonstrations]
+            sides += [other_agent(a) for a in learning if other_agent(a) not in learning and self._clones(a)]
         if share < 0 or n < 1 or n * len(sides) > b:
             raise ValueError(f"train.expert_share={share} must give 1 to {b // len(sides)} of the "
                              f"{b} sub-envs per expert block ({', '.join(sides)}); pick a share in "
@@ -346,12 +345,15 @@ class Trainer:
         (``train.expert_labels``, DAgger): every cloning learner, in every game it plays itself."""
         if not self.cfg.train.get("expert_labels", False):
             return {}
-        labelled = {agent: self._own_rows(agent) for agent in self.learning_agents
-                    if self.learners[learner_key(self.sides[agent])].uses_demonstrations}
+        labelled = {agent: self._own_rows(agent) for agent in self.learning_agents if self._clones(agent)}
         if not labelled:
             raise ValueError("train.expert_labels=true labels the states of a cloning learner, and no learner "
                              "clones; set algo.imitation_weight above 0 (or train.expert_labels=false).")
         return labelled
+
+    def _clones(self, agent: str) -> bool:
+        """Whether the learner of this learning side clones its expert (keeps demonstrations)."""
+        return self.learners[learner_key(self.sides[agent])].uses_demonstrations
 
     def _own_rows(self, agent: str) -> np.ndarray:
         """Rows ``(B,)`` where ``agent``'s own policy acts (not replaced by an expert)."""

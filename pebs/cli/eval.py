@@ -200,7 +200,7 @@ def _setup_without(setup: str, ignored: list[str]) -> str:
     return json.dumps(config, sort_keys=True)
 
 
-def _match_up(job_dir: Path, result: dict, ignored: list[str] = ()) -> tuple[tuple[str, ...], tuple[str, ...]]:
+def _match_up(job_dir: Path, result: dict, ignored: list[str]) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """``(group key, shown overrides)`` of a job: its overrides without the eval seed, where a
     learned side's checkpoint counts as the training setup of its run (the run's config
     without ``train.seed`` and the keys ``ignored``, ``eval.pool_ignore``), so the runs of one
@@ -212,7 +212,7 @@ def _match_up(job_dir: Path, result: dict, ignored: list[str] = ()) -> tuple[tup
         agent = name.split(".")[0]
         setup = result.get("players", {}).get(agent, {}).get("training") if name.endswith(".checkpoint") else None
         if setup is not None:
-            key.append(f"{agent}.training={_setup_without(setup, list(ignored))}")
+            key.append(f"{agent}.training={_setup_without(setup, ignored)}")
             shown.append(f"{agent}.checkpoint=<{result['players'][agent]['algo']} runs, by train seed>")
         else:
             key.append(override)
@@ -236,9 +236,10 @@ class MultirunSummary(Callback):
         print(f"\nsummary of {len(rows)} jobs ({sweep / 'summary.md'}):\n{table}")
         groups: dict[tuple[str, ...], list[dict]] = {}
         shown: dict[tuple[str, ...], tuple[str, ...]] = {}
+        ignored = list(config.eval.get("pool_ignore") or [])
         for result_file in sorted(sweep.glob("*/eval.json"), key=lambda f: int(f.parent.name.split("_")[0])):
             result = json.loads(result_file.read_text())
-            key, overrides = _match_up(result_file.parent, result, list(config.eval.get("pool_ignore") or []))
+            key, overrides = _match_up(result_file.parent, result, ignored)
             groups.setdefault(key, []).append(result)
             shown.setdefault(key, overrides)
         if not any(len(results) > 1 for results in groups.values()):

@@ -44,7 +44,7 @@ from torch import nn
 
 from pebs.config import params_schema
 
-__all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner",
+__all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner", "expert_action",
            "algorithm_config", "ComputeInputs", "adam"]
 
 ALGORITHMS: dict[str, type["Learner"]] = {}
@@ -74,6 +74,14 @@ class EnvInfo:
     def decisions_per_episode(self) -> int:
         """Decisions a player makes in an episode that times out (T / action_repeat, rounded up)."""
         return -(-self.max_steps // self.action_repeat)
+
+
+def expert_action(batch: TensorDictBase, agent: str) -> torch.Tensor:
+    """The action a cloning loss fits on a demonstration row ``[..., 2]``: the expert's
+    ``(agent, "expert_action")`` (played, or only labelled with ``train.expert_labels``), or
+    ``(agent, "action")`` for a batch without it (the expert played those rows)."""
+    action = batch.get((agent, "expert_action"), None)
+    return batch.get((agent, "action")) if action is None else action
 
 
 def adam(parameters, lr: float) -> torch.optim.Optimizer:

@@ -40,7 +40,7 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from pebs.envs.pursuit_evasion import AGENTS
 from pebs.envs.transforms import BeliefImages
-from pebs.losses.base import Learner, adam, register_algorithm
+from pebs.losses.base import Learner, adam, expert_action, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM
 from pebs.modules.actor_critic import ACTION_DIM
 from pebs.modules.belief import BeliefEncoder
@@ -199,7 +199,7 @@ class MADDPGLearner(Learner):
         if not self.params.imitation_weight or flags is None or not bool(flags.any()):
             return torch.zeros((), device=batch.device)
         demos = batch[flags.reshape(-1)]
-        expert = demos.get((agent, "expert_action"), demos.get((agent, "action")))
+        expert = expert_action(demos, agent)
         loss = self.losses[agent]
         with loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False):
             action = loss.actor_network(demos.select(*loss.actor_network.in_keys).clone(False)).get((agent, "action"))

@@ -29,7 +29,7 @@ from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import nn
 from torchrl.objectives import SACLoss, SoftUpdate
 
-from pebs.losses.base import ComputeInputs, EnvInfo, Learner, adam
+from pebs.losses.base import ComputeInputs, EnvInfo, Learner, adam, expert_action
 from pebs.modules.actor_critic import make_actor, make_qvalue, sac_loss_keys
 
 OBSERVATION_DIM = 5
@@ -183,8 +183,7 @@ class SACLearner(Learner):
         demos = self.demonstration_inputs(batch.clone(False))
         with self.sac.actor_network_params.to_module(self.sac.actor_network, preserve_module_state=False):
             dist = self.sac.actor_network.get_dist(demos)
-        action = demos.get((self.agent, "expert_action"), demos.get((self.agent, "action")))
-        action = action.clamp(-1 + 1e-3, 1 - 1e-3)
+        action = expert_action(demos, self.agent).clamp(-1 + 1e-3, 1 - 1e-3)
         log_prob = torch.where(flags, dist.log_prob(action).reshape(-1), 0.0)
         return -log_prob.sum() / flags.sum().clamp_min(1)
 
