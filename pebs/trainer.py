@@ -333,6 +333,10 @@ class Trainer:
             raise ValueError(f"train.expert_share={share} must give 1 to {b // len(sides)} of the "
                              f"{b} sub-envs per expert block ({', '.join(sides)}); pick a share in "
                              f"(0, {1 / len(sides):g}].")
+        if n * len(sides) == b:  # allowed (a run may want only expert games), but easy to miss
+            print(f"note: train.expert_share={share:g} gives all {b} sub-envs to the expert blocks "
+                  f"({', '.join(sides)}): no sub-env plays the learners' own match-up (self-play, or "
+                  f"the configured opponent); pick a share below {1 / len(sides):g} to keep some.")
         games = {}
         for k, agent in enumerate(sides):
             rows = np.zeros(b, dtype=bool)

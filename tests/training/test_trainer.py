@@ -155,6 +155,16 @@ def test_expert_share_too_large_is_a_clear_error(tmp_path):
         Trainer(smoke_config("train.expert_share=0.75"), tmp_path)
 
 
+def test_an_expert_share_that_fills_the_batch_says_so(tmp_path, capsys):
+    """Two blocks of 4 in 8 sub-envs leave no self-play game: allowed, with a note naming the share."""
+    trainer = Trainer(smoke_config("train.expert_share=0.5"), tmp_path)
+    assert sum(rows.sum() for rows in trainer.expert_games.values()) == 8
+    assert "train.expert_share=0.5 gives all 8 sub-envs to the expert blocks" in capsys.readouterr().out
+    trainer.close()
+    Trainer(smoke_config("train.expert_share=0.25"), tmp_path / "quarter").close()
+    assert "expert blocks" not in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("demonstration_games", [True, False])
 def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_path, demonstration_games):
     """The two-step schedule's stage 2 (a pursuer against a frozen evader) and any scripted
