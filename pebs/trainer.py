@@ -336,7 +336,7 @@ class Trainer:
         if n * len(sides) == b:  # allowed (a run may want only expert games), but easy to miss
             print(f"note: train.expert_share={share:g} gives all {b} sub-envs to the expert blocks "
                   f"({', '.join(sides)}): no sub-env plays the learners' own match-up (self-play, or "
-                  f"the configured opponent); pick a share below {1 / len(sides):g} to keep some.")
+                  f"the configured opponent); a share of at most {(b - 1) // len(sides) / b:g} keeps some.")
         games = {}
         for k, agent in enumerate(sides):
             rows = np.zeros(b, dtype=bool)

@@ -159,7 +159,9 @@ def test_an_expert_share_that_fills_the_batch_says_so(tmp_path, capsys):
     """Two blocks of 4 in 8 sub-envs leave no self-play game: allowed, with a note naming the share."""
     trainer = Trainer(smoke_config("train.expert_share=0.5"), tmp_path)
     assert sum(rows.sum() for rows in trainer.expert_games.values()) == 8
-    assert "train.expert_share=0.5 gives all 8 sub-envs to the expert blocks" in capsys.readouterr().out
+    note = capsys.readouterr().out
+    assert "train.expert_share=0.5 gives all 8 sub-envs to the expert blocks" in note
+    assert "a share of at most 0.375 keeps some" in note  # 3 of 8 per block: 2 self-play sub-envs
     trainer.close()
     Trainer(smoke_config("train.expert_share=0.25"), tmp_path / "quarter").close()
     assert "expert blocks" not in capsys.readouterr().out
