@@ -137,6 +137,7 @@ class TrainConfig:
     demonstration_games: bool = True  # a cloning learner whose opponent does not learn: its own expert plays its side in expert_share of the sub-envs
     expert_labels: bool = False  # DAgger: in the games a cloning learner plays itself, its expert (expert_<side>) labels each state with its own action, cloned too
     play_action_repeat: Optional[int] = None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
+    play_steering: str = "straight"  # how the trained players' target points are played (saved in the checkpoints): straight (the env's action, as trained) | geodesic (a waypoint walked to along the shortest path)
     seed: int = 0  # seed of torch, numpy and the env
     csv: bool = True  # CSV logger (always on in presets)
     wandb: bool = True  # W&B logger (offline by default: no network)

@@ -49,6 +49,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
 from pebs.baselines.learned import load_learner_state
+from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 from pebs.evaluation import play_episodes, summarize
 from pebs.io import atomic_write_json, code_commit
@@ -94,6 +95,7 @@ class Trainer:
         # the interval the players decide at when they play (pebs-eval and the evaluations here),
         # which may be shorter than the one they train at: README, "What makes the pursuer learn"
         self.play_action_repeat = int(play_every or cfg.env.action_repeat)
+        self.play_steering = check_steering(cfg.train.get("play_steering", "straight"), "train.play_steering")
         torch.manual_seed(cfg.train.seed)
         np.random.seed(cfg.train.seed)
         with open_dict(cfg):
@@ -217,6 +219,7 @@ class Trainer:
                            "learner_agents": list(learner.agents), "frozen": agent not in self.learning_agents}
                    for agent, learner in self.sides.items()}
         return {"players": players, "env": vars(self.env_info), "play_action_repeat": self.play_action_repeat,
+                "play_steering": self.play_steering,
                 "agents": sorted(self.learning_agents),
                 "epoch": self.epoch, "env_steps": self.env_steps, "commit": code_commit()}
 
@@ -288,7 +291,8 @@ class Trainer:
     def evaluate(self) -> dict:
         """SR / CT of the current players against each other on unseen test polygons, played as
         ``pebs-eval`` plays a checkpoint: sampling their policies, deciding every
-        ``train.play_action_repeat`` moves (an env whose step is that many moves)."""
+        ``train.play_action_repeat`` moves (an env whose step is that many moves), their
+        targets played by ``train.play_steering``."""
         cfg = self.cfg
         if self._eval_env is None:
             # the SPEC §4 test set: unseen 40-vertex polygons with 15-20 reflex vertices
@@ -299,7 +303,11 @@ class Trainer:
             # players that read the map read the eval env's bank, not the training env's
             for k, agent in enumerate(AGENTS):
                 if agent in self.sides:
-                    self._eval_players[agent] = self.sides[agent].policy(agent, self._eval_env.base_env.bank)
+                    bank = self._eval_env.base_env.bank
+                    self._eval_players[agent] = self.sides[agent].policy(agent, bank)
+                    if self.play_steering == "geodesic":
+                        steering = GeodesicSteering(agent, bank, self._eval_env.base_env.config)
+                        self._eval_players[agent] = TensorDictSequential(self._eval_players[agent], steering)
                     for transform in self.sides[agent].env_transforms(agent):
                         self._eval_env.append_transform(transform)
                 else:

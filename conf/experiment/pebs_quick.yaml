@@ -2,7 +2,8 @@
 # SAC-PEBS on the CPU: 64x64 images, the curriculum compressed (5 -> 20 reflex vertices in
 # 4 stages), with decisions every 6 moves, scripted experts in half the games and imitation
 # of them (the cloning gradient also trains the belief, algo.imitation_into_belief), the
-# planner as the pursuer's expert, and players that decide every move once trained; about
+# planner as the pursuer's expert, and players that decide every move once trained, their
+# target points walked to along the shortest path (train.play_steering); about
 # 30 minutes on a 2-core machine (README: why each).
 #   pebs-train experiment=pebs_quick
 #   pebs-train experiment=pebs_quick pursuer@expert_pursuer=rls   (the expert before issue 17)
@@ -31,3 +32,4 @@ train:
   checkpoint_every: 10      # epochs between checkpoints
   expert_share: 0.25        # a quarter of the games vs a scripted expert per learner (rash evader / RLS pursuer)
   play_action_repeat: 1     # trained every 6 moves, the players decide every move when they play (pebs-eval): SR vs rash 0.38 -> 0.63 (README)
+  play_steering: geodesic   # ... and walk to their target points along the shortest path: SR vs rash 0.63 -> 0.71 (README)

@@ -8,3 +8,4 @@ checkpoint: null            # checkpoint dir or pebs-train run dir (eval: requir
 frozen: false               # train: act but do not learn (the expert schedule's fixed opponent)
 deterministic: false        # eval: sample the policy as in training (true: act with the mean action)
 action_repeat: null         # eval: moves per decision; null: the env.action_repeat it was trained with
+steering: null              # eval: how its target point is played: straight | geodesic (a waypoint walked to along the shortest path); null: the run's train.play_steering

@@ -16,6 +16,11 @@ step), so a k = 1 evaluation env plays it exactly as it was trained, unless its 
 ``train.play_action_repeat`` (saved in the checkpoint): then it decides at that interval
 (``pebs_quick``: trained every 6 moves, plays every move, which captures the rash evader
 in 0.63 of the games instead of 0.38; README). ``action_repeat`` overrides both.
+
+``steering`` says how its target point is played (:mod:`pebs.baselines.steering`):
+``straight``, the env's action as in training, or ``geodesic``, a waypoint walked to along
+the shortest path in W; null takes the run's ``train.play_steering`` (saved in the
+checkpoint; straight for older ones).
 """
 from __future__ import annotations
 
@@ -29,6 +34,7 @@ from torchrl.checkpoint import Checkpoint, CheckpointRotation
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.config import EnvConfig
+from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.losses.base import EnvInfo, Learner, make_learner
 
@@ -74,9 +80,9 @@ def checkpoint_metadata(path: Path) -> dict:
 
 #: config keys that say how a run was driven, not what it trained
 _RUN_ONLY_KEYS = ("resume", "start_fresh_if_missing")
-# train.play_action_repeat too: it sets how the trained players play, not what they learn
+# train.play_action_repeat and play_steering too: they set how the trained players play, not what they learn
 _RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard",
-                        "play_action_repeat")
+                        "play_action_repeat", "play_steering")
 
 
 def training_setup(run: Path) -> tuple[int | None, str | None]:
@@ -86,7 +92,8 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
     Two runs with equal setups differ only in their training seed: ``pebs-eval``'s multirun
     summary pools them into one row with the spread between those seeds. The setup is the
     run's config as JSON, without the training seed, the keys that only drive the run
-    (resume, progress bars, loggers) and ``train.play_action_repeat`` (how its players play).
+    (resume, progress bars, loggers) and ``train.play_action_repeat`` / ``play_steering`` (how its
+    players play).
     """
     config_file = Path(run) / ".hydra" / "config.yaml"
     if not config_file.exists():
@@ -181,7 +188,8 @@ class LearnedPlayer(TensorDictModuleBase):
 
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
                  checkpoint: str | None = None, frozen: bool = True, deterministic: bool = False,
-                 action_repeat: int | None = None, algo: str | None = None, params: dict | None = None):
+                 action_repeat: int | None = None, algo: str | None = None, params: dict | None = None,
+                 steering: str | None = None):
         super().__init__()
         if not checkpoint:
             raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
@@ -216,6 +224,9 @@ class LearnedPlayer(TensorDictModuleBase):
             raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
         self._held_action: torch.Tensor | None = None
         self._moves_since_decision: torch.Tensor | None = None
+        # the run's train.play_steering (older checkpoints: straight, as trained)
+        self.steering = check_steering(steering or meta.get("play_steering") or "straight", f"{agent}.steering")
+        self._steer = GeodesicSteering(agent, bank, env_config) if self.steering == "geodesic" else None
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         with set_exploration_type(self.exploration), torch.no_grad():
@@ -233,6 +244,8 @@ class LearnedPlayer(TensorDictModuleBase):
                     td.set(key, torch.where(rows, after, before.to(after.device)))
             else:
                 td = self.policy(td)
+            if self._steer is not None:
+                td = self._steer(td)
             for key, values in self.learner.acting_metrics(td, self.agent).items():
                 self._metric_sums[key] = self._metric_sums.get(key, 0.0) + float(values.sum())
                 self._metric_counts[key] = self._metric_counts.get(key, 0) + values.numel()

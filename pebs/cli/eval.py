@@ -114,7 +114,8 @@ def evaluate(cfg: DictConfig) -> dict:
             players[agent].update(algo=player.learner.name, checkpoint=player.checkpoint, step=player.step,
                                   train_seed=player.train_seed, training=player.training,
                                   action_repeat=player.action_repeat,
-                                  trained_action_repeat=player.trained_action_repeat)
+                                  trained_action_repeat=player.trained_action_repeat,
+                                  steering=player.steering)
     directory = run_dir()
     result: dict[str, Any] = {
         "pursuer": cfg.pursuer.name, "evader": cfg.evader.name, "players": players,

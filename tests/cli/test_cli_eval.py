@@ -100,7 +100,8 @@ def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path
         (tmp_path / name / ".hydra").mkdir(parents=True)
         config = {"algo": {"name": "sac_pebs", "imitation_weight": weight}, "resume": seed == 1,
                   "train": {"seed": seed, "epochs": 200, "progress": seed == 0,
-                            "play_action_repeat": None if seed == 0 else 1}}
+                            "play_action_repeat": None if seed == 0 else 1,
+                            "play_steering": "straight" if seed == 0 else "geodesic"}}
         OmegaConf.save(OmegaConf.create(config), tmp_path / name / ".hydra" / "config.yaml")
         runs[name] = training_setup(tmp_path / name)
     assert runs["a_seed0"][0] == 0 and runs["a_seed1"][0] == 1

@@ -14,6 +14,7 @@ from omegaconf import open_dict
 import pebs.config  # noqa: F401
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.baselines.learned import LearnedPlayer, load_learner_state
+from pebs.baselines.steering import GeodesicSteering
 from pebs.losses.base import EnvInfo, make_learner
 from pebs.players import side_algorithm_config
 from pebs.cli.common import CONFIG_PATH
@@ -214,6 +215,33 @@ def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, play_every, over
     player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
                            action_repeat=override)
     assert player.trained_action_repeat == 3 and player.action_repeat == expected
+
+
+@pytest.mark.parametrize("play_steering, override, expected",
+                         [(None, None, "straight"), ("geodesic", None, "geodesic"), ("geodesic", "straight", "straight")])
+def test_a_checkpoint_plays_its_target_points_as_its_run_says(tmp_path, play_steering, override, expected):
+    """train.play_steering is saved in the checkpoint; the player's own steering overrides it."""
+    overrides = [f"train.play_steering={play_steering}"] if play_steering else []
+    trainer = Trainer(smoke_config(*overrides), tmp_path)
+    checkpoint = trainer.save()
+    trainer.close()
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
+                           steering=override)
+    assert player.steering == expected and (player._steer is not None) == (expected == "geodesic")
+
+
+def test_the_evaluation_during_training_plays_the_run_s_steering(tmp_path):
+    trainer = Trainer(smoke_config("train.play_steering=geodesic", "train.eval_episodes=4"), tmp_path)
+    result = trainer.evaluate()
+    steered = trainer._eval_players["pursuer"]
+    trainer.close()
+    assert isinstance(steered[-1], GeodesicSteering) and 0.0 <= result["eval/success_rate"] <= 1.0
+
+
+def test_an_unknown_play_steering_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match=r"train.play_steering='sideways' is not a steering; use straight or geodesic"):
+        Trainer(smoke_config("train.play_steering=sideways"), tmp_path)
 
 
 def test_a_play_interval_below_one_is_a_clear_error(tmp_path):
