@@ -33,8 +33,8 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.checkpoint import Checkpoint, CheckpointRotation
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from pebs.config import EnvConfig
 from pebs.baselines.steering import GeodesicSteering, check_steering
+from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.losses.base import EnvInfo, Learner, make_learner
 
