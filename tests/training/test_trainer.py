@@ -203,17 +203,22 @@ def test_learned_player_holds_its_target_for_the_trained_decision_interval(train
     assert not torch.equal(actions[4][0], actions[3][0])  # a new episode decides at once
 
 
+def pursuer_of_a_saved_run(tmp_path, overrides, **player_settings):
+    """The LearnedPlayer pursuer of a fresh smoke run (``overrides``) saved once, untrained."""
+    trainer = Trainer(smoke_config(*overrides), tmp_path)
+    checkpoint = trainer.save()
+    trainer.close()
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
+    return LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
+                         **player_settings)
+
+
 @pytest.mark.parametrize("play_every, override, expected", [(None, None, 3), (1, None, 1), (1, 2, 2)])
 def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, play_every, override, expected):
     """Trained every 3 moves: it plays every 3 unless the run set train.play_action_repeat
     (saved in the checkpoint); the player's own action_repeat overrides both."""
     overrides = ["env.action_repeat=3"] + ([f"train.play_action_repeat={play_every}"] if play_every else [])
-    trainer = Trainer(smoke_config(*overrides), tmp_path)
-    checkpoint = trainer.save()
-    trainer.close()
-    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
-    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
-                           action_repeat=override)
+    player = pursuer_of_a_saved_run(tmp_path, overrides, action_repeat=override)
     assert player.trained_action_repeat == 3 and player.action_repeat == expected
 
 
@@ -222,12 +227,7 @@ def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, play_every, over
 def test_a_checkpoint_plays_its_target_points_as_its_run_says(tmp_path, play_steering, override, expected):
     """train.play_steering is saved in the checkpoint; the player's own steering overrides it."""
     overrides = [f"train.play_steering={play_steering}"] if play_steering else []
-    trainer = Trainer(smoke_config(*overrides), tmp_path)
-    checkpoint = trainer.save()
-    trainer.close()
-    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
-    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
-                           steering=override)
+    player = pursuer_of_a_saved_run(tmp_path, overrides, steering=override)
     assert player.steering == expected and (player._steer is not None) == (expected == "geodesic")
 
 
