@@ -2,13 +2,14 @@
 # pebs.config.TablesAppConfig). Trains each row's method per seed, evaluates each row the way
 # the table does, writes table_<T>.md/.csv/.tex with the paper's numbers beside ours.
 #   pebs-tables table=III scale=quick seeds=3
+#   pebs-tables table=all scale=quick seeds=3        # every table, each training once
 #   pebs-tables table=crossplay scale=quick
 #   pebs-tables table=III scale=paper launcher=submitit_slurm launcher_overrides=[hydra.launcher.partition=gpu]
 defaults:
   - tables_app_schema
   - _self_
 
-table: III                  # I | II | III | IV | crossplay
+table: III                  # I | II | III | IV | crossplay | all (every table, each training shared; imports Table IV's maps if missing)
 scale: quick                # smoke (tests, minutes) | quick (this CPU: pebs_quick per method) | paper (pebs_paper, GPU)
 seeds: 1                    # training seeds per method (0 .. seeds-1)
 methods: null               # null: the table's methods; or a subset, e.g. [sac_mlp,sac_pebs]

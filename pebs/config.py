@@ -139,6 +139,7 @@ class TrainConfig:
     play_action_repeat: Optional[int] = None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
     play_steering: str = "straight"  # how the trained players' target points are played (saved in the checkpoints): straight (the env's action, as trained) | geodesic (a waypoint walked to along the shortest path)
     seed: int = 0  # seed of torch, numpy and the env
+    compile: bool = False  # torch.compile the part of each learner's update that a learner declares (Learner.compile_updates; SAC-PEBS: its belief encoder); the others have none
     csv: bool = True  # CSV logger (always on in presets)
     wandb: bool = True  # W&B logger (offline by default: no network)
     wandb_mode: str = "offline"  # offline | online | disabled
@@ -154,7 +155,7 @@ class TrainConfig:
 class TablesAppConfig:
     """``pebs-tables``: train and evaluate every row of one of the paper's tables (pebs.tables)."""
 
-    table: str = "III"  # I | II | III | IV | crossplay
+    table: str = "III"  # I | II | III | IV | crossplay | all (every table in one run, the trainings shared)
     scale: str = "quick"  # smoke (tests) | quick (this CPU) | paper (a GPU or a cluster)
     seeds: int = 1  # training seeds per method (0 .. seeds-1); crossplay uses seed 0
     methods: Optional[List[str]] = None  # a subset of the table's methods (null: all of them)

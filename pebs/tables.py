@@ -32,6 +32,7 @@ from pebs.evaluation import pooled_summary
 from pebs.paper import paper_cell, paper_row
 
 TABLES = ("I", "II", "III", "IV", "crossplay")
+ALL = "all"  # every table of TABLES in one run, the trainings shared between them
 SCALES = {  # training preset, evaluation episodes, the resolution scripted-only rows are played at
     "smoke": {"train": ["experiment=smoke", "train.epochs=1", "train.eval_every=0"], "episodes": 4, "resolution": 64,
               "eval": ["env.pool_size=4", "env.batch_size=4"]},
@@ -73,6 +74,7 @@ class Row:
     full_visibility: bool
     jobs: list[str] = field(default_factory=list)  # its evaluation jobs, one per seed
     paper_pursuer: str | None = None  # the paper's name of the pursuer (None: the table's)
+    table: str = ""  # the table it is a row of (I .. crossplay)
 
 
 def method_overrides(method: str) -> list[str]:
@@ -87,8 +89,11 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
          sac_method: str = "sac_mlp", eval_seed: int = 7, episodes: int | None = None,
          map_set: str = "runs/maps/gibson") -> tuple[list[Job], list[Job], list[Row]]:
     """The training jobs, evaluation jobs and rows of ``table`` at ``scale``."""
+    if table == ALL:
+        return plan_all(scale, seeds, run, methods=methods, sac_method=sac_method, eval_seed=eval_seed,
+                        episodes=episodes, map_set=map_set)
     if table not in TABLES:
-        raise ValueError(f"unknown table {table!r}; known tables: {', '.join(TABLES)}.")
+        raise ValueError(f"unknown table {table!r}; known tables: {', '.join(TABLES)}, or {ALL} for every one.")
     if scale not in SCALES:
         raise ValueError(f"unknown scale {scale!r}; known scales: {', '.join(SCALES)}.")
     if seeds < 1:
@@ -123,7 +128,7 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
     evals: list[Job] = []
 
     def add_row(pursuer, evader, full, sides_per_seed, paper_pursuer=None):
-        row = Row(pursuer, evader, full, paper_pursuer=paper_pursuer)
+        row = Row(pursuer, evader, full, paper_pursuer=paper_pursuer, table=table)
         for k, sides in enumerate(sides_per_seed):
             name = f"{table}__{pursuer}__vs__{evader}{'_full' if full else ''}__seed{k}"
             visibility = ["env.full_visibility=true"] if full else []
@@ -166,6 +171,64 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
     trains = [Job(Path(d).name, "train", [*s["train"], *method_overrides(m), f"train.seed={k}"])
               for m, dirs in trained.items() for k, d in enumerate(dirs)]
     return trains, evals, rows
+
+
+def training_order(trains: list[Job]) -> list[Job]:
+    """Seed-major: every method's seed 0 before any seed 1, so a run stopped part-way has one
+    seed of every row; within a seed, Table III's order with PEBS first (then the others)."""
+    priority = ["sac_pebs", "sac_pebs_two_step", *TABLE_METHODS["III"]]
+
+    def key(job: Job):
+        method, _, seed = job.name.rpartition("_seed")
+        base = method[: -len(FULL)] if method.endswith(FULL) else method
+        return int(seed), priority.index(base) if base in priority else len(priority), method.endswith(FULL)
+
+    return sorted(trains, key=key)
+
+
+def tables_a_subset_fills(methods: list[str] | None, sac_method: str) -> tuple[list[str], dict[str, str]]:
+    """The tables ``table=all`` can fill with ``methods`` (None: every one), and for each one
+    it cannot, what it needs."""
+    if not methods:
+        return list(TABLES), {}
+    filled, missing = [], {}
+    for table in TABLES:
+        if table == "I":
+            ok = sac_method in methods
+            need = f"sac_method={sac_method} among the methods"
+        else:
+            ok = any(m in TABLE_METHODS[table] for m in methods)
+            need = f"one of {', '.join(TABLE_METHODS[table])}"
+        if ok:
+            filled.append(table)
+        else:
+            missing[table] = need
+    return filled, missing
+
+
+def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None, sac_method: str = "sac_mlp",
+             eval_seed: int = 7, episodes: int | None = None,
+             map_set: str = "runs/maps/gibson") -> tuple[list[Job], list[Job], list[Row]]:
+    """Every table's jobs in one run: each training once (a method x seed is the same job in
+    every table that has it), the evaluations and rows of each table (``Row.table``).
+    ``methods``: a subset (each table gets those of its own); a table none of them fills is
+    left out (:func:`tables_a_subset_fills` says which and why)."""
+    tables, _ = tables_a_subset_fills(methods, sac_method)
+    if not tables:
+        raise ValueError(f"table={ALL} with methods={methods} fills no table; give at least one method of "
+                         f"Table III ({', '.join(TABLE_METHODS['III'])}).")
+    trains: dict[str, Job] = {}
+    evals: list[Job] = []
+    rows: list[Row] = []
+    for table in tables:
+        chosen = None if not methods else [m for m in methods if m in TABLE_METHODS.get(table, [])]
+        t, e, r = plan(table, scale, seeds, run, methods=chosen, sac_method=sac_method, eval_seed=eval_seed,
+                       episodes=episodes, map_set=map_set)
+        for job in t:
+            trains.setdefault(job.name, job)
+        evals += e
+        rows += r
+    return training_order(list(trains.values())), evals, rows
 
 
 # ---------------------------------------------------------------------- results
@@ -334,6 +397,6 @@ def load_plan(run: Path) -> dict:
         raise ValueError(f"'{path}' is not a pebs-tables job list ({error}); run pebs-tables first.") from None
 
 
-__all__ = ["TABLES", "SCALES", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "read_result", "row_summary",
+__all__ = ["TABLES", "ALL", "SCALES", "plan_all", "training_order", "tables_a_subset_fills", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "read_result", "row_summary",
            "table_records", "markdown", "csv_text", "latex", "crossplay_matrices", "crossplay_markdown",
            "crossplay_heatmap", "save_plan", "load_plan"]

@@ -184,6 +184,8 @@ class Trainer:
                 self.sides[a] = learner
             if not cfg[agent].get("frozen", False):
                 self.learners[learner_key(learner)] = learner
+                if cfg.train.compile:
+                    learner.compile_updates()
         if not self.learners:
             raise ValueError("nothing to train: set pursuer=learned and/or evader=learned (not frozen)")
 

@@ -16,8 +16,7 @@ env:
   action_repeat: 6          # players decide every 6 moves (README: why); T still counts moves
   exploration_reward: 1.0   # pursuer shaping: share of W cleared for the first time in an episode
 algo:
-  imitation_weight: 1.0     # behaviour cloning of the experts' actions (the RLS pursuer's, the rash evader's)
-  compile: true             # torch.compile the belief encoder in updates (about 30 s once; README, Training speed)
+  imitation_weight: 1.0     # behaviour cloning of the experts' actions (the planner pursuer's, the rash evader's)
 device: cpu                 # models and updates on the CPU
 train:
   epochs: 200               # 4 curriculum stages of 50 epochs
@@ -32,4 +31,5 @@ train:
   checkpoint_every: 10      # epochs between checkpoints
   expert_share: 0.25        # a quarter of the games vs a scripted expert per learner (rash evader / RLS pursuer)
   play_action_repeat: 1     # trained every 6 moves, the players decide every move when they play (pebs-eval): SR vs rash 0.38 -> 0.63 (README)
+  compile: true             # torch.compile what a learner's updates declare (sac_pebs: its belief encoder; about 30 s once; README, Training speed)
   play_steering: geodesic   # ... and walk to their target points along the shortest path: SR vs rash 0.63 -> 0.71 (README)

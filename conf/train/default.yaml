@@ -23,6 +23,7 @@ expert_labels: false        # DAgger: in the games a cloning learner plays itsel
 play_action_repeat: null    # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo); null: env.action_repeat, as trained
 play_steering: straight     # how the trained players' target points are played (saved in the checkpoints): straight, as trained | geodesic, a waypoint walked to along the shortest path
 seed: 0                     # torch / numpy / env seed
+compile: false              # torch.compile what each learner's updates declare (sac_pebs: the belief encoder; ~30 s once, then faster updates)
 csv: true                   # CSV logger
 wandb: true                 # W&B logger
 wandb_mode: offline         # offline (no network) | online | disabled

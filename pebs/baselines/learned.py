@@ -75,6 +75,9 @@ def checkpoint_metadata(path: Path) -> dict:
                 "env": {"resolution": int(meta["resolution"]), "action_repeat": int(meta.get("action_repeat", 1))},
                 "agents": meta["agents"], "epoch": meta.get("epoch"), "env_steps": meta.get("env_steps"),
                 "commit": None}
+    for player in meta["players"].values():
+        # algo.compile became train.compile (a setting of the machine, not of the algorithm)
+        player["algo"].pop("compile", None)
     return meta
 
 

@@ -29,7 +29,7 @@ import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.io import atomic_write_text
 from pebs.schedule import finished
-from pebs.tables import (crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
+from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, tables_a_subset_fills, crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
                          markdown, plan, read_result, row_summary, save_plan, table_records, Row)
 
 PHASES = ("train", "eval")
@@ -63,12 +63,24 @@ def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
 
 
 def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
-    """Gather each row's evaluations into the table files; returns the markdown."""
+    """Gather each row's evaluations into the table files; returns the markdown (of every
+    table, under a heading each, for ``table=all``)."""
     rows = [Row(**r) for r in planned["rows"]]
+    if planned["meta"]["table"] != ALL:
+        return write_table(run, planned["meta"]["table"], rows, planned)
+    texts = []
+    for table in TABLES:
+        own = [row for row in rows if row.table == table]
+        if own:
+            texts.append(f"Table {table}:\n\n" + write_table(run, table, own, planned))
+    return "\n".join(texts)
+
+
+def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
+    """One table's files from its rows' evaluations; returns its markdown."""
     jobs = {j["name"]: j for j in planned["eval"]}
     summaries = [row_summary(row, [read_result(run / "eval" / name / "eval.json", eval_episodes(jobs[name]))
                                    for name in row.jobs]) for row in rows]
-    table = planned["meta"]["table"]
     if table == "crossplay":
         pursuers, evaders, sr, ct = crossplay_matrices(rows, summaries)
         text = crossplay_markdown(pursuers, evaders, sr, ct)
@@ -89,6 +101,13 @@ def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
 def main(cfg: DictConfig) -> None:
     run = run_dir()
     methods = list(cfg.methods) if cfg.methods else None
+    if cfg.table == ALL:
+        filled, missing = tables_a_subset_fills(methods, cfg.sac_method)
+        for table, need in missing.items():
+            print(f"note: table={ALL} with methods={methods} cannot fill Table {table} (it needs {need}); "
+                  f"left out", flush=True)
+        if "IV" in filled and not (Path(cfg.map_set) / "index.json").exists():
+            import_gibson_maps(cfg.map_set)
     trains, evals, rows = plan(cfg.table, cfg.scale, cfg.seeds, run, methods=methods, sac_method=cfg.sac_method,
                                eval_seed=cfg.eval_seed, episodes=cfg.episodes, map_set=cfg.map_set)
     meta = {"table": cfg.table, "scale": cfg.scale, "seeds": cfg.seeds,
@@ -107,8 +126,18 @@ def main(cfg: DictConfig) -> None:
             launch(cfg, run, phase, pending)
     text = write_tables(cfg, run, planned)
     print(f"\n{text}")
-    print(f"wrote {run}/" + ("crossplay.md, crossplay.png, crossplay.csv" if cfg.table == "crossplay"
-                              else f"table_{cfg.table}.md, .csv, .tex"))
+    written = {"crossplay": "crossplay.md, crossplay.png, crossplay.csv", ALL: "table_<T>.md, .csv, .tex and crossplay.*"}
+    print(f"wrote {run}/" + written.get(cfg.table, f"table_{cfg.table}.md, .csv, .tex"))
+
+
+def import_gibson_maps(map_set: str) -> None:
+    """Table IV's maps, imported once from the installed Gibson data package (about a minute)."""
+    command = [str(Path(sys.executable).parent / "pebs-maps"), "source=gibson", f"out={map_set}", "progress=false"]
+    print(f"importing Table IV's maps: {GIBSON_IMPORT.format(map_set=map_set)}", flush=True)
+    done = subprocess.run(command)
+    if done.returncode != 0:
+        raise ValueError(f"importing the Gibson maps into {map_set} failed (exit {done.returncode}, printed above); "
+                         f"run `{GIBSON_IMPORT.format(map_set=map_set)}` by hand to see why.")
 
 
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="tables_job")

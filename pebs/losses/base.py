@@ -16,6 +16,8 @@ A learner owns the networks, losses and optimisers of the side(s) it trains. The
   ``(agent, "action")``), as evaluation plays it; :meth:`exploration_policy`, the one that
   collects its training data (SAC samples its policy: the same module; DDPG adds noise),
   and :meth:`observe_collection`, told the env-steps collected (noise annealing);
+- :meth:`compile_updates`: ``torch.compile`` what its updates run, where it has such a part
+  (``train.compile``: a setting of the machine, not of the algorithm);
 - :meth:`env_transforms`: transforms its policy needs appended to the env it acts in (a
   recurrent policy's hidden-state primer);
 - :meth:`training_state` / :meth:`load_training_state`: models, targets, optimisers;
@@ -166,6 +168,12 @@ class Learner(nn.Module):
     def exploration_policy(self, agent: str, bank=None) -> TensorDictModuleBase:
         """The module that collects ``agent``'s training data (default: :meth:`policy`)."""
         return self.policy(agent, bank)
+
+    def compile_updates(self) -> bool:
+        """``torch.compile`` the part of its updates worth compiling (``train.compile``); False
+        when it has none (the default). Acting stays eager; the numbers are the eager ones up
+        to float rounding, the checkpoint format is the same either way."""
+        return False
 
     def observe_collection(self, env_steps: int) -> None:
         """Told after each collected batch how many env-steps it held (e.g. to anneal noise)."""

@@ -46,7 +46,6 @@ class SACPEBSLearner(SACLearner):
         rl_into_belief: bool = False  # let the critic loss train the belief encoder too
         belief_mask_free: bool = True  # rendered belief times the free space I(W) (walls hold no opponent)
         imitation_into_belief: bool = True  # the cloning gradient also trains the belief encoder (it learns the walls)
-        compile: bool = False  # torch.compile the belief encoder where updates run it (acting stays eager)
 
     def build_inputs(self) -> None:
         agent, p = self.agent, self.params
@@ -55,11 +54,15 @@ class SACPEBSLearner(SACLearner):
                                          mask_free=p.belief_mask_free)
         self.encoder = self.belief[0]  # pixels -> belief only, for acting
         self._stop_gradient = detached(agent, "belief")
-        # the encoder as updates run it: fixed batch shapes (the replay batch), so one compiled
-        # graph with gradients and one without; a plain function either way, not a second
-        # module (which would add its parameters to the checkpoint under a second name)
-        forward = self.encoder.module.forward
-        self._update_encoder = torch.compile(forward) if p.compile else forward
+        # the encoder as updates run it (compile_updates may compile it): a plain function, not a
+        # second module (which would add its parameters to the checkpoint under a second name)
+        self._update_encoder = self.encoder.module.forward
+
+    def compile_updates(self) -> bool:
+        # fixed batch shapes in updates (the replay batch): one compiled graph with gradients
+        # and one without
+        self._update_encoder = torch.compile(self.encoder.module.forward)
+        return True
 
     def input_keys(self):
         belief_key = (self.agent, "belief") if self.params.rl_into_belief else (self.agent, "belief_sg")

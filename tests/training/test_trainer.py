@@ -365,8 +365,8 @@ def test_imitation_loss_is_the_mean_log_likelihood_over_the_expert_rows_alone():
 
 
 def test_a_compiled_update_equals_the_eager_one():
-    """algo.compile=true (torch.compile of the belief encoder in updates) changes the speed,
-    not the numbers: the same batch gives the same losses and parameters."""
+    """train.compile=true (compile_updates: torch.compile of the belief encoder in updates)
+    changes the speed, not the numbers: the same batch gives the same losses and parameters."""
     from pebs.envs.transforms import BeliefImages
     from pebs.losses.sac_pebs import SACPEBSLearner
 
@@ -381,9 +381,11 @@ def test_a_compiled_update_equals_the_eager_one():
     learners = []
     for compiled in (False, True):
         torch.manual_seed(0)
-        learners.append(SACPEBSLearner(("pursuer",), EnvInfo(32), imitation_weight=1.0, encoder_channels=8,
-                                       hidden=32, compile=compiled))
-    # one checkpoint format: a run trained either way (or before algo.compile existed) loads
+        learner = SACPEBSLearner(("pursuer",), EnvInfo(32), imitation_weight=1.0, encoder_channels=8, hidden=32)
+        if compiled:
+            assert learner.compile_updates()
+        learners.append(learner)
+    # one checkpoint format: a run trained either way (or before train.compile existed) loads
     assert list(learners[0].state_dict()) == list(learners[1].state_dict())
     assert not any(key.startswith("_update_encoder") for key in learners[0].state_dict())
     metrics = []
