@@ -20,6 +20,8 @@ map_set: runs/maps/gibson   # Table IV: the maps imported by pebs-maps source=gi
 launcher: joblib            # the jobs' Hydra launcher: joblib | basic | submitit_slurm | submitit_local
 parallel_jobs: 1            # joblib: jobs at once (keep 1 on 2 cores: two trainings at once are ~5x slower each)
 launcher_overrides: []      # passed to every job sweep, e.g. [hydra.launcher.timeout_min=600]
+phases: [train, eval]       # the phases to run; [] only writes the tables (and publishes) from what is finished
+results: null               # a folder to publish into as jobs finish, e.g. results/quick (players, curves, eval.json, tables, manifest.json, report.html); what it holds counts as finished
 
 hydra:
   run:

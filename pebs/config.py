@@ -166,6 +166,8 @@ class TablesAppConfig:
     launcher: str = "joblib"  # Hydra launcher of the jobs: joblib | basic | submitit_slurm | submitit_local
     parallel_jobs: int = 1  # joblib: jobs at once (1 on 2 cores: two trainings at once are ~5x slower each)
     launcher_overrides: List[str] = field(default_factory=list)  # e.g. [hydra.launcher.partition=gpu]
+    phases: List[str] = field(default_factory=lambda: ["train", "eval"])  # the phases to run; []: only write the tables (and publish) from what is finished
+    results: Optional[str] = None  # a folder to publish into as jobs finish (players, curves, evaluations, tables, manifest, report); its players and evaluations count as finished
 
 
 @dataclass

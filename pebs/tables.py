@@ -111,12 +111,12 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
         common += [f"env.map_set={Path(map_set).resolve()}", "env.polygon_order=sequential", "env.batch_size=62"]
         n_episodes = int(episodes or 186)  # one episode per imported map
     common.append(f"eval.episodes={n_episodes}")
-    trained: dict[str, list[str]] = {}  # method -> its run dirs, one per seed
+    trained: dict[str, list[str]] = {}  # method -> its exported players, one per seed (RUN/players/<job>)
 
     def train_dirs(method):
         if method not in trained:
             method_overrides(method)  # validates the name
-            trained[method] = [str(run / "train" / f"{method}_seed{k}") for k in range(seeds)]
+            trained[method] = [str(run / "players" / f"{method}_seed{k}") for k in range(seeds)]
         return trained[method]
 
     def side(agent, player, directory=None):

@@ -179,7 +179,8 @@ class Trainer:
                                    seed=cfg.train.seed + 100 * (k + 1)).to(self.device)
             checkpoints = [cfg[a].checkpoint for a in agents if cfg[a].get("checkpoint")]
             if checkpoints:
-                load_learner_state(learner, checkpoints[0], learner_key(learner))
+                load_learner_state(learner, checkpoints[0], learner_key(learner),
+                                   frozen=all(cfg[a].get("frozen", False) for a in agents))
             for a in agents:
                 self.sides[a] = learner
             if not cfg[agent].get("frozen", False):

@@ -1,7 +1,8 @@
 """Learned players: a policy trained by ``pebs-train``, loaded from a checkpoint, for either side.
 
 ``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
-(``.../checkpoints/epoch_...``) or a run dir (its latest checkpoint is used). Checkpoints
+(``.../checkpoints/epoch_...``), a run dir (its latest checkpoint is used) or an exported
+player (:mod:`pebs.export`: safetensors weights and a ``player.json``). Checkpoints
 describe themselves (:func:`checkpoint_metadata`): each side's algorithm and parameters,
 the env settings its policy depends on (resolution, decision interval) and the code's
 commit, so a player is rebuilt through the algorithm registry without being told ``algo=``.
@@ -36,25 +37,28 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
+from pebs.export import PLAYER_FILE, is_export, read_player, read_weights
 from pebs.losses.base import EnvInfo, Learner, make_learner
 
 __all__ = ["LearnedPlayer", "resolve_checkpoint", "checkpoint_metadata", "learner_from_checkpoint",
-           "load_learner_state", "shape_mismatch"]
+           "load_learner_state", "shape_mismatch", "player_training_setup"]
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
     """A checkpoint directory from a checkpoint path or a run dir; clear errors otherwise."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"checkpoint '{path}' does not exist; give a checkpoint dir or a pebs-train run dir.")
-    if (path / "manifest.json").exists():
+        raise FileNotFoundError(f"checkpoint '{path}' does not exist; give a checkpoint dir, a pebs-train run dir "
+                                f"or an exported player (pebs-export).")
+    if (path / "manifest.json").exists() or is_export(path):
         return path
     for candidate in (path / "checkpoints", path):
         if candidate.is_dir():
             latest = CheckpointRotation(candidate, keep_last=1_000_000, prefix="epoch").latest()
             if latest is not None:
                 return latest
-    raise FileNotFoundError(f"'{path}' holds no pebs-train checkpoint (no checkpoints/epoch_* with a manifest.json).")
+    raise FileNotFoundError(f"'{path}' holds no pebs-train checkpoint (no checkpoints/epoch_* with a manifest.json) "
+                            f"and is no exported player (no {PLAYER_FILE}).")
 
 
 def checkpoint_metadata(path: Path) -> dict:
@@ -63,8 +67,11 @@ def checkpoint_metadata(path: Path) -> dict:
     ``agents`` (the sides it trained), ``epoch``, ``env_steps``, ``commit``.
 
     Checkpoints written before the learner seam (one ``algo`` for every side, ``resolution``
-    and ``action_repeat`` at the top) are read into the same form.
+    and ``action_repeat`` at the top) are read into the same form; an exported player's
+    ``player.json`` is this form already (:func:`pebs.export.read_player`).
     """
+    if is_export(path):
+        return read_player(path)
     try:
         manifest = json.loads((path / "manifest.json").read_text())
         meta = manifest["metadata"]
@@ -83,9 +90,10 @@ def checkpoint_metadata(path: Path) -> dict:
 
 #: config keys that say how a run was driven, not what it trained
 _RUN_ONLY_KEYS = ("resume", "start_fresh_if_missing")
-# train.play_action_repeat and play_steering too: they set how the trained players play, not what they learn
+# train.play_action_repeat and play_steering too: they set how the trained players play, not what they learn;
+# train.compile how fast the updates run
 _RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard",
-                        "play_action_repeat", "play_steering")
+                        "play_action_repeat", "play_steering", "compile")
 
 
 def training_setup(run: Path) -> tuple[int | None, str | None]:
@@ -104,6 +112,10 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
     from omegaconf import OmegaConf
 
     config = OmegaConf.to_container(OmegaConf.load(config_file), resolve=False)
+    if set(config) == {"run", "job"}:  # a pebs-tables training job: its config is composed from jobs.json
+        config = tables_job_config(Path(config["run"]), config["job"])
+        if config is None:
+            return None, None
     train = dict(config.get("train") or {})
     seed = train.get("seed")
     for key in _RUN_ONLY_TRAIN_KEYS:
@@ -111,6 +123,36 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
     setup = {k: v for k, v in config.items() if k not in _RUN_ONLY_KEYS and k != "train"}
     setup["train"] = train
     return (None if seed is None else int(seed)), json.dumps(setup, sort_keys=True, default=str)
+
+
+def tables_job_config(run: Path, job: str) -> dict | None:
+    """The training config of pebs-tables job ``job`` of ``run``, composed from its overrides in
+    ``run/jobs.json`` as the job composed it (``None`` when the plan or the job is gone)."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from omegaconf import OmegaConf
+
+    try:
+        planned = json.loads((Path(run) / "jobs.json").read_text())
+        overrides = next(j["overrides"] for j in planned["train"] if j["name"] == job)
+    except (OSError, ValueError, KeyError, StopIteration):
+        return None
+    if GlobalHydra.instance().is_initialized():  # inside a Hydra app: compose with its search path
+        config = compose(config_name="train", overrides=overrides)
+    else:
+        conf = str(Path(__file__).resolve().parents[2] / "conf")
+        with initialize_config_dir(config_dir=conf, version_base=None):
+            config = compose(config_name="train", overrides=overrides)
+    return OmegaConf.to_container(config, resolve=False)
+
+
+def player_training_setup(path: Path) -> tuple[int | None, str | None]:
+    """:func:`training_setup` of the run a checkpoint or an exported player came from."""
+    path = Path(path)
+    if is_export(path):
+        meta = read_player(path)
+        return meta.get("train_seed"), meta.get("training_setup")
+    return training_setup(path.parent.parent if path.parent.name == "checkpoints" else path)
 
 
 def shape_mismatch(expected: dict, saved: dict) -> str:
@@ -127,9 +169,24 @@ def shape_mismatch(expected: dict, saved: dict) -> str:
     return ""
 
 
-def load_learner_state(learner: Learner, checkpoint: str | Path, component: str) -> None:
-    """Load the networks saved as ``component`` of a checkpoint into ``learner`` (shapes must fit)."""
+def load_learner_state(learner: Learner, checkpoint: str | Path, component: str, frozen: bool = False) -> None:
+    """Load the networks saved as ``component`` of a checkpoint into ``learner`` (shapes must fit).
+
+    An exported player holds only the acting networks: it loads into an acting-only learner,
+    or into a full one that stays ``frozen`` (it only acts; its critics keep their initial
+    values and are never used)."""
     path = resolve_checkpoint(checkpoint)
+    if is_export(path):
+        saved = read_weights(path, component)
+        if not (learner.acting_only or frozen):
+            raise ValueError(f"'{path}' is an exported player: it holds only what acts, so it can play or "
+                             f"be a frozen opponent but not train further; warm-start from its run dir.")
+        mismatch = shape_mismatch(learner.acting_state_dict(), saved)
+        if mismatch:
+            raise ValueError(f"exported player '{path}' does not fit the {learner.name} networks of the "
+                             f"{component}: {mismatch}; use the algo settings it was trained with.")
+        learner.load_state_dict(saved, strict=False)  # what acting reads; the rest is never used
+        return
     holder = {}
 
     class _Capture:
@@ -213,7 +270,7 @@ class LearnedPlayer(TensorDictModuleBase):
         self.in_keys = list(self.policy.in_keys)
         self.out_keys = list(self.policy.out_keys)
         run = path.parent.parent if path.parent.name == "checkpoints" else path
-        self.train_seed, self.training = training_setup(run)
+        self.train_seed, self.training = player_training_setup(path)
         self.step = meta.get("epoch")
         self.label = f"{self.learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
         self.checkpoint = str(path)

@@ -27,7 +27,10 @@ from omegaconf import DictConfig, OmegaConf
 import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
+from pebs.export import export_run, is_export
 from pebs.io import atomic_write_text
+from pebs.results import adopt, copy_atomically, player_dir, publish_evaluation, publish_training, record_job, \
+    write_manifest
 from pebs.schedule import finished
 from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, tables_a_subset_fills, crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
                          markdown, plan, read_result, row_summary, save_plan, table_records, Row)
@@ -40,10 +43,37 @@ def eval_episodes(job: dict) -> int:
 
 
 def job_finished(run: Path, phase: str, job: dict) -> bool:
+    """A training whose last epoch is checkpointed or whose player is exported (adopted from
+    the results folder on a fresh clone); a complete eval.json."""
     directory = run / phase / job["name"]
     if phase == "train":
-        return finished(directory)
-    return read_result(directory / "eval.json", eval_episodes(job)) is not None
+        return finished(directory) or is_export(player_dir(run, job["name"]))
+    return complete_eval(directory / "eval.json", job)
+
+
+def complete_eval(path: Path, job: dict) -> bool:
+    return read_result(path, eval_episodes(job)) is not None
+
+
+def results_dir(planned: dict) -> Path | None:
+    """The results folder a run publishes into (``results=``), resolved against where the
+    runner was started (Hydra runs it from there)."""
+    results = planned["meta"]["config"].get("results")
+    return Path(results).resolve() if results else None
+
+
+def export_finished(run: Path, planned: dict) -> None:
+    """Export every finished training that has no player yet (trained by an older runner, or
+    killed between its last epoch and its export), and publish it if the run publishes."""
+    results = results_dir(planned)
+    for job in planned["train"]:
+        name, player = job["name"], player_dir(run, job["name"])
+        if not is_export(player) and finished(run / "train" / name):
+            export_run(run / "train" / name, player)
+            print(f"train {name}: exported its players to {player}", flush=True)
+        if results is not None and is_export(player) and not is_export(results / "players" / name):
+            publish_training(run, results, name)
+            print(f"train {name}: published in {results}", flush=True)
 
 
 def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
@@ -112,11 +142,25 @@ def main(cfg: DictConfig) -> None:
                                eval_seed=cfg.eval_seed, episodes=cfg.episodes, map_set=cfg.map_set)
     meta = {"table": cfg.table, "scale": cfg.scale, "seeds": cfg.seeds,
             "config": OmegaConf.to_container(cfg, resolve=True)}
+    if cfg.results:  # the jobs run elsewhere (submitit): the folder as the runner sees it
+        meta["config"]["results"] = str(Path(cfg.results).resolve())
     save_plan(run, trains, evals, rows, meta)
     planned = load_plan(run)
     print(f"pebs-tables: table {cfg.table} at scale {cfg.scale}: {len(trains)} trainings, {len(evals)} evaluations "
           f"in {run}", flush=True)
+    results = results_dir(planned)
+    if results is not None:
+        for name in adopt(run, results, planned, complete_eval):
+            print(f"{name}: taken from {results} (published earlier)", flush=True)
+    unknown = sorted(set(cfg.phases) - set(PHASES))
+    if unknown:
+        raise ValueError(f"phases={list(cfg.phases)}: {', '.join(unknown)} is not a phase; use a subset of "
+                         f"{list(PHASES)} ([] writes the tables from what is finished).")
     for phase in PHASES:
+        if phase == "eval":
+            export_finished(run, planned)
+        if phase not in cfg.phases:
+            continue
         jobs = planned[phase]
         pending = [j for j in jobs if not job_finished(run, phase, j)]
         for job in jobs:
@@ -125,9 +169,30 @@ def main(cfg: DictConfig) -> None:
         if pending:
             launch(cfg, run, phase, pending)
     text = write_tables(cfg, run, planned)
+    if results is not None:
+        publish_run(run, results, planned, "pebs-tables " + " ".join(sys.argv[1:]))
     print(f"\n{text}")
     written = {"crossplay": "crossplay.md, crossplay.png, crossplay.csv", ALL: "table_<T>.md, .csv, .tex and crossplay.*"}
     print(f"wrote {run}/" + written.get(cfg.table, f"table_{cfg.table}.md, .csv, .tex"))
+
+
+def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
+    """Copy the finished evaluations, the tables and the plan into ``results``, then write
+    its manifest and report."""
+    rows = {name: (r.get("table") or planned["meta"]["table"]) for r in planned["rows"] for name in r["jobs"]}
+    for job in planned["eval"]:
+        source = run / "eval" / job["name"] / "eval.json"
+        published = results / "eval" / job["name"] / "eval.json"
+        if complete_eval(source, job) and (not published.exists() or published.read_bytes() != source.read_bytes()):
+            publish_evaluation(run, results, job["name"], rows.get(job["name"], ""))
+    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "jobs.json"):
+        for file in run.glob(pattern):
+            copy_atomically(file, results / file.name)
+    write_manifest(run, results, planned, command)
+    from pebs.report import build_report
+
+    build_report(results)
+    print(f"published in {results}: players, curves, evaluations, tables, manifest.json, report.html", flush=True)
 
 
 def import_gibson_maps(map_set: str) -> None:
@@ -154,22 +219,34 @@ def job_main(cfg: DictConfig) -> None:
         raise ValueError(f"job {cfg.job!r} is not in {run / 'jobs.json'}; its jobs: {', '.join(jobs)}.")
     phase, job = jobs[cfg.job]
     directory = run_dir()
-    start = time.perf_counter()
+    started, start = time.time(), time.perf_counter()
     if job_finished(run, phase, job):
         print(f"[pebs-tables] {phase} {job['name']}: found finished, skipped", flush=True)
         return
-    if phase == "train":
-        from pebs.trainer import run_training
+    results = results_dir(planned)
+    try:
+        if phase == "train":
+            from pebs.trainer import run_training
 
-        train_cfg = compose(config_name="train", overrides=[*job["overrides"], "resume=true",
-                                                            "start_fresh_if_missing=true", "train.progress=false"])
-        run_training(train_cfg, directory)
-        summary = ""
-    else:
-        from pebs.cli.eval import evaluate
+            train_cfg = compose(config_name="train", overrides=[*job["overrides"], "resume=true",
+                                                                "start_fresh_if_missing=true", "train.progress=false"])
+            run_training(train_cfg, directory)
+            record_job(directory, started, time.perf_counter() - start)
+            export_run(directory, player_dir(run, job["name"]))
+            if results is not None:
+                publish_training(run, results, job["name"])
+            summary = f"; players exported to {player_dir(run, job['name'])}"
+        else:
+            from pebs.cli.eval import evaluate
 
-        result = evaluate(compose(config_name="eval", overrides=job["overrides"]))
-        summary = f": SR {result['success_rate']:.3f}, CT {result['capture_time']:.3f} ({result['episodes']} episodes)"
+            result = evaluate(compose(config_name="eval", overrides=job["overrides"]))
+            record_job(directory, started, time.perf_counter() - start)
+            summary = f": SR {result['success_rate']:.3f}, CT {result['capture_time']:.3f} ({result['episodes']} episodes)"
+    except Exception as error:
+        # Hydra's multirun keeps a job's exception until every job has run: say it now
+        print(f"[pebs-tables] {phase} {job['name']} FAILED: {type(error).__name__}: {error}", file=sys.stderr,
+              flush=True)
+        raise
     minutes = (time.perf_counter() - start) / 60
     print(f"[pebs-tables] {phase} {job['name']}: done in {minutes:.1f} min{summary}", flush=True)
 

@@ -182,6 +182,25 @@ class Learner(nn.Module):
         """Transforms to append to an env that ``agent``'s policy acts in (default: none)."""
         return []
 
+    def acting_networks(self) -> list[nn.Module]:
+        """The modules its policies and :meth:`acting_metrics` read (default: all of it); an
+        exported player (:mod:`pebs.export`) keeps only their tensors."""
+        return [self]
+
+    def acting_state_dict(self) -> dict[str, torch.Tensor]:
+        """The entries of ``state_dict()`` that hold the tensors of :meth:`acting_networks`,
+        each tensor once (a module registered under two names keeps its first); loading them
+        with ``strict=False`` restores everything acting reads."""
+        wanted = {(t.data_ptr(), tuple(t.shape)) for module in self.acting_networks()
+                  for t in (*module.parameters(), *module.buffers())}
+        kept, seen = {}, set()
+        for key, tensor in self.state_dict(keep_vars=True).items():
+            identity = (tensor.data_ptr(), tuple(tensor.shape))
+            if identity in wanted and identity not in seen:
+                kept[key] = tensor.detach()
+                seen.add(identity)
+        return kept
+
     def training_state(self) -> dict:
         """Models, target networks and optimiser states."""
         return {"modules": self.state_dict(),

@@ -102,6 +102,9 @@ class SACLearner(Learner):
         """The modules between the env's tensordict and the actor when acting."""
         return []
 
+    def acting_networks(self) -> list:
+        return [*self.acting_modules(), self.actor]
+
     def auxiliary_loss(self, batch: TensorDictBase) -> tuple[torch.Tensor | None, dict]:
         """An extra loss on the encoded batch and its metrics (``None``: none)."""
         return None, {}

@@ -78,6 +78,9 @@ class SACPEBSLearner(SACLearner):
     def acting_modules(self):
         return [self.encoder, self._stop_gradient]
 
+    def acting_networks(self) -> list:
+        return [self.belief, self.actor]  # the decoder too: the belief IoU and image of a state it acted in
+
     def encode(self, td: TensorDictBase) -> TensorDictBase:
         agent = self.agent
         td.set((agent, "belief"), self._update_encoder(td.get((agent, "pixels"))))

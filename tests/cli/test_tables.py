@@ -56,7 +56,10 @@ def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_
 
 
 @pytest.mark.parametrize("args, message", [
-    (["table=V"], "error: unknown table 'V'; known tables: I, II, III, IV, crossplay."),
+    (["table=V"], "error: unknown table 'V'; known tables: I, II, III, IV, crossplay, or all for every one."),
+    (["phases=[train,test]", "table=III", "scale=smoke", "methods=[sac_mlp]"],
+     "error: phases=['train', 'test']: test is not a phase; use a subset of ['train', 'eval'] ([] writes the "
+     "tables from what is finished)."),
     (["scale=huge"], "error: unknown scale 'huge'; known scales: smoke, quick, paper."),
     (["table=IV", "map_set=nowhere"], "error: Table IV plays on the imported Gibson maps, but nowhere holds no map "
                                       "set; run `pebs-maps source=gibson out=nowhere` first (or set map_set=DIR)."),

@@ -1,0 +1,210 @@
+"""A tables run as the repository keeps it: exported players, evaluations, learning curves,
+tables and a manifest, in a results folder (``pebs-tables ... results=results/quick``).
+
+The run dir (``runs/tables/<T>_<scale>``) is the working area: checkpoints, replay-free
+resumable trainings, every evaluation's files. The results folder is what lasts, small
+enough to commit (no checkpoints, buffers or optimiser states):
+
+- ``players/<method>_seed<k>/``: each training exported (:mod:`pebs.export`) as it finishes;
+- ``train/<method>_seed<k>/``: its ``progress.json``, ``job.json`` (wall time, commit) and the
+  CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too), for the report;
+- ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and recorded game strip (and
+  GIF for Table III);
+- ``jobs.json``, the tables (``table_<T>.md/.csv/.tex``, ``crossplay.*``), ``manifest.json``
+  (for every number: the command, the commit that trained and the commit that evaluated it,
+  the wall time of each job) and ``report.html``.
+
+A published player counts as a finished training and a published evaluation as a finished
+one: on a fresh clone the runner copies them back into its run dir (:func:`adopt`) instead
+of training or evaluating again.
+"""
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+from pebs.export import is_export, read_player
+from pebs.io import atomic_write_json, code_commit
+
+__all__ = ["JOB_FILE", "record_job", "read_job", "player_dir", "publish_training", "publish_evaluation", "adopt",
+           "write_manifest", "copy_atomically"]
+
+JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a resumed training has several)
+GIF_TABLES = ("III",)  # the tables whose recorded games keep their GIF in the results (a GIF is ~1-3 MB)
+
+
+def player_dir(run: Path, name: str) -> Path:
+    """Where a tables run keeps the exported player of its training ``name``."""
+    return Path(run) / "players" / name
+
+
+def record_job(directory: Path, started: float, wall_s: float, **fields) -> None:
+    """Append one segment (start time, wall seconds, commit, ``fields``) to ``directory/job.json``."""
+    record = read_job(directory)
+    record["segments"].append({"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
+                               "wall_s": round(wall_s, 1), "commit": code_commit(), **fields})
+    record["wall_s"] = round(sum(s["wall_s"] for s in record["segments"]), 1)
+    atomic_write_json(Path(directory) / JOB_FILE, record)
+
+
+def read_job(directory: Path) -> dict:
+    try:
+        record = json.loads((Path(directory) / JOB_FILE).read_text())
+        if isinstance(record.get("segments"), list):
+            return record
+    except (OSError, ValueError, AttributeError):
+        pass
+    return {"segments": [], "wall_s": 0.0}
+
+
+def copy_atomically(source: Path, target: Path) -> None:
+    """Copy a file or a directory so that ``target`` appears complete or not at all."""
+    source, target = Path(source), Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    staging = target.parent / f".{target.name}.copy"
+    if staging.exists():
+        shutil.rmtree(staging) if staging.is_dir() else staging.unlink()
+    if source.is_dir():
+        shutil.copytree(source, staging)
+    else:
+        shutil.copy2(source, staging)
+    old = target.parent / f".{target.name}.old"
+    if target.exists():
+        if old.exists():
+            shutil.rmtree(old) if old.is_dir() else old.unlink()
+        target.rename(old)
+    staging.rename(target)
+    if old.exists():
+        shutil.rmtree(old) if old.is_dir() else old.unlink()
+
+
+def _training_wall(train_dir: Path) -> dict:
+    """A training's job record; for one run by a runner that kept none, its span from its
+    config to its last progress (pauses included), marked as such."""
+    record = read_job(train_dir)
+    if record["segments"]:
+        return record
+    progress, config = train_dir / "progress.json", train_dir / ".hydra" / "config.yaml"
+    if progress.exists() and config.exists():
+        span = progress.stat().st_mtime - config.stat().st_mtime
+        return {"segments": [], "wall_s": round(span, 1), "wall_s_from": "file times (pauses included)"}
+    return record
+
+
+def publish_training(run: Path, results: Path, name: str) -> None:
+    """Copy training ``name``'s exported player, curves and job record into ``results``."""
+    run, results = Path(run), Path(results)
+    player = player_dir(run, name)
+    if not is_export(player):
+        raise ValueError(f"training {name} of {run} has no exported player at {player}; run the same pebs-tables "
+                         f"command again to export it.")
+    copy_atomically(player, results / "players" / name)
+    train_dir = run / "train" / name
+    target = results / "train" / name
+    if train_dir.is_dir():
+        staging = results / "train" / f".{name}.build"
+        shutil.rmtree(staging, ignore_errors=True)
+        for csv_file in train_dir.rglob("scalars/**/*.csv"):
+            relative = csv_file.relative_to(train_dir)
+            (staging / relative.parent).mkdir(parents=True, exist_ok=True)
+            shutil.copy2(csv_file, staging / relative)
+        for extra in ("progress.json", "learning_curves.png"):
+            if (train_dir / extra).exists():
+                staging.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(train_dir / extra, staging / extra)
+        staging.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(staging / JOB_FILE, _training_wall(train_dir))
+        copy_atomically(staging, target)
+        shutil.rmtree(staging, ignore_errors=True)
+
+
+def publish_evaluation(run: Path, results: Path, name: str, table: str) -> None:
+    """Copy evaluation ``name``'s eval.json, job record and recorded game into ``results``."""
+    source = Path(run) / "eval" / name
+    staging = Path(results) / "eval" / f".{name}.build"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    for file in source.iterdir():
+        keep = file.name in ("eval.json", JOB_FILE, "row.md") or file.name.endswith("_strip.png") \
+            or (file.suffix == ".gif" and table in GIF_TABLES)
+        if keep and file.is_file():
+            shutil.copy2(file, staging / file.name)
+    copy_atomically(staging, Path(results) / "eval" / name)
+    shutil.rmtree(staging, ignore_errors=True)
+
+
+def adopt(run: Path, results: Path, planned: dict, complete_eval) -> list[str]:
+    """Copy published players and evaluations that ``run`` lacks back into it (a fresh clone
+    then skips that work); ``complete_eval(path, job)`` says whether an eval.json is whole.
+    Returns the names adopted."""
+    run, results = Path(run), Path(results)
+    adopted = []
+    for job in planned["train"]:
+        published = results / "players" / job["name"]
+        if is_export(published) and not is_export(player_dir(run, job["name"])):
+            read_player(published)  # a broken one is refused here, in one sentence
+            copy_atomically(published, player_dir(run, job["name"]))
+            adopted.append(job["name"])
+    for job in planned["eval"]:
+        published = results / "eval" / job["name"]
+        if complete_eval(published / "eval.json", job) and not complete_eval(run / "eval" / job["name"] / "eval.json",
+                                                                              job):
+            copy_atomically(published, run / "eval" / job["name"])
+            adopted.append(job["name"])
+    return adopted
+
+
+def _trained_commit(results: Path, checkpoint: str) -> str | None:
+    """The training commit of a learned player an evaluation played (by its player's name)."""
+    player = results / "players" / Path(checkpoint).name
+    return read_player(player).get("commit") if is_export(player) else None
+
+
+def write_manifest(run: Path, results: Path, planned: dict, command: str) -> Path:
+    """``results/manifest.json``: for every training and evaluation its command, commits and
+    wall time, and for every table row the evaluations its numbers pool."""
+    run, results = Path(run), Path(results)
+    trainings = {}
+    for job in planned["train"]:
+        player = results / "players" / job["name"]
+        if not is_export(player):
+            trainings[job["name"]] = {"status": "not trained yet", "overrides": job["overrides"]}
+            continue
+        meta = read_player(player)
+        record = read_job(results / "train" / job["name"]) if (results / "train" / job["name"]).is_dir() else {}
+        if not record.get("segments") and (results / "train" / job["name"] / JOB_FILE).exists():
+            record = json.loads((results / "train" / job["name"] / JOB_FILE).read_text())
+        trainings[job["name"]] = {
+            "command": "pebs-train " + " ".join(job["overrides"]),
+            "train_commit": meta.get("commit"), "exported_commit": meta.get("exported_commit"),
+            "train_seed": meta.get("train_seed"), "epochs": meta.get("epoch"), "env_steps": meta.get("env_steps"),
+            "wall_s": record.get("wall_s"), **({"wall_s_from": record["wall_s_from"]} if "wall_s_from" in record else {}),
+        }
+    evaluations = {}
+    for job in planned["eval"]:
+        result_file = results / "eval" / job["name"] / "eval.json"
+        if not result_file.exists():
+            evaluations[job["name"]] = {"status": "not evaluated yet", "overrides": job["overrides"]}
+            continue
+        result = json.loads(result_file.read_text())
+        players = result.get("players", {})
+        evaluations[job["name"]] = {
+            "command": "pebs-eval " + " ".join(job["overrides"]),
+            "eval_commit": result.get("commit"),
+            "train_commits": {a: _trained_commit(results, players[a].get("checkpoint")) for a in ("pursuer", "evader")
+                              if players.get(a, {}).get("checkpoint")},
+            "success_rate": result.get("success_rate"), "capture_time": result.get("capture_time"),
+            "episodes": result.get("episodes"), "seed": result.get("seed"),
+            "wall_s": read_job(results / "eval" / job["name"]).get("wall_s"),
+        }
+    rows = [{"table": r.get("table") or planned["meta"]["table"], "pursuer": r["pursuer"], "evader": r["evader"],
+             "visibility": "full" if r["full_visibility"] else "partial", "evaluations": r["jobs"]}
+            for r in planned["rows"]]
+    walls = [t["wall_s"] for t in trainings.values() if t.get("wall_s")] + \
+            [e["wall_s"] for e in evaluations.values() if e.get("wall_s")]
+    manifest = {"command": command, "scale": planned["meta"].get("scale"), "seeds": planned["meta"].get("seeds"),
+                "written_at_commit": code_commit(), "wall_s_all_jobs": round(sum(walls), 1),
+                "trainings": trainings, "evaluations": evaluations, "rows": rows}
+    return atomic_write_json(results / "manifest.json", manifest)
