@@ -88,7 +88,7 @@ def pooled_summary(results: list[dict]) -> dict:
     episodes pooled, plus the spread between the jobs: ``seeds`` (eval seeds), ``train_seeds``
     (per job, its learned players' training seeds; only when some player was learned),
     ``success_rate_over_seeds`` / ``capture_time_over_seeds`` ``[mean, std]`` of the per-job
-    means (std 0 for one job).
+    means (std 0 for one job), and those means, ``success_rate_per_seed`` / ``capture_time_per_seed``.
     """
     if not results:
         raise ValueError("no evaluation results to pool")
@@ -103,6 +103,7 @@ def pooled_summary(results: list[dict]) -> dict:
     for key in ("success_rate", "capture_time"):
         values = np.array([s[key] for s in per_seed])
         out[f"{key}_over_seeds"] = [float(values.mean()), float(values.std())]
+        out[f"{key}_per_seed"] = [float(v) for v in values]
     return out
 
 

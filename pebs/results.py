@@ -127,7 +127,8 @@ def publish_evaluation(run: Path, results: Path, name: str, table: str) -> None:
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
     for file in source.iterdir():
-        keep = file.name in ("eval.json", JOB_FILE, "row.md") or file.name.endswith("_strip.png") \
+        keep = file.name in ("eval.json", JOB_FILE, "row.md", "exploit.json", "exploit.md", "exploit_plan.json") \
+            or (file.name.startswith("eval_") and file.suffix == ".json") or file.name.endswith("_strip.png") \
             or (file.suffix == ".gif" and table in GIF_TABLES)
         if keep and file.is_file():
             shutil.copy2(file, staging / file.name)
@@ -135,10 +136,10 @@ def publish_evaluation(run: Path, results: Path, name: str, table: str) -> None:
     shutil.rmtree(staging, ignore_errors=True)
 
 
-def adopt(run: Path, results: Path, planned: dict, complete_eval) -> list[str]:
+def adopt(run: Path, results: Path, planned: dict, complete) -> list[str]:
     """Copy published players and evaluations that ``run`` lacks back into it (a fresh clone
-    then skips that work); ``complete_eval(path, job)`` says whether an eval.json is whole.
-    Returns the names adopted."""
+    then skips that work); ``complete(directory, job)`` says whether an evaluation-phase
+    job's directory holds its whole result. Returns the names adopted."""
     run, results = Path(run), Path(results)
     adopted = []
     for job in planned["train"]:
@@ -149,8 +150,7 @@ def adopt(run: Path, results: Path, planned: dict, complete_eval) -> list[str]:
             adopted.append(job["name"])
     for job in planned["eval"]:
         published = results / "eval" / job["name"]
-        if complete_eval(published / "eval.json", job) and not complete_eval(run / "eval" / job["name"] / "eval.json",
-                                                                              job):
+        if complete(published, job) and not complete(run / "eval" / job["name"], job):
             copy_atomically(published, run / "eval" / job["name"])
             adopted.append(job["name"])
     return adopted
@@ -184,6 +184,19 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str) -> Pat
         }
     evaluations = {}
     for job in planned["eval"]:
+        exploit_file = results / "eval" / job["name"] / "exploit.json"
+        if job["kind"] == "exploit":
+            if not exploit_file.exists():
+                evaluations[job["name"]] = {"status": "not run yet", "overrides": job["overrides"]}
+                continue
+            summary = json.loads(exploit_file.read_text())
+            evaluations[job["name"]] = {
+                "command": "pebs-exploit " + " ".join(job["overrides"]), "eval_commit": summary.get("commit"),
+                "lowest": summary.get("lowest"),
+                "success_rate": {k: v["success_rate"] for k, v in summary["results"].items()},
+                "episodes": summary.get("episodes"), "seed": summary.get("eval_seed"),
+                "wall_s": read_job(results / "eval" / job["name"]).get("wall_s")}
+            continue
         result_file = results / "eval" / job["name"] / "eval.json"
         if not result_file.exists():
             evaluations[job["name"]] = {"status": "not evaluated yet", "overrides": job["overrides"]}

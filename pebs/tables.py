@@ -56,6 +56,7 @@ TABLE_METHODS = {
     "IV": ["maddpg", "sac_cnn", "sac_pebs"],
     "crossplay": ["sac_mlp", "sac_cnn", "sac_pebs"],
 }
+EXPLOITED = ("rls", "planner", "sac_pebs", "sac_pebs_two_step")  # table=all: pebs-exploit of these pursuers (seed 0's)
 FULL = "_full"  # method suffix: trained with env.full_visibility=true (Table I's rows 2 and 4)
 GIBSON_IMPORT = "pebs-maps source=gibson out={map_set}"
 
@@ -63,8 +64,8 @@ GIBSON_IMPORT = "pebs-maps source=gibson out={map_set}"
 @dataclass
 class Job:
     name: str  # also its run dir's name under RUN/train or RUN/eval
-    kind: str  # "train" | "eval"
-    overrides: list[str]  # pebs-train / pebs-eval overrides
+    kind: str  # "train" | "eval" | "exploit" (a pebs-exploit run, in the evaluation phase)
+    overrides: list[str]  # pebs-train / pebs-eval / pebs-exploit overrides
 
 
 @dataclass
@@ -228,6 +229,15 @@ def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None
             trains.setdefault(job.name, job)
         evals += e
         rows += r
+    players = set(trains)  # the trainings planned (job names)
+    for pursuer in EXPLOITED:  # evaluation-phase jobs: each trains a best response, then evaluates
+        if pursuer in METHODS:
+            if f"{pursuer}_seed0" not in players:
+                continue
+            side = ["pursuer=learned", f"pursuer.checkpoint={Path(run).resolve() / 'players' / f'{pursuer}_seed0'}"]
+        else:
+            side = [f"pursuer={pursuer}"]
+        evals.append(Job(f"exploit__{pursuer}", "exploit", [*side, f"scale={scale}", f"eval_seed={eval_seed}"]))
     return training_order(list(trains.values())), evals, rows
 
 
@@ -263,7 +273,38 @@ def paper_numbers(table: str, row: Row) -> tuple[str, str]:
 
 COLUMNS = ["pursuer", "evader", "visibility", "CT mean", "CT std", "CT CI low", "CT CI high", "SR mean", "SR std",
            "SR CI low", "SR CI high", "CT over seeds", "CT seeds std", "SR over seeds", "SR seeds std", "episodes",
-           "seeds", "paper CT", "paper SR"]
+           "seeds", "SR per seed", "SR seeds mean CI low", "SR seeds mean CI high", "SR IQM", "SR IQM CI low",
+           "SR IQM CI high", "CT seeds mean CI low", "CT seeds mean CI high", "CT IQM", "CT IQM CI low",
+           "CT IQM CI high", "P(PEBS better SR)", "P(PEBS better SR) CI low", "P(PEBS better SR) CI high",
+           "paper CT", "paper SR"]
+REFERENCE_METHOD = "sac_pebs"  # Table III's probability of improvement: of this method's pursuer over each row's
+
+
+def is_method(name: str) -> bool:
+    """Whether a row's player name is a trained method (else a scripted player)."""
+    base = name[: -len(FULL)] if name.endswith(FULL) else name
+    return base in METHODS
+
+
+def learned_row(row: Row) -> bool:
+    """A row that plays a learned player on some side: its numbers vary with the training seed."""
+    return is_method(row.pursuer) or is_method(row.evader) or row.evader == "learned"
+
+
+def _seed_columns(row: Row, summary: dict) -> dict:
+    """rliable's mean and IQM over the row's training seeds, with stratified-bootstrap CIs
+    (learned rows only: a scripted row has no training seeds)."""
+    from pebs.statistics import seed_intervals
+
+    if not learned_row(row):
+        return {}
+    columns = {"SR per seed": " ".join(f"{v:.3f}" for v in summary["success_rate_per_seed"])}
+    for key, name in (("success_rate", "SR"), ("capture_time", "CT")):
+        stats = seed_intervals(summary[f"{key}_per_seed"])
+        columns.update({f"{name} seeds mean CI low": stats["mean_ci"][0], f"{name} seeds mean CI high": stats["mean_ci"][1],
+                        f"{name} IQM": stats["iqm"], f"{name} IQM CI low": stats["iqm_ci"][0],
+                        f"{name} IQM CI high": stats["iqm_ci"][1]})
+    return columns
 
 
 def table_records(table: str, rows: list[Row], summaries: list[dict | None]) -> list[dict]:
@@ -283,9 +324,44 @@ def table_records(table: str, rows: list[Row], summaries: list[dict | None]) -> 
                 "CT seeds std": summary["capture_time_over_seeds"][1],
                 "SR over seeds": summary["success_rate_over_seeds"][0],
                 "SR seeds std": summary["success_rate_over_seeds"][1],
-                "episodes": summary["episodes"], "seeds": len(summary["seeds"])})
+                "episodes": summary["episodes"], "seeds": len(summary["seeds"]), **_seed_columns(row, summary)})
         records.append({c: record.get(c) for c in COLUMNS})
+    if table == "III":
+        _add_improvement(rows, summaries, records)
     return records
+
+
+def _add_improvement(rows: list[Row], summaries: list[dict | None], records: list[dict]) -> None:
+    """Table III: the probability that PEBS's pursuer captures more than each other row's
+    (rliable's probability of improvement over runs: its training seeds against theirs)."""
+    from pebs.statistics import improvement
+
+    reference = next((s for r, s in zip(rows, summaries) if r.pursuer == REFERENCE_METHOD and s), None)
+    if reference is None:
+        return
+    for row, summary, record in zip(rows, summaries, records):
+        if summary is None or row.pursuer == REFERENCE_METHOD:
+            continue
+        p, (low, high) = improvement(reference["success_rate_per_seed"], summary["success_rate_per_seed"])
+        record.update({"P(PEBS better SR)": p, "P(PEBS better SR) CI low": low, "P(PEBS better SR) CI high": high})
+
+
+def rank_agreement_note(table: str, rows: list[Row], records: list[dict]) -> str:
+    """A line on how our SR ordering agrees with the paper's (Kendall's tau over the rows
+    both report), or '' where fewer than three rows have both."""
+    from pebs.statistics import rank_agreement
+
+    ours, paper = {}, {}
+    for row, record in zip(rows, records):
+        reported = paper_row(table, row.paper_pursuer or row.pursuer, row.evader, row.full_visibility)
+        if reported is not None and record["SR mean"] is not None:
+            ours[row.pursuer], paper[row.pursuer] = record["SR mean"], reported.success_rate
+    agreement = rank_agreement(ours, paper)
+    if agreement is None:
+        return ""
+    return (f"Rank agreement with the paper's SR ordering over the {len(agreement['methods'])} pursuers both report "
+            f"({', '.join(agreement['methods'])}): Kendall's tau = {agreement['tau']:.2f} "
+            f"(p = {agreement['p_value']:.2f}).\n")
 
 
 def _cells(r: dict) -> list[str]:
@@ -298,14 +374,32 @@ def _cells(r: dict) -> list[str]:
             f"{r['episodes']} / {r['seeds']}"]
 
 
-def markdown(table: str, records: list[dict]) -> str:
+def _rliable_cell(r: dict) -> str:
+    if r["SR IQM"] is None:
+        return "—"
+    return (f"{r['SR over seeds']:.3f} [{r['SR seeds mean CI low']:.3f}, {r['SR seeds mean CI high']:.3f}] / "
+            f"{r['SR IQM']:.3f} [{r['SR IQM CI low']:.3f}, {r['SR IQM CI high']:.3f}]")
+
+
+def _improvement_cell(r: dict) -> str:
+    if r["P(PEBS better SR)"] is None:
+        return "—"
+    return f"{r['P(PEBS better SR)']:.2f} [{r['P(PEBS better SR) CI low']:.2f}, {r['P(PEBS better SR) CI high']:.2f}]"
+
+
+def markdown(table: str, records: list[dict], note: str = "") -> str:
+    """The table as markdown; Table III also has PEBS's probability of improvement; ``note``
+    (e.g. :func:`rank_agreement_note`) follows it."""
+    improvement = table == "III"
     lines = [f"| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] "
-             f"| CT / SR over seeds (mean ± std) | episodes / seeds | paper CT | paper SR |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             f"| CT / SR over seeds (mean ± std) | episodes / seeds | SR over seeds: mean / IQM [95% CI] (rliable) "
+             + ("| P(PEBS SR > it) [95% CI] " if improvement else "") + "| paper CT | paper SR |",
+             "|---|---|---|---|---|---|---|---|" + ("---|" if improvement else "") + "---|---|"]
     for r in records:
-        lines.append("| " + " | ".join([r["pursuer"], r["evader"], r["visibility"], *_cells(r), r["paper CT"],
-                                        r["paper SR"]]) + " |")
-    return "\n".join(lines) + "\n"
+        cells = [r["pursuer"], r["evader"], r["visibility"], *_cells(r), _rliable_cell(r)]
+        cells += [_improvement_cell(r)] if improvement else []
+        lines.append("| " + " | ".join([*cells, r["paper CT"], r["paper SR"]]) + " |")
+    return "\n".join(lines) + "\n" + (f"\n{note}" if note else "")
 
 
 def csv_text(records: list[dict]) -> str:
@@ -397,6 +491,6 @@ def load_plan(run: Path) -> dict:
         raise ValueError(f"'{path}' is not a pebs-tables job list ({error}); run pebs-tables first.") from None
 
 
-__all__ = ["TABLES", "ALL", "SCALES", "plan_all", "training_order", "tables_a_subset_fills", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "read_result", "row_summary",
+__all__ = ["TABLES", "ALL", "EXPLOITED", "SCALES", "rank_agreement_note", "plan_all", "training_order", "tables_a_subset_fills", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "read_result", "row_summary",
            "table_records", "markdown", "csv_text", "latex", "crossplay_matrices", "crossplay_markdown",
            "crossplay_heatmap", "save_plan", "load_plan"]

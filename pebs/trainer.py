@@ -52,7 +52,7 @@ from pebs.baselines.learned import load_learner_state
 from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 from pebs.evaluation import play_episodes, summarize
-from pebs.io import atomic_write_json, code_commit
+from pebs.io import atomic_write_json, atomic_write_text, code_commit
 from pebs.losses.base import EnvInfo, algorithm_class, make_learner
 from pebs.players import build_player, is_learned, side_algorithm_config
 
@@ -527,9 +527,15 @@ class ExpertMix(TensorDictModuleBase):
         return td
 
 
+RUN_CONFIG = "config.yaml"  # a run dir's training config, as its first start was given it
+
+
 def run_training(cfg: DictConfig, run_dir: Path) -> Trainer | None:
     """Build a trainer in ``run_dir``, resume if asked, train, plot; returns the trainer
     (``train.schedule=two_step``: the stages in turn, :mod:`pebs.schedule`; the last one's)."""
+    config_file = Path(run_dir) / RUN_CONFIG
+    if not config_file.exists():  # the run's own description, however it was launched (a two-step run: the whole)
+        atomic_write_text(config_file, OmegaConf.to_yaml(cfg))
     schedule = cfg.train.get("schedule", "self_play")
     if schedule == "two_step":
         from pebs.schedule import run_two_step

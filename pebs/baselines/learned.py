@@ -98,7 +98,8 @@ _RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode
 
 def training_setup(run: Path) -> tuple[int | None, str | None]:
     """``(train.seed, what the run trained without its seed)`` from a pebs-train run dir's
-    saved config (``.hydra/config.yaml``); ``(None, None)`` for a run without one.
+    saved config (``config.yaml``, written by the training; ``.hydra/config.yaml`` for runs
+    from before it); ``(None, None)`` for a run without one.
 
     Two runs with equal setups differ only in their training seed: ``pebs-eval``'s multirun
     summary pools them into one row with the spread between those seeds. The setup is the
@@ -106,13 +107,15 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
     (resume, progress bars, loggers) and ``train.play_action_repeat`` / ``play_steering`` (how its
     players play).
     """
-    config_file = Path(run) / ".hydra" / "config.yaml"
+    config_file = Path(run) / "config.yaml"
+    if not config_file.exists():
+        config_file = Path(run) / ".hydra" / "config.yaml"
     if not config_file.exists():
         return None, None
     from omegaconf import OmegaConf
 
     config = OmegaConf.to_container(OmegaConf.load(config_file), resolve=False)
-    if set(config) == {"run", "job"}:  # a pebs-tables training job: its config is composed from jobs.json
+    if set(config) == {"run", "job"}:  # a pebs-tables job from before config.yaml: composed from jobs.json
         config = tables_job_config(Path(config["run"]), config["job"])
         if config is None:
             return None, None

@@ -28,11 +28,12 @@ import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.export import export_run, is_export
+from pebs.cli.exploit import HEADER as EXPLOIT_HEADER
 from pebs.io import atomic_write_text
 from pebs.results import adopt, copy_atomically, player_dir, publish_evaluation, publish_training, record_job, \
     write_manifest
 from pebs.schedule import finished
-from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, tables_a_subset_fills, crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
+from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, rank_agreement_note, tables_a_subset_fills, crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
                          markdown, plan, read_result, row_summary, save_plan, table_records, Row)
 
 PHASES = ("train", "eval")
@@ -48,11 +49,19 @@ def job_finished(run: Path, phase: str, job: dict) -> bool:
     directory = run / phase / job["name"]
     if phase == "train":
         return finished(directory) or is_export(player_dir(run, job["name"]))
-    return complete_eval(directory / "eval.json", job)
+    return job_complete(directory, job)
 
 
-def complete_eval(path: Path, job: dict) -> bool:
-    return read_result(path, eval_episodes(job)) is not None
+def job_complete(directory: Path, job: dict) -> bool:
+    """Whether an evaluation-phase job's directory holds its whole result: a complete
+    ``eval.json``, or for an exploit job an ``exploit.json`` with every opponent's numbers."""
+    if job["kind"] == "exploit":
+        return read_exploit(directory) is not None
+    return read_result(Path(directory) / "eval.json", eval_episodes(job)) is not None
+
+
+def result_file(directory: Path, job: dict) -> Path:
+    return Path(directory) / ("exploit.json" if job["kind"] == "exploit" else "eval.json")
 
 
 def results_dir(planned: dict) -> Path | None:
@@ -103,7 +112,31 @@ def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
         own = [row for row in rows if row.table == table]
         if own:
             texts.append(f"Table {table}:\n\n" + write_table(run, table, own, planned))
+    exploits = [j for j in planned["eval"] if j["kind"] == "exploit"]
+    if exploits:
+        lines = [read_exploit_line(run / "eval" / j["name"]) or f"| {j['name']} | not run yet |" for j in exploits]
+        text = f"{EXPLOIT_HEADER}\n" + "\n".join(lines) + "\n"
+        atomic_write_text(run / "exploit.md", text)
+        texts.append("Exploitability (pebs-exploit):\n\n" + text)
     return "\n".join(texts)
+
+
+def read_exploit(directory: Path) -> dict | None:
+    """A finished pebs-exploit run's ``exploit.json`` (``None`` if missing or partial)."""
+    import json
+
+    try:
+        summary = json.loads((Path(directory) / "exploit.json").read_text())
+        return summary if summary["results"] and summary["lowest"] else None
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def read_exploit_line(directory: Path) -> str | None:
+    """The table line of a finished exploit run (the second line of its exploit.md)."""
+    if read_exploit(directory) is None:
+        return None
+    return (Path(directory) / "exploit.md").read_text().splitlines()[-1]
 
 
 def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
@@ -119,7 +152,7 @@ def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
         atomic_write_text(run / "crossplay.csv", csv_text(table_records(table, rows, summaries)))
         return text
     records = table_records(table, rows, summaries)
-    text = markdown(table, records)
+    text = markdown(table, records, rank_agreement_note(table, rows, records))
     atomic_write_text(run / f"table_{table}.md", text)
     atomic_write_text(run / f"table_{table}.csv", csv_text(records))
     atomic_write_text(run / f"table_{table}.tex", latex(table, records))
@@ -150,7 +183,7 @@ def main(cfg: DictConfig) -> None:
           f"in {run}", flush=True)
     results = results_dir(planned)
     if results is not None:
-        for name in adopt(run, results, planned, complete_eval):
+        for name in adopt(run, results, planned, job_complete):
             print(f"{name}: taken from {results} (published earlier)", flush=True)
     unknown = sorted(set(cfg.phases) - set(PHASES))
     if unknown:
@@ -181,11 +214,11 @@ def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
     its manifest and report."""
     rows = {name: (r.get("table") or planned["meta"]["table"]) for r in planned["rows"] for name in r["jobs"]}
     for job in planned["eval"]:
-        source = run / "eval" / job["name"] / "eval.json"
-        published = results / "eval" / job["name"] / "eval.json"
-        if complete_eval(source, job) and (not published.exists() or published.read_bytes() != source.read_bytes()):
+        source, published = (result_file(d / "eval" / job["name"], job) for d in (run, results))
+        if job_complete(source.parent, job) and (not published.exists()
+                                                 or published.read_bytes() != source.read_bytes()):
             publish_evaluation(run, results, job["name"], rows.get(job["name"], ""))
-    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "jobs.json"):
+    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "exploit.md", "jobs.json"):
         for file in run.glob(pattern):
             copy_atomically(file, results / file.name)
     write_manifest(run, results, planned, command)
@@ -236,6 +269,12 @@ def job_main(cfg: DictConfig) -> None:
             if results is not None:
                 publish_training(run, results, job["name"])
             summary = f"; players exported to {player_dir(run, job['name'])}"
+        elif job["kind"] == "exploit":
+            from pebs.cli.exploit import run_exploit
+
+            result = run_exploit(compose(config_name="exploit", overrides=job["overrides"]), directory)
+            record_job(directory, started, time.perf_counter() - start)
+            summary = f": lowest SR {result['lowest']['success_rate']:.3f} ({result['lowest']['evader']})"
         else:
             from pebs.cli.eval import evaluate
 

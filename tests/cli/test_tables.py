@@ -22,7 +22,7 @@ def run(*args, cwd, timeout=900):
 def table_run(tmp_path_factory):
     directory = tmp_path_factory.mktemp("tables") / "III_smoke"
     out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
-              cwd=directory.parent)
+              f"results={directory.parent / 'results'}", cwd=directory.parent)
     assert out.returncode == 0, out.stderr[-3000:]
     return directory, out
 
@@ -39,8 +39,44 @@ def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
     assert paper["rls"] == ("0.51", "0.68") and paper["sac_pebs_two_step"] == ("0.433", "0.72")
     assert paper["sac_mlp"] == paper["planner"] == ("—", "—")  # the paper has no such rows
     text = (directory / "table_III.md").read_text()
-    assert text in out.stdout and text.count("\n") == 2 + len(rows)
+    table, note = text.split("\n\n")
+    assert text in out.stdout and table.count("\n") == 1 + len(rows)
+    assert note.startswith("Rank agreement with the paper's SR ordering over the 7 pursuers both report (rls, ")
     assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
+
+
+def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_run):
+    directory, _ = table_run
+    results = directory.parent / "results"
+    for method in METHODS:
+        meta = json.loads((results / "players" / f"{method}_seed0" / "player.json").read_text())
+        assert meta["format"] == "pebs-player" and meta["train_seed"] == 0
+        assert list((results / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
+    manifest = json.loads((results / "manifest.json").read_text())
+    assert manifest["command"].startswith("pebs-tables table=III scale=smoke")
+    training = manifest["trainings"]["sac_pebs_seed0"]
+    assert training["command"] == "pebs-train experiment=smoke train.epochs=1 train.eval_every=0 algo=sac_pebs " \
+                                  "train.seed=0" and training["wall_s"] > 0 and training["train_commit"]
+    evaluation = manifest["evaluations"]["III__sac_pebs__vs__rash__seed0"]
+    assert evaluation["eval_commit"] and evaluation["train_commits"]["pursuer"] == training["train_commit"]
+    assert evaluation["wall_s"] > 0 and evaluation["episodes"] == 4
+    assert {r["pursuer"] for r in manifest["rows"]} == {"rls", "planner", *METHODS}
+    assert (results / "table_III.csv").read_text() == (directory / "table_III.csv").read_text()
+    assert (results / "report.html").exists() and (results / "jobs.json").exists()
+    assert not list(results.rglob("checkpoints")) and not list(results.rglob(".*.tmp"))
+
+
+def test_a_fresh_run_dir_takes_the_published_work_and_trains_nothing(table_run, tmp_path):
+    """What a clone of the repository does: the results folder holds the players and the
+    evaluations, so the same command in a new run dir retrains and re-evaluates nothing."""
+    directory, _ = table_run
+    fresh = tmp_path / "III_smoke"
+    out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={fresh}",
+              f"results={directory.parent / 'results'}", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "launching" not in out.stdout and not (fresh / "train").exists()
+    assert all(f"{m}_seed0: taken from" in out.stdout for m in METHODS)
+    assert (fresh / "table_III.md").read_text() == (directory / "table_III.md").read_text()
 
 
 def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_run, tmp_path):
@@ -91,3 +127,17 @@ def test_report_of_a_missing_folder_is_one_sentence(tmp_path):
     out = run("pebs-report", str(tmp_path / "nothing"), cwd=tmp_path, timeout=120)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip().startswith(f"error: '{tmp_path / 'nothing'}' is not a directory")
+
+
+def test_the_runner_submits_its_jobs_through_submitit(tmp_path):
+    """The path a Slurm user takes (launcher=submitit_slurm), on submitit's local executor:
+    every job pickled, submitted and logged apart, and the table filled."""
+    directory = tmp_path / "III_smoke"
+    out = run("pebs-tables", "table=III", "scale=smoke", "methods=[sac_mlp]", "launcher=submitit_local",
+              f"hydra.run.dir={directory}", cwd=tmp_path, timeout=900)
+    assert out.returncode == 0, out.stderr[-3000:]
+    rows = list(csv.DictReader((directory / "table_III.csv").open()))
+    assert [r["pursuer"] for r in rows] == ["rls", "planner", "sac_mlp"] and all(r["SR mean"] for r in rows)
+    for phase, jobs in (("train", 1), ("eval", 3)):
+        logs = list((directory / phase / ".submitit").rglob("*_log.out"))
+        assert len(logs) == jobs and list((directory / phase / ".submitit").rglob("*_submitted.pkl"))

@@ -1,0 +1,168 @@
+"""Exported players (pebs.export): every registered algorithm plays the same actions from its
+export as from its run dir, bit for bit; what a player file holds; broken files refused."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+import pebs.config  # noqa: F401
+import pebs.players  # noqa: F401  (player and algorithm schemas)
+from pebs.baselines.learned import LearnedPlayer
+from pebs.cli.common import CONFIG_PATH
+from pebs.envs.pursuit_evasion import make_env
+from pebs.evaluation import play_episodes
+from pebs.export import PLAYER_FILE, export_run, read_player
+from pebs.losses.base import ALGORITHMS
+from pebs.players import add_player_transforms
+from pebs.trainer import run_training
+
+BIN = Path(sys.executable).parent
+
+
+def saved_run(run_dir: Path, *overrides) -> Path:
+    """A smoke run of ``overrides`` trained one epoch and checkpointed (small networks)."""
+    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
+        cfg = compose(config_name="train", overrides=["experiment=smoke", "train.epochs=1", "train.eval_every=0",
+                                                      "train.plots=false", "train.min_buffer=64",
+                                                      "train.updates_per_epoch=2", *overrides])
+    run_training(cfg, run_dir)
+    return run_dir
+
+
+class Recorded:
+    """A player that also keeps every action it wrote."""
+
+    def __init__(self, player, agent):
+        self.player, self.agent, self.actions = player, agent, []
+
+    def __call__(self, td):
+        td = self.player(td)
+        self.actions.append(td.get((self.agent, "action")).clone())
+        return td
+
+
+def actions_of(checkpoint: Path, episodes: int = 4) -> list[list[torch.Tensor]]:
+    """Both sides' actions, every move, of ``checkpoint``'s players against each other."""
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5, max_steps=20, split="test",
+                   polygon_order="sequential")
+    players = [Recorded(LearnedPlayer(agent, env.base_env.bank, env.base_env.config, seed=3,
+                                      checkpoint=str(checkpoint)), agent) for agent in ("pursuer", "evader")]
+    add_player_transforms(env, *(p.player for p in players))
+    play_episodes(env, *players, episodes=episodes, seed=7, progress=False)
+    return [p.actions for p in players]
+
+
+@pytest.fixture(scope="module", params=sorted(ALGORITHMS))
+def run_and_export(request, tmp_path_factory):
+    root = tmp_path_factory.mktemp(request.param)
+    run = saved_run(root / "run", f"algo={request.param}")
+    return request.param, run, export_run(run, root / "player")
+
+
+def test_an_export_plays_the_same_actions_as_its_run_dir(run_and_export):
+    _, run, player = run_and_export
+    from_run, from_export = actions_of(run), actions_of(player)
+    for side_run, side_export in zip(from_run, from_export):
+        assert len(side_run) == len(side_export) > 0
+        for a, b in zip(side_run, side_export):
+            assert torch.equal(a, b)
+
+
+def test_an_export_holds_only_what_acts_and_describes_itself(run_and_export):
+    algorithm, run, player = run_and_export
+    meta = read_player(player)
+    assert {p["algo"]["name"] for p in meta["players"].values()} == {algorithm}
+    assert meta["train_seed"] == 0 and meta["epoch"] == 1 and meta["env"]["resolution"] == 64
+    assert meta["play_steering"] == "straight" and meta["commit"] and meta["exported_commit"]
+    from safetensors.torch import load_file
+
+    for entry in meta["weights"].values():
+        keys = load_file(str(player / entry["file"])).keys()
+        assert keys and not any("qvalue" in k or "critic" in k or "target" in k for k in keys), sorted(keys)
+    assert not list(player.parent.glob(".player.*"))  # no staging directory left behind
+
+
+@pytest.fixture(scope="module")
+def pebs_export(tmp_path_factory):
+    root = tmp_path_factory.mktemp("pebs")
+    return export_run(saved_run(root / "run"), root / "player")
+
+
+def broken_copy(player: Path, tmp_path: Path) -> Path:
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(player, copy)
+    return copy
+
+
+def evaluate(checkpoint, *extra, cwd):
+    return subprocess.run([str(BIN / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={checkpoint}",
+                           "evader=rash", "eval.episodes=2", "env.batch_size=2", "env.max_steps=10",
+                           "eval.progress=false", f"hydra.run.dir={cwd}", *extra],
+                          capture_output=True, text=True, timeout=300, cwd=cwd)
+
+
+def damaged(pebs_export: Path, tmp_path: Path, damage: str) -> Path:
+    player = broken_copy(pebs_export, tmp_path)
+    if damage == "missing":
+        (player / "pursuer.safetensors").unlink()
+    elif damage == "altered":
+        data = bytearray((player / "pursuer.safetensors").read_bytes())
+        data[-1] ^= 1
+        (player / "pursuer.safetensors").write_bytes(bytes(data))
+    elif damage == "algorithm":
+        meta = json.loads((player / PLAYER_FILE).read_text())
+        meta["players"]["pursuer"]["algo"]["name"] = "sac_nope"
+        (player / PLAYER_FILE).write_text(json.dumps(meta))
+    return player
+
+
+@pytest.mark.parametrize("damage, resolution, message", [
+    ("missing", 64, "its weight file pursuer.safetensors is missing; export it again (pebs-export RUN --out {p})."),
+    ("altered", 64, "pursuer.safetensors does not match the sha256 in player.json (altered or partly copied); "
+                    "export it again (pebs-export RUN --out {p})."),
+    ("algorithm", 64, "names algorithm 'sac_nope' for the pursuer, which is not registered"),
+    (None, 128, "checkpoint '{p}' was trained at resolution 64 but env.resolution=128; set env.resolution=64."),
+])
+def test_a_broken_export_is_one_sentence(pebs_export, tmp_path, damage, resolution, message):
+    player = damaged(pebs_export, tmp_path, damage)
+    env = make_env(batch_size=2, pool_size=2, resolution=resolution, n_reflex=5)
+    with pytest.raises(ValueError) as error:
+        LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(player))
+    assert message.format(p=player) in str(error.value) and "\n" not in str(error.value)
+
+
+def test_a_broken_export_on_the_command_line_exits_with_one_line(pebs_export, tmp_path):
+    player = damaged(pebs_export, tmp_path, "altered")
+    out = evaluate(player, cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr[-2000:]
+    assert out.stderr.strip() == (f"error: exported player '{player}': pursuer.safetensors does not match the "
+                                  f"sha256 in player.json (altered or partly copied); export it again (pebs-export "
+                                  f"RUN --out {player}).")
+
+
+def test_a_half_written_export_is_never_a_player(pebs_export, tmp_path):
+    """A killed export leaves only its hidden staging directory, which is no player."""
+    staging = tmp_path / ".player.x.tmp"
+    broken_copy(pebs_export, tmp_path).rename(staging)
+    (staging / PLAYER_FILE).unlink()  # killed before its player.json was written
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
+    for path, message in ((tmp_path / "player", "does not exist"), (staging, "holds no pebs-train checkpoint")):
+        with pytest.raises((ValueError, FileNotFoundError), match=message):
+            LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(path))
+
+
+def test_pebs_export_cli_writes_a_player_and_refuses_to_export_one(pebs_export, tmp_path):
+    run = pebs_export.parent / "run"
+    out = subprocess.run([str(BIN / "pebs-export"), str(run), "--out", str(tmp_path / "p")], capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.startswith(f"wrote {tmp_path / 'p'} (evader sac_pebs, pursuer sac_pebs; epoch 1")
+    again = subprocess.run([str(BIN / "pebs-export"), str(tmp_path / "p")], capture_output=True, text=True,
+                           timeout=300)
+    assert again.returncode == 2 and "is already an exported player" in again.stderr

@@ -1,0 +1,51 @@
+"""pebs-tables' planning of table=all and the statistics over training seeds (no training)."""
+from collections import Counter
+
+import pytest
+
+from pebs.statistics import improvement, rank_agreement, seed_intervals
+from pebs.tables import TABLE_METHODS, plan, tables_a_subset_fills
+
+
+def test_table_all_shares_each_training_between_the_tables(tmp_path):
+    maps = tmp_path / "maps"
+    maps.mkdir()
+    (maps / "index.json").write_text("{}")
+    trains, evals, rows = plan("all", "quick", 3, tmp_path, map_set=str(maps))
+    methods = {*TABLE_METHODS["III"], "sac_mlp_full"}
+    assert sorted(j.name for j in trains) == sorted(f"{m}_seed{k}" for m in methods for k in range(3))
+    # seed-major, PEBS first: a run stopped part-way has one seed of every method
+    assert [j.name for j in trains[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
+    assert [j.name.rsplit("_seed", 1)[1] for j in trains] == sorted(j.name.rsplit("_seed", 1)[1] for j in trains)
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 10, "IV": 5, "crossplay": 6 * 6}
+    assert len({j.name for j in evals}) == len(evals)
+    # every learned side plays an exported player of a planned training
+    players = {o.split("=", 1)[1] for j in evals for o in j.overrides if o.split("=")[0].endswith(".checkpoint")}
+    assert players == {str(tmp_path.resolve() / "players" / j.name) for j in trains}
+
+
+def test_a_subset_of_methods_says_which_tables_it_cannot_fill():
+    filled, missing = tables_a_subset_fills(["sac_pebs_two_step"], "sac_mlp")
+    assert filled == ["III"]
+    assert missing == {"I": "sac_method=sac_mlp among the methods",
+                       "II": "one of " + ", ".join(TABLE_METHODS["II"]),
+                       "IV": "one of " + ", ".join(TABLE_METHODS["IV"]),
+                       "crossplay": "one of " + ", ".join(TABLE_METHODS["crossplay"])}
+    with pytest.raises(ValueError, match="fills no table"):
+        plan("all", "quick", 1, "/tmp", methods=["sac_mlp_full"], sac_method="sac_cnn")
+
+
+def test_rliable_intervals_over_seeds_repeat_and_bracket_the_point():
+    values = [0.70, 0.72, 0.69]
+    a, b = seed_intervals(values), seed_intervals(values)
+    assert a == b and a["mean"] == pytest.approx(sum(values) / 3) and a["iqm"] == pytest.approx(a["mean"])
+    assert min(values) - 1e-12 <= a["mean_ci"][0] <= a["mean"] <= a["mean_ci"][1] <= max(values) + 1e-12
+    assert improvement([0.8, 0.9], [0.1, 0.2]) == (1.0, [1.0, 1.0])
+    p, (low, high) = improvement([0.5, 0.6, 0.7], [0.55, 0.65])
+    assert p == pytest.approx(0.5) and low < p < high  # 3 of 6 pairs above
+
+
+def test_rank_agreement_is_kendalls_tau_over_shared_names():
+    agreement = rank_agreement({"a": 0.1, "b": 0.5, "c": 0.9, "ours_only": 0.3}, {"a": 0.2, "b": 0.4, "c": 0.6, "d": 1})
+    assert agreement["methods"] == ["a", "b", "c"] and agreement["tau"] == pytest.approx(1.0)
+    assert rank_agreement({"a": 0.1, "b": 0.2}, {"a": 0.1, "b": 0.2}) is None
