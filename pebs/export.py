@@ -14,7 +14,8 @@
 
 The directory is written beside ``DIR`` and renamed into place when complete, so a killed
 export never leaves a half-written player; a weight file that is missing or does not match
-its sha256 is refused when read. ``pursuer.checkpoint=DIR`` / ``evader.checkpoint=DIR``
+its sha256 is refused when read, and a player file builds only registered algorithm classes
+(its ``_target_`` must be the registered one). ``pursuer.checkpoint=DIR`` / ``evader.checkpoint=DIR``
 accept it wherever a run dir is accepted (:mod:`pebs.baselines.learned` reads it), and it
 plays the same actions as its run dir, bit for bit (a test pins that).
 """
@@ -79,11 +80,21 @@ def read_player(path: str | os.PathLike) -> dict:
                 raise ValueError(f"'{file}' names algorithm {name!r} for the {side}, which is not registered "
                                  f"(registered: {', '.join(sorted(ALGORITHMS))}); install the code that defines it "
                                  f"or {_again(path)}.")
+            cls = ALGORITHMS[name]
+            target = player["algo"].get("_target_")
+            if target is not None and target != f"{cls.__module__}.{cls.__qualname__}":
+                # only registered classes are built from a player file: it imports nothing it names
+                raise ValueError(f"'{file}' gives the {side}'s {name} the class {target!r}, not the registered "
+                                 f"{cls.__module__}.{cls.__qualname__}; {_again(path)}.")
             if player["learner"] not in weights:
                 raise ValueError(f"'{file}' names no weight file for the {side}'s learner {player['learner']!r}; "
                                  f"{_again(path)}.")
+        for component, entry in weights.items():
+            if Path(entry["file"]).name != entry["file"] or not isinstance(entry["sha256"], str):
+                raise ValueError(f"'{file}' names the {component} weights {entry['file']!r}, not a file beside it "
+                                 f"with its sha256; {_again(path)}.")
         int(meta["env"]["resolution"])
-    except (KeyError, TypeError) as error:
+    except (KeyError, TypeError, AttributeError) as error:
         raise ValueError(f"'{file}' lacks {error} of a pebs player file; {_again(path)}.") from None
     return meta
 
@@ -115,7 +126,7 @@ def export_run(run: str | os.PathLike, out: str | os.PathLike) -> Path:
     """Export the players of ``run`` (a run dir or one of its checkpoints) into ``out``."""
     from safetensors.torch import save_file
 
-    from pebs.baselines.learned import (checkpoint_metadata, learner_from_checkpoint, resolve_checkpoint,
+    from pebs.baselines.learned import (checkpoint_metadata, learner_from_checkpoint, resolve_checkpoint, run_of,
                                         training_setup)
     from pebs.io import atomic_write_json, code_commit
 
@@ -123,9 +134,12 @@ def export_run(run: str | os.PathLike, out: str | os.PathLike) -> Path:
     if is_export(checkpoint):
         raise ValueError(f"'{run}' is already an exported player; copy the directory instead.")
     meta = checkpoint_metadata(checkpoint)
-    run_root = checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint
+    run_root = run_of(checkpoint)
     train_seed, setup = training_setup(run_root)
     out = Path(out)
+    if out.exists() and not is_export(out):
+        raise ValueError(f"--out {out} exists and is not an exported player; give a new folder (an export there "
+                         f"would replace what it holds).")
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:

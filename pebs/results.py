@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from pebs.export import is_export, read_player
-from pebs.io import atomic_write_json, code_commit
+from pebs.io import atomic_write, atomic_write_json, code_commit
 
 __all__ = ["JOB_FILE", "record_job", "read_job", "player_dir", "publish_training", "publish_evaluation", "adopt",
            "write_manifest", "copy_atomically"]
@@ -49,6 +49,13 @@ def record_job(directory: Path, started: float, wall_s: float, **fields) -> None
     atomic_write_json(Path(directory) / JOB_FILE, record)
 
 
+def _read_json(path: Path) -> dict:
+    try:
+        return json.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return {}
+
+
 def read_job(directory: Path) -> dict:
     try:
         record = json.loads((Path(directory) / JOB_FILE).read_text())
@@ -63,13 +70,13 @@ def copy_atomically(source: Path, target: Path) -> None:
     """Copy a file or a directory so that ``target`` appears complete or not at all."""
     source, target = Path(source), Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
+    if source.is_file():
+        atomic_write(target, lambda tmp: shutil.copy2(source, tmp))
+        return
     staging = target.parent / f".{target.name}.copy"
     if staging.exists():
         shutil.rmtree(staging) if staging.is_dir() else staging.unlink()
-    if source.is_dir():
-        shutil.copytree(source, staging)
-    else:
-        shutil.copy2(source, staging)
+    shutil.copytree(source, staging)
     old = target.parent / f".{target.name}.old"
     if target.exists():
         if old.exists():
@@ -162,9 +169,10 @@ def _trained_commit(results: Path, checkpoint: str) -> str | None:
     return read_player(player).get("commit") if is_export(player) else None
 
 
-def write_manifest(run: Path, results: Path, planned: dict, command: str) -> Path:
+def write_manifest(run: Path, results: Path, planned: dict, command: str, portable=lambda text: text) -> Path:
     """``results/manifest.json``: for every training and evaluation its command, commits and
-    wall time, and for every table row the evaluations its numbers pool."""
+    wall time, and for every table row the evaluations its numbers pool; ``portable`` makes a
+    command's paths of this machine relative."""
     run, results = Path(run), Path(results)
     trainings = {}
     for job in planned["train"]:
@@ -173,11 +181,9 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str) -> Pat
             trainings[job["name"]] = {"status": "not trained yet", "overrides": job["overrides"]}
             continue
         meta = read_player(player)
-        record = read_job(results / "train" / job["name"]) if (results / "train" / job["name"]).is_dir() else {}
-        if not record.get("segments") and (results / "train" / job["name"] / JOB_FILE).exists():
-            record = json.loads((results / "train" / job["name"] / JOB_FILE).read_text())
+        record = _read_json(results / "train" / job["name"] / JOB_FILE)
         trainings[job["name"]] = {
-            "command": "pebs-train " + " ".join(job["overrides"]),
+            "command": portable("pebs-train " + " ".join(job["overrides"])),
             "train_commit": meta.get("commit"), "exported_commit": meta.get("exported_commit"),
             "train_seed": meta.get("train_seed"), "epochs": meta.get("epoch"), "env_steps": meta.get("env_steps"),
             "wall_s": record.get("wall_s"), **({"wall_s_from": record["wall_s_from"]} if "wall_s_from" in record else {}),
@@ -191,11 +197,11 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str) -> Pat
                 continue
             summary = json.loads(exploit_file.read_text())
             evaluations[job["name"]] = {
-                "command": "pebs-exploit " + " ".join(job["overrides"]), "eval_commit": summary.get("commit"),
+                "command": portable("pebs-exploit " + " ".join(job["overrides"])), "eval_commit": summary.get("commit"),
                 "lowest": summary.get("lowest"),
                 "success_rate": {k: v["success_rate"] for k, v in summary["results"].items()},
                 "episodes": summary.get("episodes"), "seed": summary.get("eval_seed"),
-                "wall_s": read_job(results / "eval" / job["name"]).get("wall_s")}
+                "wall_s": read_job(results / "eval" / job["name"]).get("wall_s") or None}
             continue
         result_file = results / "eval" / job["name"] / "eval.json"
         if not result_file.exists():
@@ -204,13 +210,13 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str) -> Pat
         result = json.loads(result_file.read_text())
         players = result.get("players", {})
         evaluations[job["name"]] = {
-            "command": "pebs-eval " + " ".join(job["overrides"]),
+            "command": portable("pebs-eval " + " ".join(job["overrides"])),
             "eval_commit": result.get("commit"),
             "train_commits": {a: _trained_commit(results, players[a].get("checkpoint")) for a in ("pursuer", "evader")
                               if players.get(a, {}).get("checkpoint")},
             "success_rate": result.get("success_rate"), "capture_time": result.get("capture_time"),
             "episodes": result.get("episodes"), "seed": result.get("seed"),
-            "wall_s": read_job(results / "eval" / job["name"]).get("wall_s"),
+            "wall_s": read_job(results / "eval" / job["name"]).get("wall_s") or None,
         }
     rows = [{"table": r.get("table") or planned["meta"]["table"], "pursuer": r["pursuer"], "evader": r["evader"],
              "visibility": "full" if r["full_visibility"] else "partial", "evaluations": r["jobs"]}

@@ -78,8 +78,13 @@ class Row:
     table: str = ""  # the table it is a row of (I .. crossplay)
 
 
+def base_method(name: str) -> str:
+    """A method's name without its full-visibility suffix."""
+    return name[: -len(FULL)] if name.endswith(FULL) else name
+
+
 def method_overrides(method: str) -> list[str]:
-    base = method[: -len(FULL)] if method.endswith(FULL) else method
+    base = base_method(method)
     if base not in METHODS:
         raise ValueError(f"unknown method {method!r}; known methods: {', '.join(METHODS)} "
                          f"(a {FULL} suffix trains with full visibility).")
@@ -181,7 +186,7 @@ def training_order(trains: list[Job]) -> list[Job]:
 
     def key(job: Job):
         method, _, seed = job.name.rpartition("_seed")
-        base = method[: -len(FULL)] if method.endswith(FULL) else method
+        base = base_method(method)
         return int(seed), priority.index(base) if base in priority else len(priority), method.endswith(FULL)
 
     return sorted(trains, key=key)
@@ -214,6 +219,8 @@ def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None
     every table that has it), the evaluations and rows of each table (``Row.table``).
     ``methods``: a subset (each table gets those of its own); a table none of them fills is
     left out (:func:`tables_a_subset_fills` says which and why)."""
+    for method in methods or []:
+        method_overrides(method)  # an unknown name lists the known ones
     tables, _ = tables_a_subset_fills(methods, sac_method)
     if not tables:
         raise ValueError(f"table={ALL} with methods={methods} fills no table; give at least one method of "
@@ -237,7 +244,8 @@ def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None
             side = ["pursuer=learned", f"pursuer.checkpoint={Path(run).resolve() / 'players' / f'{pursuer}_seed0'}"]
         else:
             side = [f"pursuer={pursuer}"]
-        evals.append(Job(f"exploit__{pursuer}", "exploit", [*side, f"scale={scale}", f"eval_seed={eval_seed}"]))
+        evals.append(Job(f"exploit__{pursuer}", "exploit", [*side, f"scale={scale}", f"eval_seed={eval_seed}",
+                                                            *([f"episodes={episodes}"] if episodes else [])]))
     return training_order(list(trains.values())), evals, rows
 
 
@@ -282,8 +290,7 @@ REFERENCE_METHOD = "sac_pebs"  # Table III's probability of improvement: of this
 
 def is_method(name: str) -> bool:
     """Whether a row's player name is a trained method (else a scripted player)."""
-    base = name[: -len(FULL)] if name.endswith(FULL) else name
-    return base in METHODS
+    return base_method(name) in METHODS
 
 
 def learned_row(row: Row) -> bool:
@@ -355,11 +362,14 @@ def rank_agreement_note(table: str, rows: list[Row], records: list[dict]) -> str
     for row, record in zip(rows, records):
         reported = paper_row(table, row.paper_pursuer or row.pursuer, row.evader, row.full_visibility)
         if reported is not None and record["SR mean"] is not None:
-            ours[row.pursuer], paper[row.pursuer] = record["SR mean"], reported.success_rate
+            # a row is its match-up: Table I has five rows of each pursuer
+            name = row.pursuer if table in ("III", "IV") else f"{row.pursuer} vs {row.evader}" + \
+                (" (full)" if row.full_visibility else "")
+            ours[name], paper[name] = record["SR mean"], reported.success_rate
     agreement = rank_agreement(ours, paper)
     if agreement is None:
         return ""
-    return (f"Rank agreement with the paper's SR ordering over the {len(agreement['methods'])} pursuers both report "
+    return (f"Rank agreement with the paper's SR ordering over the {len(agreement['methods'])} rows both report "
             f"({', '.join(agreement['methods'])}): Kendall's tau = {agreement['tau']:.2f} "
             f"(p = {agreement['p_value']:.2f}).\n")
 

@@ -41,7 +41,7 @@ from pebs.export import PLAYER_FILE, is_export, read_player, read_weights
 from pebs.losses.base import EnvInfo, Learner, make_learner
 
 __all__ = ["LearnedPlayer", "resolve_checkpoint", "checkpoint_metadata", "learner_from_checkpoint",
-           "load_learner_state", "shape_mismatch", "player_training_setup"]
+           "load_learner_state", "shape_mismatch", "player_training_setup", "run_of"]
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -125,6 +125,8 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
         train.pop(key, None)
     setup = {k: v for k, v in config.items() if k not in _RUN_ONLY_KEYS and k != "train"}
     setup["train"] = train
+    if isinstance(setup.get("algo"), dict):  # algo.compile (before train.compile): how fast, not what
+        setup["algo"] = {k: v for k, v in setup["algo"].items() if k != "compile"}
     return (None if seed is None else int(seed)), json.dumps(setup, sort_keys=True, default=str)
 
 
@@ -149,13 +151,19 @@ def tables_job_config(run: Path, job: str) -> dict | None:
     return OmegaConf.to_container(config, resolve=False)
 
 
+def run_of(checkpoint: Path) -> Path:
+    """The run dir of a checkpoint dir (``RUN/checkpoints/epoch-*``); the path itself otherwise."""
+    checkpoint = Path(checkpoint)
+    return checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint
+
+
 def player_training_setup(path: Path) -> tuple[int | None, str | None]:
     """:func:`training_setup` of the run a checkpoint or an exported player came from."""
     path = Path(path)
     if is_export(path):
         meta = read_player(path)
         return meta.get("train_seed"), meta.get("training_setup")
-    return training_setup(path.parent.parent if path.parent.name == "checkpoints" else path)
+    return training_setup(run_of(path))
 
 
 def shape_mismatch(expected: dict, saved: dict) -> str:
@@ -272,7 +280,7 @@ class LearnedPlayer(TensorDictModuleBase):
         self.policy = self.learner.policy(agent, bank)
         self.in_keys = list(self.policy.in_keys)
         self.out_keys = list(self.policy.out_keys)
-        run = path.parent.parent if path.parent.name == "checkpoints" else path
+        run = run_of(path)
         self.train_seed, self.training = player_training_setup(path)
         self.step = meta.get("epoch")
         self.label = f"{self.learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")

@@ -16,9 +16,10 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("run", help="a pebs-train run dir (or one of its checkpoints/epoch-* dirs)")
     parser.add_argument("--out", default=None, help="the player directory to write (default: RUN/player)")
     args = parser.parse_args(argv)
+    from pebs.baselines.learned import resolve_checkpoint, run_of
     from pebs.export import export_run, read_player
 
-    out = Path(args.out) if args.out else Path(args.run) / "player"
+    out = Path(args.out) if args.out else run_of(resolve_checkpoint(args.run)) / "player"
     export_run(args.run, out)
     meta = read_player(out)
     sides = ", ".join(f"{side} {player['algo']['name']}" for side, player in sorted(meta["players"].items()))

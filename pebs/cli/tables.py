@@ -16,6 +16,7 @@ again with the same arguments, picks up where it stopped. Finally it writes
 """
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -27,14 +28,15 @@ from omegaconf import DictConfig, OmegaConf
 import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
-from pebs.export import export_run, is_export
 from pebs.cli.exploit import HEADER as EXPLOIT_HEADER
+from pebs.export import export_run, is_export
 from pebs.io import atomic_write_text
-from pebs.results import adopt, copy_atomically, player_dir, publish_evaluation, publish_training, record_job, \
-    write_manifest
+from pebs.results import (adopt, copy_atomically, player_dir, publish_evaluation, publish_training, record_job,
+                          write_manifest)
 from pebs.schedule import finished
-from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, rank_agreement_note, tables_a_subset_fills, crossplay_heatmap, crossplay_markdown, crossplay_matrices, csv_text, latex, load_plan,
-                         markdown, plan, read_result, row_summary, save_plan, table_records, Row)
+from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, Row, crossplay_heatmap, crossplay_markdown, crossplay_matrices,
+                         csv_text, latex, load_plan, markdown, plan, rank_agreement_note, read_result, row_summary,
+                         save_plan, table_records, tables_a_subset_fills)
 
 PHASES = ("train", "eval")
 
@@ -58,6 +60,12 @@ def job_complete(directory: Path, job: dict) -> bool:
     if job["kind"] == "exploit":
         return read_exploit(directory) is not None
     return read_result(Path(directory) / "eval.json", eval_episodes(job)) is not None
+
+
+def unplayable(job: dict) -> bool:
+    """An evaluation-phase job one of whose learned players is not exported yet."""
+    players = [o.split("=", 1)[1] for o in job["overrides"] if o.split("=", 1)[0].endswith(".checkpoint")]
+    return job["kind"] != "train" and any(not is_export(p) for p in players)
 
 
 def result_file(directory: Path, job: dict) -> Path:
@@ -123,8 +131,6 @@ def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
 
 def read_exploit(directory: Path) -> dict | None:
     """A finished pebs-exploit run's ``exploit.json`` (``None`` if missing or partial)."""
-    import json
-
     try:
         summary = json.loads((Path(directory) / "exploit.json").read_text())
         return summary if summary["results"] and summary["lowest"] else None
@@ -164,6 +170,12 @@ def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
 def main(cfg: DictConfig) -> None:
     run = run_dir()
     methods = list(cfg.methods) if cfg.methods else None
+    unknown = sorted(set(cfg.phases) - set(PHASES))
+    if unknown:
+        raise ValueError(f"phases={list(cfg.phases)}: {', '.join(unknown)} is not a phase; use a subset of "
+                         f"{list(PHASES)} ([] writes the tables from what is finished).")
+    if cfg.results:
+        check_results_folder(Path(cfg.results).resolve(), run, cfg)
     if cfg.table == ALL:
         filled, missing = tables_a_subset_fills(methods, cfg.sac_method)
         for table, need in missing.items():
@@ -185,10 +197,6 @@ def main(cfg: DictConfig) -> None:
     if results is not None:
         for name in adopt(run, results, planned, job_complete):
             print(f"{name}: taken from {results} (published earlier)", flush=True)
-    unknown = sorted(set(cfg.phases) - set(PHASES))
-    if unknown:
-        raise ValueError(f"phases={list(cfg.phases)}: {', '.join(unknown)} is not a phase; use a subset of "
-                         f"{list(PHASES)} ([] writes the tables from what is finished).")
     for phase in PHASES:
         if phase == "eval":
             export_finished(run, planned)
@@ -199,6 +207,9 @@ def main(cfg: DictConfig) -> None:
         for job in jobs:
             if job not in pending:
                 print(f"{phase} {job['name']}: found finished, skipped", flush=True)
+            elif unplayable(job):
+                print(f"{phase} {job['name']}: its players are not trained yet, left for later", flush=True)
+        pending = [j for j in pending if not unplayable(j)]
         if pending:
             launch(cfg, run, phase, pending)
     text = write_tables(cfg, run, planned)
@@ -207,6 +218,31 @@ def main(cfg: DictConfig) -> None:
     print(f"\n{text}")
     written = {"crossplay": "crossplay.md, crossplay.png, crossplay.csv", ALL: "table_<T>.md, .csv, .tex and crossplay.*"}
     print(f"wrote {run}/" + written.get(cfg.table, f"table_{cfg.table}.md, .csv, .tex"))
+
+
+def check_results_folder(results: Path, run: Path, cfg: DictConfig) -> None:
+    """A results folder apart from the run dir, holding (if anything) a run of the same
+    scale and evaluation seed: what it holds is taken as finished work of this run."""
+    if results == run or run in results.parents or results in run.parents:
+        raise ValueError(f"results={cfg.results} and the run dir {run} overlap; publish into a folder of its own "
+                         f"(e.g. results=results/{cfg.scale}).")
+    try:
+        earlier = json.loads((results / "jobs.json").read_text())["meta"]["config"]
+    except (OSError, ValueError, KeyError):
+        return
+    for key in ("scale", "eval_seed", "episodes"):
+        if earlier.get(key) != cfg[key]:
+            raise ValueError(f"results={cfg.results} holds a run with {key}={earlier.get(key)}, not {cfg[key]}; its "
+                             f"players and evaluations are not this run's: give another results folder.")
+
+
+def portable(text: str, run: Path, results: Path) -> str:
+    """``text`` with the paths of this machine made relative: the run's exported players as the
+    results folder's (``results/quick/players/...``, from the folder's repository root), the rest
+    relative to where the runner was started."""
+    root = next((p for p in [results, *results.parents] if (p / ".git").exists()), Path.cwd())
+    text = text.replace(str(run / "players"), str((results / "players").relative_to(root)))
+    return text.replace(f"{Path.cwd()}/", "")
 
 
 def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
@@ -218,10 +254,11 @@ def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
         if job_complete(source.parent, job) and (not published.exists()
                                                  or published.read_bytes() != source.read_bytes()):
             publish_evaluation(run, results, job["name"], rows.get(job["name"], ""))
-    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "exploit.md", "jobs.json"):
+    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "exploit.md"):
         for file in run.glob(pattern):
             copy_atomically(file, results / file.name)
-    write_manifest(run, results, planned, command)
+    atomic_write_text(results / "jobs.json", portable((run / "jobs.json").read_text(), run, results))
+    write_manifest(run, results, planned, command, lambda text: portable(text, run, results))
     from pebs.report import build_report
 
     build_report(results)

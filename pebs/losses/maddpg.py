@@ -118,6 +118,9 @@ class MADDPGLearner(Learner):
             self.optimizers[f"critic_{agent}"] = adam(
                 loss.value_network_params.flatten_keys().values(), lr=p.critic_lr)
 
+    def acting_networks(self) -> list:
+        return [self.actors]
+
     def _make_actor(self, agent: str) -> TensorDictSequential:
         p = self.params
         modules, keys, features = [], [(agent, "observation")], OBSERVATION_DIM

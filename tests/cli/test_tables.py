@@ -41,7 +41,7 @@ def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
     text = (directory / "table_III.md").read_text()
     table, note = text.split("\n\n")
     assert text in out.stdout and table.count("\n") == 1 + len(rows)
-    assert note.startswith("Rank agreement with the paper's SR ordering over the 7 pursuers both report (rls, ")
+    assert note.startswith("Rank agreement with the paper's SR ordering over the 8 rows both report (rls, ")
     assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
 
 

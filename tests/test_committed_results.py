@@ -1,0 +1,46 @@
+"""The committed benchmark (results/quick) is reproducible from a fresh clone: a committed
+player replays its committed games exactly, with no training."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+RESULTS = Path(__file__).resolve().parents[1] / "results" / "quick"
+BIN = Path(sys.executable).parent
+REPLAYED = "III__sac_pebs__vs__rash__seed0"  # Table III's PEBS row, training seed 0
+
+
+def test_a_committed_player_replays_its_committed_games(tmp_path):
+    """The first round of the committed evaluation (one game per sub-env, the same eval seed
+    and polygons) played again from the committed player gives the committed outcomes."""
+    committed = json.loads((RESULTS / "eval" / REPLAYED / "eval.json").read_text())
+    job = next(j for j in json.loads((RESULTS / "jobs.json").read_text())["eval"] if j["name"] == REPLAYED)
+    round_size = committed["config"]["env"]["batch_size"]
+    overrides = []
+    for override in job["overrides"]:
+        key, value = override.split("=", 1)
+        if key.endswith(".checkpoint"):  # the run dir's copy of the player -> the committed one
+            value = str(RESULTS / "players" / Path(value).name)
+        if key in ("eval.episodes", "eval.record"):
+            continue
+        overrides.append(f"{key}={value}")
+    out = subprocess.run([str(BIN / "pebs-eval"), *overrides, f"eval.episodes={round_size}",
+                          f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-3000:]
+    replayed = json.loads((tmp_path / "eval.json").read_text())
+    assert replayed["episodes_detail"] == committed["episodes_detail"][:round_size]
+    assert replayed["players"]["pursuer"]["train_seed"] == 0
+
+
+@pytest.mark.parametrize("name", sorted(p.name for p in (RESULTS / "players").iterdir()) if (RESULTS / "players").is_dir()
+                         else [])
+def test_every_committed_player_is_whole(name):
+    from pebs.export import read_player, read_weights
+
+    meta = read_player(RESULTS / "players" / name)
+    for component in meta["weights"]:
+        assert read_weights(RESULTS / "players" / name, component)  # sha256 checked
+    manifest = json.loads((RESULTS / "manifest.json").read_text())
+    assert manifest["trainings"][name]["train_commit"] == meta["commit"]
