@@ -166,3 +166,25 @@ def test_pebs_export_cli_writes_a_player_and_refuses_to_export_one(pebs_export, 
     again = subprocess.run([str(BIN / "pebs-export"), str(tmp_path / "p")], capture_output=True, text=True,
                            timeout=300)
     assert again.returncode == 2 and "is already an exported player" in again.stderr
+
+
+def test_an_export_is_a_frozen_opponent_but_never_a_warm_start(pebs_export, tmp_path):
+    """It holds no critics: a learner that trains on refuses it, a frozen one acts with it."""
+    from pebs.baselines.learned import learner_from_checkpoint, load_learner_state
+    from pebs.losses.base import EnvInfo, make_learner
+
+    meta = read_player(pebs_export)
+    learner = make_learner(meta["players"]["pursuer"]["algo"], ("pursuer",), EnvInfo.from_saved(meta["env"]))
+    with pytest.raises(ValueError, match="holds only what acts, so it can play or be a frozen opponent"):
+        load_learner_state(learner, pebs_export, "pursuer")
+    load_learner_state(learner, pebs_export, "pursuer", frozen=True)
+    played, _ = learner_from_checkpoint(pebs_export.parent / "run", "pursuer", acting_only=True)
+    for key, tensor in played.acting_state_dict().items():
+        assert torch.equal(learner.state_dict()[key], tensor), key
+
+
+def test_an_export_never_replaces_a_folder_that_is_no_player(pebs_export, tmp_path):
+    (tmp_path / "keep.txt").write_text("mine")
+    with pytest.raises(ValueError, match="exists and is not an exported player"):
+        export_run(pebs_export.parent / "run", tmp_path)
+    assert (tmp_path / "keep.txt").read_text() == "mine"
