@@ -265,10 +265,13 @@ def read_result(path: Path, episodes: int | None = None) -> dict | None:
 
 
 def row_summary(row: Row, results: list[dict | None]) -> dict | None:
-    """A row's pooled numbers from its jobs' results (``None`` if any is missing)."""
-    if not results or any(r is None for r in results):
+    """A row's pooled numbers from those of its jobs' results that are finished (``None`` when
+    none is), with ``planned_seeds``, the jobs it has in all: a benchmark part-way shows each
+    row over the seeds evaluated so far, and says so."""
+    done = [r for r in results if r is not None]
+    if not done:
         return None
-    return pooled_summary(results)
+    return {**pooled_summary(done), "planned_seeds": len(results)}
 
 
 def paper_numbers(table: str, row: Row) -> tuple[str, str]:
@@ -281,7 +284,7 @@ def paper_numbers(table: str, row: Row) -> tuple[str, str]:
 
 COLUMNS = ["pursuer", "evader", "visibility", "CT mean", "CT std", "CT CI low", "CT CI high", "SR mean", "SR std",
            "SR CI low", "SR CI high", "CT over seeds", "CT seeds std", "SR over seeds", "SR seeds std", "episodes",
-           "seeds", "SR per seed", "SR seeds mean CI low", "SR seeds mean CI high", "SR IQM", "SR IQM CI low",
+           "seeds", "seeds planned", "SR per seed", "SR seeds mean CI low", "SR seeds mean CI high", "SR IQM", "SR IQM CI low",
            "SR IQM CI high", "CT seeds mean CI low", "CT seeds mean CI high", "CT IQM", "CT IQM CI low",
            "CT IQM CI high", "P(PEBS better SR)", "P(PEBS better SR) CI low", "P(PEBS better SR) CI high",
            "paper CT", "paper SR"]
@@ -331,7 +334,8 @@ def table_records(table: str, rows: list[Row], summaries: list[dict | None]) -> 
                 "CT seeds std": summary["capture_time_over_seeds"][1],
                 "SR over seeds": summary["success_rate_over_seeds"][0],
                 "SR seeds std": summary["success_rate_over_seeds"][1],
-                "episodes": summary["episodes"], "seeds": len(summary["seeds"]), **_seed_columns(row, summary)})
+                "episodes": summary["episodes"], "seeds": len(summary["seeds"]),
+                "seeds planned": summary.get("planned_seeds", len(summary["seeds"])), **_seed_columns(row, summary)})
         records.append({c: record.get(c) for c in COLUMNS})
     if table == "III":
         _add_improvement(rows, summaries, records)
@@ -381,7 +385,7 @@ def _cells(r: dict) -> list[str]:
             f"{r['SR mean']:.3f} ({r['SR std']:.2f}) [{r['SR CI low']:.3f}, {r['SR CI high']:.3f}]",
             (f"{r['CT over seeds']:.3f} ± {r['CT seeds std']:.3f} / {r['SR over seeds']:.3f} ± {r['SR seeds std']:.3f}"
              if r["seeds"] > 1 else "— (one seed)"),
-            f"{r['episodes']} / {r['seeds']}"]
+            f"{r['episodes']} / {r['seeds']}" + (f" of {r['seeds planned']}" if r["seeds"] < r["seeds planned"] else "")]
 
 
 def _rliable_cell(r: dict) -> str:
@@ -501,6 +505,7 @@ def load_plan(run: Path) -> dict:
         raise ValueError(f"'{path}' is not a pebs-tables job list ({error}); run pebs-tables first.") from None
 
 
-__all__ = ["TABLES", "ALL", "EXPLOITED", "SCALES", "rank_agreement_note", "plan_all", "training_order", "tables_a_subset_fills", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "read_result", "row_summary",
-           "table_records", "markdown", "csv_text", "latex", "crossplay_matrices", "crossplay_markdown",
-           "crossplay_heatmap", "save_plan", "load_plan"]
+__all__ = ["TABLES", "ALL", "EXPLOITED", "SCALES", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "plan_all",
+           "training_order", "tables_a_subset_fills", "base_method", "is_method", "learned_row", "read_result",
+           "row_summary", "table_records", "rank_agreement_note", "markdown", "csv_text", "latex", "crossplay_matrices",
+           "crossplay_markdown", "crossplay_heatmap", "save_plan", "load_plan"]
