@@ -9,7 +9,7 @@ enough to commit (no checkpoints, buffers or optimiser states):
 - ``train/<method>_seed<k>/``: its ``progress.json``, ``job.json`` (wall time, commit) and the
   CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too), for the report;
 - ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and recorded game strip (and
-  GIF for Table III);
+  GIF for Table III's RLS, planner and PEBS rows);
 - ``jobs.json``, the tables (``table_<T>.md/.csv/.tex``, ``crossplay.*``), ``manifest.json``
   (for every number: the command, the commit that trained and the commit that evaluated it,
   the wall time of each job) and ``report.html``.
@@ -32,7 +32,8 @@ __all__ = ["JOB_FILE", "record_job", "read_job", "player_dir", "publish_training
            "write_manifest", "copy_atomically"]
 
 JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a resumed training has several)
-GIF_TABLES = ("III",)  # the tables whose recorded games keep their GIF in the results (a GIF is ~1-3 MB)
+# the rows whose recorded game keeps its GIF in the results (a GIF is ~0.6 MB; every row keeps its strip)
+GIF_ROWS = {("III", "rls"), ("III", "planner"), ("III", "sac_pebs"), ("III", "sac_pebs_two_step")}
 
 
 def player_dir(run: Path, name: str) -> Path:
@@ -117,7 +118,7 @@ def publish_training(run: Path, results: Path, name: str) -> None:
             relative = csv_file.relative_to(train_dir)
             (staging / relative.parent).mkdir(parents=True, exist_ok=True)
             shutil.copy2(csv_file, staging / relative)
-        for extra in ("progress.json", "learning_curves.png"):
+        for extra in ("progress.json",):  # the report draws the curves from the CSVs
             if (train_dir / extra).exists():
                 staging.mkdir(parents=True, exist_ok=True)
                 shutil.copy2(train_dir / extra, staging / extra)
@@ -127,8 +128,9 @@ def publish_training(run: Path, results: Path, name: str) -> None:
         shutil.rmtree(staging, ignore_errors=True)
 
 
-def publish_evaluation(run: Path, results: Path, name: str, table: str) -> None:
-    """Copy evaluation ``name``'s eval.json, job record and recorded game into ``results``."""
+def publish_evaluation(run: Path, results: Path, name: str, row: tuple[str, str]) -> None:
+    """Copy evaluation ``name``'s eval.json, job record and recorded game into ``results``
+    (``row``: its table and pursuer, which say whether its GIF is kept)."""
     source = Path(run) / "eval" / name
     staging = Path(results) / "eval" / f".{name}.build"
     shutil.rmtree(staging, ignore_errors=True)
@@ -136,7 +138,7 @@ def publish_evaluation(run: Path, results: Path, name: str, table: str) -> None:
     for file in source.iterdir():
         keep = file.name in ("eval.json", JOB_FILE, "row.md", "exploit.json", "exploit.md", "exploit_plan.json") \
             or (file.name.startswith("eval_") and file.suffix == ".json") or file.name.endswith("_strip.png") \
-            or (file.suffix == ".gif" and table in GIF_TABLES)
+            or (file.suffix == ".gif" and tuple(row) in GIF_ROWS)
         if keep and file.is_file():
             shutil.copy2(file, staging / file.name)
     copy_atomically(staging, Path(results) / "eval" / name)

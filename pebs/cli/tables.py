@@ -248,12 +248,13 @@ def portable(text: str, run: Path, results: Path) -> str:
 def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
     """Copy the finished evaluations, the tables and the plan into ``results``, then write
     its manifest and report."""
-    rows = {name: (r.get("table") or planned["meta"]["table"]) for r in planned["rows"] for name in r["jobs"]}
+    rows = {name: (r.get("table") or planned["meta"]["table"], r["pursuer"]) for r in planned["rows"]
+            for name in r["jobs"]}
     for job in planned["eval"]:
         source, published = (result_file(d / "eval" / job["name"], job) for d in (run, results))
         if job_complete(source.parent, job) and (not published.exists()
                                                  or published.read_bytes() != source.read_bytes()):
-            publish_evaluation(run, results, job["name"], rows.get(job["name"], ""))
+            publish_evaluation(run, results, job["name"], rows.get(job["name"], ("", "")))
     for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "exploit.md"):
         for file in run.glob(pattern):
             copy_atomically(file, results / file.name)
