@@ -241,7 +241,9 @@ def portable(text: str, run: Path, results: Path) -> str:
     results folder's (``results/quick/players/...``, from the folder's repository root), the rest
     relative to where the runner was started."""
     root = next((p for p in [results, *results.parents] if (p / ".git").exists()), Path.cwd())
-    text = text.replace(str(run / "players"), str((results / "players").relative_to(root)))
+    players = results / "players"
+    text = text.replace(str(run / "players"), str(players.relative_to(root)) if root in players.parents
+                        else str(players))
     return text.replace(f"{Path.cwd()}/", "")
 
 
