@@ -160,12 +160,23 @@ def curves_over_seeds(groups: dict[str, list[Path]], path: Path) -> Path | None:
 
 
 def _checkpoint_commit(checkpoint: str | None) -> str | None:
+    """The training commit of a checkpoint or an exported player (a published evaluation names
+    the run dir's copy of a player: its namesake beside the results folder is read then)."""
     if not checkpoint:
         return None
-    try:
-        return json.loads((Path(checkpoint) / "manifest.json").read_text())["metadata"].get("commit")
-    except (OSError, ValueError, KeyError):
+    for meta_file, read in (("manifest.json", lambda m: m["metadata"]), ("player.json", lambda m: m)):
+        try:
+            return read(json.loads((Path(checkpoint) / meta_file).read_text())).get("commit")
+        except (OSError, ValueError, KeyError):
+            continue
+    return None
+
+
+def _published_player(root: Path, checkpoint: str | None) -> str | None:
+    """``root/players/<name>`` for a player an evaluation played as ``.../players/<name>``."""
+    if not checkpoint or Path(checkpoint).parent.name != "players":
         return None
+    return str(Path(root) / "players" / Path(checkpoint).name)
 
 
 def provenance_html(root: Path) -> str:
@@ -179,7 +190,9 @@ def provenance_html(root: Path) -> str:
             continue
         players = result.get("players", {})
         labels = {a: players.get(a, {}).get("label", result.get(a)) for a in ("pursuer", "evader")}
-        commits = {a: _checkpoint_commit(players.get(a, {}).get("checkpoint")) for a in ("pursuer", "evader")}
+        commits = {a: _checkpoint_commit(players.get(a, {}).get("checkpoint"))
+                   or _checkpoint_commit(_published_player(root, players.get(a, {}).get("checkpoint")))
+                   for a in ("pursuer", "evader")}
         trained = ", ".join(f"{a} trained at {c}" for a, c in commits.items() if c) or "scripted players"
         config = html.escape(json.dumps(result.get("config", {}), indent=1))
         items.append(
