@@ -128,7 +128,7 @@ def export_run(run: str | os.PathLike, out: str | os.PathLike) -> Path:
 
     from pebs.baselines.learned import (checkpoint_metadata, learner_from_checkpoint, resolve_checkpoint, run_of,
                                         training_setup)
-    from pebs.io import atomic_write_json, code_commit
+    from pebs.io import atomic_write_json, code_commit, replace_dir
 
     checkpoint = resolve_checkpoint(run)
     if is_export(checkpoint):
@@ -159,14 +159,7 @@ def export_run(run: str | os.PathLike, out: str | os.PathLike) -> Path:
                        "source_run": run_root.name, "exported_commit": code_commit()}
         atomic_write_json(staging / PLAYER_FILE, player_meta)
         os.chmod(staging, 0o755)
-        old = None
-        if out.exists():
-            old = out.parent / f".{out.name}.old"
-            shutil.rmtree(old, ignore_errors=True)
-            os.replace(out, old)
-        os.replace(staging, out)  # the complete player appears at once
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        replace_dir(staging, out)  # the complete player appears at once
     except BaseException:
         shutil.rmtree(staging, ignore_errors=True)
         raise

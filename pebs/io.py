@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from pathlib import Path
 from typing import Any, Callable
@@ -25,6 +26,20 @@ def atomic_write(path: str | os.PathLike, write: Callable[[str], Any]) -> Path:
             os.unlink(tmp)
         raise
     return path
+
+
+def replace_dir(staging: str | os.PathLike, target: str | os.PathLike) -> Path:
+    """Move a complete directory ``staging`` to ``target`` (same file system), replacing what
+    was there: the old one is renamed aside first and removed after, so ``target`` is always
+    either the old directory or the new one, never a half-written mix."""
+    staging, target = Path(staging), Path(target)
+    old = target.parent / f".{target.name}.old"
+    if target.exists():
+        shutil.rmtree(old, ignore_errors=True)
+        os.replace(target, old)
+    os.replace(staging, target)
+    shutil.rmtree(old, ignore_errors=True)
+    return target
 
 
 def atomic_write_text(path: str | os.PathLike, text: str) -> Path:

@@ -26,7 +26,7 @@ import time
 from pathlib import Path
 
 from pebs.export import is_export, read_player
-from pebs.io import atomic_write, atomic_write_json, code_commit
+from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
 
 __all__ = ["JOB_FILE", "record_job", "read_job", "player_dir", "publish_training", "publish_evaluation", "adopt",
            "write_manifest", "copy_atomically"]
@@ -51,20 +51,26 @@ def record_job(directory: Path, started: float, wall_s: float, **fields) -> None
 
 
 def _read_json(path: Path) -> dict:
+    """A JSON object from ``path``; ``{}`` when it is missing, unreadable or not an object."""
     try:
-        return json.loads(Path(path).read_text())
+        value = json.loads(Path(path).read_text())
     except (OSError, ValueError):
         return {}
+    return value if isinstance(value, dict) else {}
 
 
 def read_job(directory: Path) -> dict:
-    try:
-        record = json.loads((Path(directory) / JOB_FILE).read_text())
-        if isinstance(record.get("segments"), list):
-            return record
-    except (OSError, ValueError, AttributeError):
-        pass
-    return {"segments": [], "wall_s": 0.0}
+    """``directory/job.json`` (no segments when there is none, or it is unreadable)."""
+    record = _read_json(Path(directory) / JOB_FILE)
+    return record if isinstance(record.get("segments"), list) else {"segments": [], "wall_s": 0.0}
+
+
+def _staging(target: Path) -> Path:
+    """An empty directory beside ``target`` to build its new content in."""
+    staging = target.parent / f".{target.name}.build"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    return staging
 
 
 def copy_atomically(source: Path, target: Path) -> None:
@@ -74,18 +80,9 @@ def copy_atomically(source: Path, target: Path) -> None:
     if source.is_file():
         atomic_write(target, lambda tmp: shutil.copy2(source, tmp))
         return
-    staging = target.parent / f".{target.name}.copy"
-    if staging.exists():
-        shutil.rmtree(staging) if staging.is_dir() else staging.unlink()
-    shutil.copytree(source, staging)
-    old = target.parent / f".{target.name}.old"
-    if target.exists():
-        if old.exists():
-            shutil.rmtree(old) if old.is_dir() else old.unlink()
-        target.rename(old)
-    staging.rename(target)
-    if old.exists():
-        shutil.rmtree(old) if old.is_dir() else old.unlink()
+    staging = _staging(target)
+    shutil.copytree(source, staging, dirs_exist_ok=True)
+    replace_dir(staging, target)
 
 
 def _training_wall(train_dir: Path) -> dict:
@@ -112,37 +109,29 @@ def publish_training(run: Path, results: Path, name: str) -> None:
     train_dir = run / "train" / name
     target = results / "train" / name
     if train_dir.is_dir():
-        staging = results / "train" / f".{name}.build"
-        shutil.rmtree(staging, ignore_errors=True)
+        staging = _staging(target)
         for csv_file in train_dir.rglob("scalars/**/*.csv"):
             relative = csv_file.relative_to(train_dir)
             (staging / relative.parent).mkdir(parents=True, exist_ok=True)
             shutil.copy2(csv_file, staging / relative)
-        for extra in ("progress.json",):  # the report draws the curves from the CSVs
-            if (train_dir / extra).exists():
-                staging.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(train_dir / extra, staging / extra)
-        staging.mkdir(parents=True, exist_ok=True)
+        if (train_dir / "progress.json").exists():  # no learning_curves.png: the report draws the CSVs
+            shutil.copy2(train_dir / "progress.json", staging / "progress.json")
         atomic_write_json(staging / JOB_FILE, _training_wall(train_dir))
-        copy_atomically(staging, target)
-        shutil.rmtree(staging, ignore_errors=True)
+        replace_dir(staging, target)
 
 
 def publish_evaluation(run: Path, results: Path, name: str, row: tuple[str, str]) -> None:
     """Copy evaluation ``name``'s eval.json, job record and recorded game into ``results``
     (``row``: its table and pursuer, which say whether its GIF is kept)."""
-    source = Path(run) / "eval" / name
-    staging = Path(results) / "eval" / f".{name}.build"
-    shutil.rmtree(staging, ignore_errors=True)
-    staging.mkdir(parents=True)
+    source, target = Path(run) / "eval" / name, Path(results) / "eval" / name
+    staging = _staging(target)
     for file in source.iterdir():
         keep = file.name in ("eval.json", JOB_FILE, "row.md", "exploit.json", "exploit.md", "exploit_plan.json") \
             or (file.name.startswith("eval_") and file.suffix == ".json") or file.name.endswith("_strip.png") \
             or (file.suffix == ".gif" and tuple(row) in GIF_ROWS)
         if keep and file.is_file():
             shutil.copy2(file, staging / file.name)
-    copy_atomically(staging, Path(results) / "eval" / name)
-    shutil.rmtree(staging, ignore_errors=True)
+    replace_dir(staging, target)
 
 
 def adopt(run: Path, results: Path, planned: dict, complete) -> list[str]:
