@@ -1,7 +1,9 @@
 """The game: polygons, exact geometry, rasters, the batched TorchRL env and its transforms.
 
 ``pebs.envs.make_env(**overrides)`` builds the env with its image transform (imported
-lazily, so that the geometry modules load without TorchRL).
+lazily, so that the geometry modules load without TorchRL). :mod:`pebs.envs.pettingzoo` and
+:mod:`pebs.envs.gymnasium` present the game to PettingZoo and Gymnasium (imported on demand;
+the latter registers ``pebs/Evader-v0`` and ``pebs/Pursuer-v0``).
 """
 
 

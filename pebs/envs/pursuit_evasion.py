@@ -29,6 +29,9 @@ Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer
   memory, scripted or recurrent, reset there).
 - ``"state"`` float32 ``[B, 5]``: [pursuer x, y, evader x, y, t / T], the true state, for
   centralised critics and analysis only; players must not read it.
+
+:meth:`PursuitEvasionEnv.render` draws one sub-env as an RGB picture (the PettingZoo and
+Gymnasium views' ``render_mode="rgb_array"``); it reads the env and changes nothing.
 """
 from __future__ import annotations
 
@@ -52,6 +55,11 @@ AGENTS = ("pursuer", "evader")
 _START_CANDIDATES = 256
 # Seed offsets keep the train and test polygon streams disjoint (index < 2**32).
 _SPLIT_SEED_OFFSET = {"train": 0, "test": 1 << 40}
+# render(): colours (RGB) and the smallest side of the picture (pixels); the players are
+# matplotlib's tab:red / tab:blue, their colours in pebs.plots
+RENDER_COLOURS = {"wall": (64, 64, 64), "free": (255, 255, 255), "contaminated": (253, 208, 162),
+                  "pursuer": (214, 39, 40), "evader": (31, 119, 180)}
+RENDER_MIN_SIDE = 256
 
 
 def growth_steps(config: EnvConfig, resolution: int) -> int:
@@ -166,6 +174,39 @@ class PursuitEvasionEnv(EnvBase):
     def pool_reflex(self) -> int | None:
         """Reflex vertices of the current random-polygon pool (the curriculum stage), or None."""
         return self._pool_reflex
+
+    def render(self, mode: str = "rgb_array", env_index: int = 0) -> np.ndarray:
+        """A picture of sub-env ``env_index`` now: uint8 ``(H, W, 3)`` RGB, ``H = W = s * R``
+        with ``s = ceil(RENDER_MIN_SIDE / R)`` screen pixels per raster pixel.
+
+        North up: picture row 0 is the top of the unit square (y = 1) and column 0 is x = 0,
+        i.e. the raster (rows follow y) flipped upside down. Drawn from the players' own image
+        channels (:func:`~pebs.envs.transforms.render_images`, so in their pixels): walls
+        (outside W) dark grey, free space white, the *pursuer's* contaminated region (where
+        the evader may be, as far as the pursuer knows) light orange, each player its own-
+        position disk (``self_radius_px``), pursuer red, evader blue (drawn last).
+        """
+        if mode != "rgb_array":
+            raise ValueError(f"render(mode={mode!r}) is not a render mode of the env; use mode='rgb_array'.")
+        if not 0 <= env_index < self.batch_size[0]:
+            raise ValueError(f"render(env_index={env_index}) is not a sub-env; use 0 to {self.batch_size[0] - 1}.")
+        from pebs.envs.transforms import render_images
+
+        n_players = len(AGENTS)
+        # one batch of both players' images, [player, channel (free, own disk, contaminated), R, R];
+        # the pursuer's region both times
+        index = torch.from_numpy(np.repeat(self._polygon_index[env_index], n_players))
+        regions = torch.from_numpy(np.repeat(self._contaminated[env_index:env_index + 1, 0], n_players, axis=0)
+                                   .view(np.int64))
+        positions = torch.from_numpy(self._positions[env_index].copy())
+        images = render_images(self.bank, index, regions, positions, self.config.self_radius_px).numpy().astype(bool)
+        colours = {name: np.array(rgb, dtype=np.uint8) for name, rgb in RENDER_COLOURS.items()}
+        picture = np.where(images[0, 0, ..., None], colours["free"], colours["wall"])
+        picture[images[0, 0] & images[0, 2]] = colours["contaminated"]
+        for k, agent in enumerate(AGENTS):
+            picture[images[k, 1]] = colours[agent]
+        scale = math.ceil(RENDER_MIN_SIDE / self.resolution)
+        return np.ascontiguousarray(picture[::-1].repeat(scale, axis=0).repeat(scale, axis=1))
 
     def restart_sequential_order(self) -> None:
         """With ``polygon_order="sequential"``: the next reset draws from the pool's first
@@ -388,4 +429,5 @@ def as_env_config(config=None, **overrides) -> EnvConfig:
     return replace(base, **overrides)
 
 
-__all__ = ["AGENTS", "PursuitEvasionEnv", "make_env", "as_env_config", "polygon_seed", "growth_steps", "region_pixels"]
+__all__ = ["AGENTS", "RENDER_COLOURS", "PursuitEvasionEnv", "make_env", "as_env_config", "polygon_seed", "growth_steps",
+           "region_pixels"]
