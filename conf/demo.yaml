@@ -1,21 +1,24 @@
-# pebs-demo, the main job: one short episode with random players (the paper's Fig. 3:
-# the three image channels of both players), then a short training (the smoke preset) and
-# an evaluation of its pursuer against the rash evader, all in the run dir.
+# pebs-demo, the main job: the committed PEBS pursuer (results/quick/players/), RLS and the
+# planner against the rash evader on unseen polygons and Gibson maps; GIFs, a table, Fig. 3
+# and demo.html in the run dir. demo.train=true also trains the smoke preset (a few minutes).
+# Schema and the meaning of every key: pebs.config.DemoConfig.
 defaults:
   - demo_app_schema
   - env: default
   - _self_
 
-env:
+env:                        # the env of Fig. 3's snapshot (the games use pebs-eval's test set)
   batch_size: 1             # one game
   pool_size: 1              # one polygon
+  resolution: 64
 
 demo:
-  steps: 30                 # steps played before the snapshot
-  out: fig3_images.png      # file name inside the run dir
-  train: true               # also train (smoke preset) and evaluate
-  train_preset: smoke       # conf/experiment preset trained
-  eval_episodes: 20         # evaluation episodes on unseen test polygons
+  player: results/quick/players/sac_pebs_seed0
+  pursuers: [learned, rls, planner]
+  evader: rash
+  games: 24                 # per pursuer and setting
+  seed: 7                   # the benchmark's eval seed
+  train: false              # true: also the smoke training and its evaluation (a few minutes)
 
 hydra:
   run:

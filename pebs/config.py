@@ -2,7 +2,7 @@
 
 Every YAML group file in ``conf/`` starts from one of these dataclasses, so a misspelt key
 fails at start-up with Hydra's message naming the key. Units are in the field comments;
-the README's configuration table documents the defaults and why they were chosen.
+docs/game.md and the other docs/ pages document the defaults and why they were chosen.
 """
 from __future__ import annotations
 
@@ -30,7 +30,7 @@ class EnvConfig:
     polygon_file: Optional[str] = None  # a polygon file (JSON / GeoJSON / WKT) used by every sub-env
     map_set: Optional[str] = None  # a directory written by pebs-maps; sub-envs cycle over its polygons
     resolution: int = 128  # raster size R (pixels per side of the unit square)
-    step_length: float = 0.025  # maximum step v per time step (unit-square units); calibrated, see README
+    step_length: float = 0.025  # maximum step v per time step (unit-square units); calibrated, see docs/players.md
     capture_radius: float = 0.03  # capture distance c (unit-square units), c >= v
     max_steps: int = 150  # episode timeout T (steps)
     action_repeat: int = 1  # moves per env.step: each action (a target point) is held this many moves
@@ -69,13 +69,21 @@ class BenchConfig:
 
 @dataclass
 class DemoConfig:
-    """``pebs-demo``: one short episode with random players, pictures of the images."""
+    """``pebs-demo``: the committed PEBS pursuer, RLS and the planner against an evader."""
 
-    steps: int = 30  # steps played before the snapshot
-    out: str = "fig3_images.png"  # file name inside the Hydra run dir
-    train: bool = True  # also train the smoke preset and evaluate its pursuer against the rash evader
-    train_preset: str = "smoke"  # the conf/experiment preset trained
-    eval_episodes: int = 20  # episodes of the evaluation (unseen test polygons)
+    player: str = "results/quick/players/sac_pebs_seed0"  # the learned pursuer (exported player or run dir; relative: to the cwd, else the repository)
+    pursuers: List[str] = field(default_factory=lambda: ["learned", "rls", "planner"])  # "learned" is demo.player; others: conf/pursuer names
+    evader: str = "rash"  # conf/evader name
+    games: int = 24  # games per pursuer on unseen polygons, and as many on Gibson maps
+    seed: int = 7  # eval seed (the benchmark's)
+    resolution: int = 64  # raster size every pursuer plays at (the committed player's)
+    frame_every: int = 2  # GIF: one frame every this many moves
+    fps: int = 6  # GIF frames per second
+    steps: int = 30  # Fig. 3: moves of random players before the snapshot
+    out: str = "fig3_images.png"  # Fig. 3's file name inside the Hydra run dir
+    train: bool = False  # also train the smoke preset and evaluate its pursuer against the rash evader
+    train_preset: str = "smoke"  # demo.train=true: the conf/experiment preset trained
+    eval_episodes: int = 20  # demo.train=true: episodes of its pursuer's evaluation (unseen test polygons)
 
 
 @dataclass
@@ -165,7 +173,7 @@ class TablesAppConfig:
     map_set: str = "runs/maps/gibson"  # Table IV's imported maps (pebs-maps source=gibson out=...)
     launcher: str = "joblib"  # Hydra launcher of the jobs: joblib | basic | submitit_slurm | submitit_local
     parallel_jobs: int = 1  # joblib: jobs at once (1 on 2 cores: two trainings at once are ~5x slower each)
-    launcher_overrides: List[str] = field(default_factory=list)  # e.g. [hydra.launcher.partition=gpu]
+    launcher_overrides: List[str] = field(default_factory=list)  # e.g. "launcher_overrides=['hydra.launcher.partition=gpu']" (quoted: each holds an =)
     phases: List[str] = field(default_factory=lambda: ["train", "eval"])  # the phases to run; []: only write the tables (and publish) from what is finished
     results: Optional[str] = None  # a folder to publish into as jobs finish (players, curves, evaluations, tables, manifest, report); its players and evaluations count as finished
 

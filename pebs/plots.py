@@ -19,11 +19,13 @@ def draw_polygon(ax, polygon, **kwargs) -> None:
     ax.plot(xs, ys, color=kwargs.pop("color", "black"), linewidth=kwargs.pop("linewidth", 1.0), **kwargs)
 
 
-def show_image(ax, image: np.ndarray, **kwargs) -> None:
-    """Show an (R, R) raster with row 0 at the bottom (rows follow y) over the unit square."""
-    ax.imshow(image, origin="lower", extent=(0, 1, 0, 1), interpolation="nearest", **kwargs)
+def show_image(ax, image: np.ndarray, **kwargs):
+    """Show an (R, R) raster with row 0 at the bottom (rows follow y) over the unit square;
+    returns the ``AxesImage`` (its ``set_data`` redraws it)."""
+    shown = ax.imshow(image, origin="lower", extent=(0, 1, 0, 1), interpolation="nearest", **kwargs)
     ax.set_xticks([])
     ax.set_yticks([])
+    return shown
 
 
 def image_channels_figure(polygon, positions: dict, images: dict, path: str | Path, title: str = "") -> Path:
@@ -92,26 +94,73 @@ def episode_strip(recording, path: str | Path, n_snapshots: int = 5, title: str 
     return _save(fig, path)
 
 
-def episode_gif(recording, path: str | Path, fps: int = 8) -> Path:
-    """Animated GIF: the game on the left, the pursuer's contaminated channel on the right."""
-    import imageio.v2 as imageio
-
+def episode_frames(recording, belief: np.ndarray | None = None, title: str = "", every: int = 1) -> list[np.ndarray]:
+    """One RGB frame ``(H, W, 3)`` uint8 every ``every`` steps of a recorded game (and its
+    last step): the game on the left
+    (both trajectories so far), the pursuer's contaminated channel beside it and, given
+    ``belief`` ``(T, R, R)`` (the belief a PEBS pursuer rendered on each recorded state), that
+    belief on the right. The figure is drawn once and its artists updated per frame."""
     positions = np.asarray(recording.positions)
+    panels = 2 if belief is None else 3
+    fig, axes = plt.subplots(1, panels, figsize=(3.2 * panels, 3.3 + 0.25 * bool(title)))
+    game = axes[0]
+    draw_polygon(game, recording.polygon)
+    game.set_xlim(0, 1)
+    game.set_ylim(0, 1)
+    game.set_aspect("equal")
+    game.set_xticks([])
+    game.set_yticks([])
+    paths, heads = {}, {}
+    for k, (agent, marker) in enumerate((("pursuer", "o"), ("evader", "x"))):
+        colour = PLAYER_COLOURS[agent]
+        paths[k], = game.plot([], [], "-", color=colour, linewidth=0.8, alpha=0.6)
+        heads[k], = game.plot([], [], marker, color=colour, markersize=7, mew=2, label=agent)
+    game.legend(loc="lower right", fontsize=7)
+    clock = game.set_title("", fontsize=9)
+    truth = show_image(axes[1], recording.pursuer_pixels[0][2], cmap="gray", vmin=0, vmax=1)
+    axes[1].set_title("true contaminated region", fontsize=9)
+    rendered = None
+    if belief is not None:
+        rendered = show_image(axes[2], belief[0], cmap="magma", vmin=0, vmax=1)
+        axes[2].set_title("pursuer's rendered belief", fontsize=9)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    moving = [*paths.values(), *heads.values(), clock, truth] + ([rendered] if rendered is not None else [])
+    for artist in moving:
+        artist.set_animated(True)
+    # blitting: the still parts are drawn once, each frame redraws only what moves
+    fig.canvas.draw()
+    background = fig.canvas.copy_from_bbox(fig.bbox)
     frames = []
-    fig, axes = plt.subplots(1, 2, figsize=(6.4, 3.3))
-    for t in range(len(positions)):
-        for ax in axes:
-            ax.clear()
-        _draw_trajectories(axes[0], recording.polygon, positions, t)
-        axes[0].set_title(f"t = {t}", fontsize=9)
-        show_image(axes[1], recording.pursuer_pixels[t][2], cmap="gray", vmin=0, vmax=1)
-        axes[1].set_title("pursuer: contaminated", fontsize=9)
-        fig.canvas.draw()
+    for t in sorted({*range(0, len(positions), every), len(positions) - 1}):
+        for k in paths:
+            paths[k].set_data(positions[: t + 1, k, 0], positions[: t + 1, k, 1])
+            heads[k].set_data(positions[t : t + 1, k, 0], positions[t : t + 1, k, 1])
+        clock.set_text(f"t = {t}")
+        truth.set_data(recording.pursuer_pixels[t][2])
+        if rendered is not None:
+            rendered.set_data(belief[t])
+        fig.canvas.restore_region(background)
+        for artist in moving:
+            fig.draw_artist(artist)
         frames.append(np.asarray(fig.canvas.buffer_rgba())[..., :3].copy())
     plt.close(fig)
+    return frames
+
+
+def write_gif(frames: list[np.ndarray], path: str | Path, fps: int = 8) -> Path:
+    """An animated GIF (looping) of equally sized RGB frames, written atomically."""
+    import imageio.v2 as imageio
+
     from pebs.io import atomic_write
 
     return atomic_write(path, lambda tmp: imageio.mimsave(tmp, frames, format="GIF", duration=1.0 / fps, loop=0))
+
+
+def episode_gif(recording, path: str | Path, fps: int = 8, belief: np.ndarray | None = None) -> Path:
+    """Animated GIF of a recorded game (:func:`episode_frames`)."""
+    return write_gif(episode_frames(recording, belief), path, fps)
 
 
 def _save(fig, path: str | Path) -> Path:

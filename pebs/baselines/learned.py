@@ -9,27 +9,32 @@ commit, so a player is rebuilt through the algorithm registry without being told
 It samples its SAC policy as in training (``play_episodes`` seeds torch's generator with the
 evaluation seed, so the numbers repeat); ``deterministic=true`` acts with the tanh of the
 Gaussian's mean instead, which plays worse: the mean target of a broad policy often lies
-behind a wall, and a step towards it stops there (README).
+behind a wall, and a step towards it stops there (docs/players.md).
 
 A player trained with ``env.action_repeat=k`` decided every k moves; it keeps that decision
 interval here (it holds its target point for k moves, restarting at each episode's first
 step), so a k = 1 evaluation env plays it exactly as it was trained, unless its run set
 ``train.play_action_repeat`` (saved in the checkpoint): then it decides at that interval
 (``pebs_quick``: trained every 6 moves, plays every move, which captures the rash evader
-in 0.63 of the games instead of 0.38; README). ``action_repeat`` overrides both.
+in 0.63 of the games instead of 0.38; docs/notes/2026-12-16-what-makes-the-pursuer-learn.md). ``action_repeat`` overrides both.
 
 ``steering`` says how its target point is played (:mod:`pebs.baselines.steering`):
 ``straight``, the env's action as in training, or ``geodesic``, a waypoint walked to along
 the shortest path in W; null takes the run's ``train.play_steering`` (saved in the
 checkpoint; straight for older ones).
+
+``metrics=false`` (``+pursuer.metrics=false``; not in the group file, so that plans made
+before it stay the same) skips the learner's acting metrics (PEBS: its belief IoU, a decoder
+and renderer pass every move), e.g. for the demo.
 """
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
+import numpy as np
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.checkpoint import Checkpoint, CheckpointRotation
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -260,7 +265,7 @@ class LearnedPlayer(TensorDictModuleBase):
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
                  checkpoint: str | None = None, frozen: bool = True, deterministic: bool = False,
                  action_repeat: int | None = None, algo: str | None = None, params: dict | None = None,
-                 steering: str | None = None):
+                 steering: str | None = None, metrics: bool = True):
         super().__init__()
         if not checkpoint:
             raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
@@ -285,6 +290,7 @@ class LearnedPlayer(TensorDictModuleBase):
         self.step = meta.get("epoch")
         self.label = f"{self.learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
         self.checkpoint = str(path)
+        self.measure = metrics  # the acting metrics cost a PEBS player its decoder and renderer every move
         self._metric_sums: dict[str, float] = {}
         self._metric_counts: dict[str, int] = {}
         self.trained_action_repeat = int(meta["env"].get("action_repeat", 1))
@@ -317,7 +323,7 @@ class LearnedPlayer(TensorDictModuleBase):
                 td = self.policy(td)
             if self._steer is not None:
                 td = self._steer(td)
-            for key, values in self.learner.acting_metrics(td, self.agent).items():
+            for key, values in (self.learner.acting_metrics(td, self.agent) if self.measure else {}).items():
                 self._metric_sums[key] = self._metric_sums.get(key, 0.0) + float(values.sum())
                 self._metric_counts[key] = self._metric_counts.get(key, 0) + values.numel()
         return td
@@ -341,6 +347,15 @@ class LearnedPlayer(TensorDictModuleBase):
         self._held_action = torch.where(decide.unsqueeze(-1), action, self._held_action)
         self._moves_since_decision = torch.where(decide, 1, self._moves_since_decision.to(action.device) + 1)
         td.set(key, self._held_action.clone())
+
+    @torch.no_grad()
+    def rendered_belief(self, pixels: np.ndarray) -> np.ndarray | None:
+        """The belief it renders on states given by its images ``pixels`` ``(K, 3, R, R)`` (as
+        the env writes them): ``(K, R, R)`` in [0, 1], or None for a player without a belief."""
+        device = next(self.learner.parameters()).device
+        states = TensorDict({(self.agent, "pixels"): torch.as_tensor(pixels, device=device)}, batch_size=[len(pixels)])
+        image = self.learner.rendered_belief(states, self.agent)
+        return None if image is None else image.cpu().numpy()
 
     def env_transforms(self) -> list:
         """Transforms its policy needs in the env it plays in (a recurrent policy's primer)."""

@@ -12,10 +12,12 @@ from __future__ import annotations
 
 import contextlib
 import json
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import hydra
+import numpy as np
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
@@ -85,8 +87,23 @@ def resolution_from_checkpoints(cfg: DictConfig) -> None:
             cfg.env.resolution = trained
 
 
-def evaluate(cfg: DictConfig) -> dict:
-    """Run one evaluation job; returns the result dict written to JSON."""
+@dataclass
+class Match:
+    """What :func:`play_match` played: the players, the SPEC §6 summary (with each player's
+    acting metrics, ``pursuer_belief_iou`` for PEBS), ``players`` as written to ``eval.json``,
+    the per-episode records and the recorded games (the first ``eval.record``)."""
+
+    pursuer: Any
+    evader: Any
+    summary: dict
+    players: dict
+    episodes: list
+    recordings: list
+
+
+def play_match(cfg: DictConfig) -> Match:
+    """Play ``cfg.eval.episodes`` games of ``cfg.pursuer`` against ``cfg.evader`` in ``cfg.env``
+    (an ``eval`` config): the games of one ``pebs-eval`` job, without writing anything."""
     if cfg.eval.episodes <= 0:
         raise ValueError(f"eval.episodes={cfg.eval.episodes} must be a positive number of episodes")
     if cfg.eval.paper_table is not None and cfg.eval.paper_table not in PAPER_TABLES:
@@ -116,6 +133,13 @@ def evaluate(cfg: DictConfig) -> dict:
                                   action_repeat=player.action_repeat,
                                   trained_action_repeat=player.trained_action_repeat,
                                   steering=player.steering)
+    return Match(pursuer, evader, summary, players, episodes, recordings)
+
+
+def evaluate(cfg: DictConfig) -> dict:
+    """Run one evaluation job; returns the result dict written to JSON."""
+    match = play_match(cfg)
+    summary, players, episodes, recordings = match.summary, match.players, match.episodes, match.recordings
     directory = run_dir()
     result: dict[str, Any] = {
         "pursuer": cfg.pursuer.name, "evader": cfg.evader.name, "players": players,
@@ -129,9 +153,11 @@ def evaluate(cfg: DictConfig) -> dict:
     if recordings:
         from pebs.plots import episode_gif, episode_strip
 
+        rendered_belief = getattr(match.pursuer, "rendered_belief", None)  # PEBS: its belief beside the truth
         for recording in recordings:
             stem = directory / f"episode_{recording.episode:04d}"
-            episode_gif(recording, stem.with_suffix(".gif"))
+            belief = rendered_belief(np.stack(recording.pursuer_pixels)) if rendered_belief else None
+            episode_gif(recording, stem.with_suffix(".gif"), belief=belief)
             episode_strip(recording, f"{stem}_strip.png", n_snapshots=cfg.eval.record_snapshots)
     with wandb_run(cfg, directory, f"{cfg.pursuer.name}_vs_{cfg.evader.name}") as run:
         if run is not None:

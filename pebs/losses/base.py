@@ -215,6 +215,12 @@ class Learner(nn.Module):
         """Per-row scalars ``[B]`` on the states ``agent`` just acted in (after :meth:`policy`)."""
         return {}
 
+    def rendered_belief(self, td: TensorDictBase, agent: str) -> torch.Tensor | None:
+        """The belief image ``[B, R, R]`` in [0, 1] that ``agent`` renders on the states ``td``
+        (from its ``(agent, "pixels")``, or its ``(agent, "belief")`` once it acted there), in
+        the pixel convention of the images; None for a learner without a belief."""
+        return None
+
     def figures(self, batch: TensorDictBase, run_dir: Path) -> list[Path]:
         """Pictures of a sampled batch (its inputs computed) written into ``run_dir``."""
         return []

@@ -16,7 +16,7 @@ switches the critic's gradient into the encoder on).
 With ``imitation_into_belief`` (default) the cloning gradient of the imitation loss also
 reaches the belief encoder: the image loss alone teaches the belief the contaminated region
 but nothing of the walls, and a policy that cannot see walls walks into them (offline, 3,000
-cloning updates on RLS: SR against rash 0.12 detached, 0.33 with the gradient in; README).
+cloning updates on RLS: SR against rash 0.12 detached, 0.33 with the gradient in; docs/algorithms.md, what pebs_quick adds).
 """
 from __future__ import annotations
 
@@ -105,8 +105,13 @@ class SACPEBSLearner(SACLearner):
     def acting_metrics(self, td: TensorDictBase, agent: str) -> dict[str, torch.Tensor]:
         """The belief on a state just acted in: rendered, thresholded at 0.5, against the true
         contaminated region (held-out states when the env plays test polygons)."""
-        decoded = self.belief[1:](td.select((agent, "belief"), (agent, "pixels")).clone())
-        return {"belief_iou": belief_iou(decoded[agent, "belief_image"], td[agent, "pixels"][..., 2, :, :].bool())}
+        return {"belief_iou": belief_iou(self.rendered_belief(td, agent), td[agent, "pixels"][..., 2, :, :].bool())}
+
+    def rendered_belief(self, td: TensorDictBase, agent: str) -> torch.Tensor:
+        acted = (agent, "belief") in td.keys(include_nested=True)
+        states = td.select((agent, "pixels"), *([(agent, "belief")] if acted else [])).clone()
+        # once it acted the encoder has run: decode and render that belief, do not encode again
+        return (self.belief[1:] if acted else self.belief)(states)[agent, "belief_image"]
 
     def figures(self, batch: TensorDictBase, run_dir: Path) -> list[Path]:
         from pebs.plots import belief_figure

@@ -17,11 +17,33 @@ def run(app, *overrides, cwd):
                           timeout=300)
 
 
-def test_demo_writes_the_image_channels_figure(tmp_path):
-    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "env.resolution=64", "demo.steps=5", "demo.train=false",
-              cwd=tmp_path)
+def test_demo_plays_the_committed_player_and_writes_its_page(tmp_path):
+    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "demo.games=2", "demo.pursuers=[learned,rls]",
+              "demo.steps=5", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    assert (tmp_path / "fig3_images.png").stat().st_size > 10_000
+    lines = out.stdout.splitlines()
+    for name, gif in (("PEBS", "pebs.gif"), ("RLS", "rls.gif")):  # a line per pursuer: SR, CT, its file
+        line = next(line for line in lines if line.startswith(name))
+        assert "unseen polygons: SR" in line and "Gibson maps: SR" in line and str(tmp_path / gif) in line
+    rows = json.loads((tmp_path / "demo.json").read_text())["rows"]
+    assert [(r["pursuer"], r["setting"], r["episodes"]) for r in rows] == [
+        ("learned", "unseen polygons", 2), ("learned", "Gibson maps", 2),
+        ("rls", "unseen polygons", 2), ("rls", "Gibson maps", 2)]
+    import imageio.v2 as imageio
+
+    pebs_frames, rls_frames = (imageio.mimread(tmp_path / name) for name in ("pebs.gif", "rls.gif"))
+    # PEBS's frames have a third panel, its rendered belief; each GIF holds a polygon and a map game
+    assert pebs_frames[0].shape[1] > 1.4 * rls_frames[0].shape[1] and len(rls_frames) > 2
+    page = (tmp_path / "demo.html").read_text()
+    assert page.count('<img src="data:image/gif;base64,') == 2 and page.count('src="data:image/png;base64,') == 1
+    assert "PEBS" in page and "Gibson maps" in page and (tmp_path / "fig3_images.png").stat().st_size > 10_000
+
+
+def test_demo_without_its_committed_player_names_the_command_that_makes_it(tmp_path):
+    out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "demo.player=results/none/players/sac_pebs_seed0", cwd=tmp_path)
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert "results/none/players/sac_pebs_seed0" in out.stderr and "pebs-tables table=III" in out.stderr
 
 
 def test_bench_prints_json_last(tmp_path):
