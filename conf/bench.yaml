@@ -1,4 +1,5 @@
-# pebs-bench: throughput of the env (and later of training). Last stdout line is JSON.
+# pebs-bench: throughput of the env, of training (bench.target=train) or of a scripted pursuer
+# (bench.target=player). Last stdout line is JSON (docs/speed.md).
 #   pebs-bench env.batch_size=256 env.n_vertices=40 bench.steps=200
 #   pebs-bench bench.target=train experiment=pebs_quick
 #   pebs-bench bench.target=player player=planner     (decisions/s at B = 64, RLS timed in turn)

@@ -4,7 +4,7 @@
 #   pebs-tables table=III scale=quick seeds=3
 #   pebs-tables table=all scale=quick seeds=3        # every table, each training once
 #   pebs-tables table=crossplay scale=quick
-#   pebs-tables table=III scale=paper launcher=submitit_slurm launcher_overrides=[hydra.launcher.partition=gpu]
+#   pebs-tables table=III scale=paper launcher=submitit_slurm "launcher_overrides=['hydra.launcher.partition=gpu']"
 defaults:
   - tables_app_schema
   - _self_
@@ -19,7 +19,7 @@ episodes: null              # episodes per evaluation job (null: smoke 4, quick/
 map_set: runs/maps/gibson   # Table IV: the maps imported by pebs-maps source=gibson out=runs/maps/gibson
 launcher: joblib            # the jobs' Hydra launcher: joblib | basic | submitit_slurm | submitit_local
 parallel_jobs: 1            # joblib: jobs at once (keep 1 on 2 cores: two trainings at once are ~5x slower each)
-launcher_overrides: []      # passed to every job sweep, e.g. [hydra.launcher.timeout_min=600]
+launcher_overrides: []      # passed to every job sweep, e.g. "launcher_overrides=['hydra.launcher.timeout_min=600']" (quoted: each holds an =)
 phases: [train, eval]       # the phases to run; [] only writes the tables (and publishes) from what is finished
 results: null               # a folder to publish into as jobs finish, e.g. results/quick (players, curves, eval.json, tables, manifest.json, report.html); what it holds counts as finished
 

@@ -1,5 +1,5 @@
 # pebs-train: self-play SAC-PEBS with the polygon curriculum.
-#   pebs-train experiment=pebs_quick            (CPU, 64x64, ~33 min)
+#   pebs-train experiment=pebs_quick            (CPU, 64x64, 30-60 min on 2 cores)
 #   pebs-train experiment=pebs_paper            (128x128, the paper's schedule, device=cuda)
 #   pebs-train pursuer=rls                      (expert step 1: the evader learns against RLS)
 #   pebs-train train.expert_share=0.25 evader@expert_evader=static   (a quarter of the games vs experts)

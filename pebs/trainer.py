@@ -93,7 +93,7 @@ class Trainer:
             raise ValueError(f"train.play_action_repeat={play_every} must be at least 1 (moves per decision), "
                              "or null for env.action_repeat.")
         # the interval the players decide at when they play (pebs-eval and the evaluations here),
-        # which may be shorter than the one they train at: README, "What makes the pursuer learn"
+        # which may be shorter than the one they train at: docs/algorithms.md, what pebs_quick adds
         self.play_action_repeat = int(play_every or cfg.env.action_repeat)
         self.play_steering = check_steering(cfg.train.get("play_steering", "straight"), "train.play_steering")
         torch.manual_seed(cfg.train.seed)

@@ -12,7 +12,7 @@ tau: 0.005                  # target-network soft-update rate
 actor_lr: 3.0e-4            # Adam learning rate, actor
 critic_lr: 3.0e-4           # Adam learning rate, twin critics
 alpha_lr: 3.0e-4            # Adam learning rate, SAC temperature
-alpha_init: 0.01            # initial SAC temperature; small because rewards per step are ~1/T (README)
+alpha_init: 0.01            # initial SAC temperature; small because rewards per step are ~1/T (docs/algorithms.md)
 max_grad_norm: 10.0         # gradient clipping (global norm)
 imitation_weight: 0.0       # behaviour cloning of the scripted experts' actions (needs train.expert_share > 0)
 actor_relative: false       # true: the policy's target is centred on the own position (action still absolute)

@@ -15,7 +15,7 @@ critic_lr: 3.0e-4           # Adam learning rate, twin critics
 alpha_lr: 3.0e-4            # Adam learning rate, SAC temperature
 belief_lr: 3.0e-4           # Adam learning rate, belief encoder + decoder
 belief_loss_weight: 1.0     # weight of the belief image loss (BCE)
-alpha_init: 0.01            # initial SAC temperature; small because rewards per step are ~1/T (README)
+alpha_init: 0.01            # initial SAC temperature; small because rewards per step are ~1/T (docs/algorithms.md)
 max_grad_norm: 10.0         # gradient clipping (global norm)
 rl_into_belief: false       # true: the critic loss also trains the belief encoder
 belief_mask_free: true      # rendered belief times the free space I(W); see pebs.modules.belief.FreeSpaceMask

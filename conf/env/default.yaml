@@ -14,7 +14,7 @@ polygon_order: random       # random: each reset draws a pool polygon; sequentia
 polygon_file: null          # one polygon file (JSON list / GeoJSON / WKT) for every sub-env
 map_set: null               # a directory written by pebs-maps (its index.json)
 resolution: 128             # raster size R, pixels per side
-step_length: 0.025          # maximum step v per time step (units); calibrated on RLS, see README
+step_length: 0.025          # maximum step v per time step (units); calibrated on RLS, see docs/players.md
 capture_radius: 0.03        # capture distance c (units), c >= v
 max_steps: 150              # episode timeout T (steps)
 action_repeat: 1            # moves per env.step, each action held that long (training: decision interval)

@@ -7,8 +7,8 @@ defaults:
 _target_: pebs.baselines.pursuers.RLSPursuer
 name: rls
 n_headings: 32              # headings simulated when a straight step cannot follow the path (count)
-lost_patience: 10           # extra steps allowed for the walk to the last seen position (steps)
+lost_patience: 10           # on_lost=last_seen: extra steps allowed for the walk to the last seen position (steps)
 stuck_steps: 3              # observations without moving before a search round is redrawn (steps)
 path_samples: 16            # points of the lion's path tried when a corner blocks the straight step (count)
-on_lost: search             # after losing sight: search (new round from here) | nearest_leaf | last_seen (README: RLS calibration)
+on_lost: search             # after losing sight: search (new round from here) | nearest_leaf | last_seen (docs/players.md: RLS calibration)
 sight: line_of_sight        # what it chases: line_of_sight | observation (the flag; chases from t = 0 under full visibility)

@@ -79,7 +79,7 @@ class RLSPursuer(ScriptedPlayer):
       from phase one (the nearest leaf, then rounds); ``"last_seen"`` walks to the last seen
       position and searches (from the nearest leaf) if the evader is not seen on arrival or
       the walk is overdue by ``lost_patience`` steps. The default was calibrated against
-      Table I of the paper (README, "RLS calibration"): against the rash evader, which
+      Table I of the paper (docs/players.md, "RLS and its calibration"): against the rash evader, which
       freezes where it was last seen, ``"last_seen"`` re-finds it almost every time.
     - What it reacts to (``sight``): ``"line_of_sight"`` (default) chases only an evader in
       its line of sight, also in full-visibility games (RLS is a line-of-sight algorithm:

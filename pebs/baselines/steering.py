@@ -12,8 +12,8 @@ means the same to both.
 
 ``steering="straight"`` is the policy's target as the env's action, as in training.
 Steering is a way of playing, not of learning: it changes nothing in training
-(``train.play_steering`` says how the trained players play, README "What makes the
-pursuer learn").
+(``train.play_steering`` says how the trained players play;
+docs/notes/2026-12-16-what-makes-the-pursuer-learn.md measured it).
 """
 from __future__ import annotations
 

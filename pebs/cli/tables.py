@@ -2,7 +2,7 @@
 
     pebs-tables table=III scale=quick seeds=3        # train every method x seed, evaluate, tabulate
     pebs-tables table=crossplay scale=quick           # every pursuer against every evader
-    pebs-tables table=III scale=paper launcher=submitit_slurm launcher_overrides=[hydra.launcher.partition=gpu]
+    pebs-tables table=III scale=paper launcher=submitit_slurm "launcher_overrides=['hydra.launcher.partition=gpu']"
 
 It plans the jobs (:mod:`pebs.tables`) into ``RUN/jobs.json``, then runs the trainings and
 then the evaluations, each phase as one Hydra multirun of ``pebs-tables-job`` (one job per

@@ -17,7 +17,7 @@ gradient clipping. A subclass declares its inputs:
 Optional imitation (``imitation_weight`` > 0): on transitions a scripted expert played on
 this player's side (``train.expert_share``), the actor also maximises the log-likelihood of
 the expert's action -- behaviour cloning next to SAC, whose critic learns from the same
-transitions (README, Training).
+transitions (docs/algorithms.md).
 """
 from __future__ import annotations
 

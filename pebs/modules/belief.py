@@ -62,7 +62,7 @@ class BeliefEncoder(nn.Module):
 
     The convolutions run on channels-last tensors: on the CPU (oneDNN) a forward and backward
     pass of the four layers take about half the time they take on NCHW tensors at R = 64,
-    batch 64 (README, Training speed). The numbers are the NCHW ones up to float rounding.
+    batch 64 (docs/speed.md, Training). The numbers are the NCHW ones up to float rounding.
 
     Args:
         resolution: canvas side R in pixels (64 and 128 are the presets; any R >= 32 works).
