@@ -33,8 +33,8 @@ from pebs.plots import image_channels_figure
 
 LEARNED = "learned"  # the name in demo.pursuers of the committed player demo.player
 REPO_ROOT = Path(__file__).resolve().parents[2]
-MAKE_PLAYER = ("pebs-tables table=III scale=quick seeds=1 methods=[sac_pebs] results=results/quick "
-               "(about an hour on 2 cores)")
+MAKE_PLAYER = ("pebs-train experiment=pebs_quick algo=sac_pebs hydra.run.dir=runs/train/sac_pebs_seed0 && "
+               "pebs-export runs/train/sac_pebs_seed0 --out results/quick/players/sac_pebs_seed0")
 
 
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="demo")
@@ -91,8 +91,9 @@ def committed_player(path: str) -> Path:
     for candidate in candidates:
         if candidate.exists():
             return candidate.resolve()
-    raise FileNotFoundError(f"demo.player={path} is missing; the committed PEBS pursuer is made by `{MAKE_PLAYER}`, "
-                            f"or set demo.player=DIR to an exported player or a pebs-train run dir.")
+    raise FileNotFoundError(f"demo.player={path} is missing; make the committed PEBS pursuer with `{MAKE_PLAYER}` "
+                            f"(about an hour on 2 cores), or set demo.player=DIR to an exported player or a "
+                            f"pebs-train run dir.")
 
 
 def random_players_figure(cfg: DictConfig, path: Path) -> Path:

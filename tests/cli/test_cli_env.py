@@ -43,7 +43,7 @@ def test_demo_without_its_committed_player_names_the_command_that_makes_it(tmp_p
     out = run("pebs-demo", f"hydra.run.dir={tmp_path}", "demo.player=results/none/players/sac_pebs_seed0", cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
-    assert "results/none/players/sac_pebs_seed0" in out.stderr and "pebs-tables table=III" in out.stderr
+    assert "results/none/players/sac_pebs_seed0" in out.stderr and "pebs-export runs/train/sac_pebs_seed0 --out results/quick/players/sac_pebs_seed0" in out.stderr
 
 
 def test_bench_prints_json_last(tmp_path):
