@@ -17,6 +17,11 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
   .venv/bin/python -m pip install -q --no-deps gibson-env-utilities==1.2.1
   echo "$want" > "$stamp"
 fi
+# numba's cache of the game's kernels (pebs/envs/__pycache__/*.nbi): a fresh clone compiles them
+# here once (about 90 s on 2 cores) instead of in its first game (pebs/warmup.py)
+if ! compgen -G "pebs/envs/__pycache__/*.nbi" >/dev/null; then
+  .venv/bin/python -m pebs.warmup
+fi
 # a real headless browser for the report's test (pebs-report); Debian's chromium, as root only
 if ! command -v chromium >/dev/null 2>&1 && ! command -v chromium-browser >/dev/null 2>&1; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
