@@ -48,8 +48,11 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     "sac_mlp_lidar": ["algo=sac_mlp_lidar"],
     "sac_mlp_sampling": ["algo=sac_mlp_sampling"],
     "maddpg": ["algo=maddpg"],
+    # beyond the paper: in no table's default rows; one table's methods=[...] adds it (table=III
+    # methods=[sac_pebs_rnn]), table=all keeps only each table's TABLE_METHODS and leaves it out
+    "sac_pebs_rnn": ["algo=sac_pebs_rnn"],
 }
-TABLE_METHODS = {
+TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
     "III": ["sac_mlp", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "maddpg", "sac_pebs",
             "sac_pebs_two_step"],
@@ -288,6 +291,7 @@ COLUMNS = ["pursuer", "evader", "visibility", "CT mean", "CT std", "CT CI low", 
            "SR IQM CI high", "CT seeds mean CI low", "CT seeds mean CI high", "CT IQM", "CT IQM CI low",
            "CT IQM CI high", "P(PEBS better SR)", "P(PEBS better SR) CI low", "P(PEBS better SR) CI high",
            "paper CT", "paper SR"]
+MIN_IMPROVEMENT_SEEDS = 2  # PEBS's training seeds evaluated before its probability of improvement is shown
 REFERENCE_METHOD = "sac_pebs"  # Table III's probability of improvement: of this method's pursuer over each row's
 
 
@@ -348,7 +352,8 @@ def _add_improvement(rows: list[Row], summaries: list[dict | None], records: lis
     from pebs.statistics import improvement
 
     reference = next((s for r, s in zip(rows, summaries) if r.pursuer == REFERENCE_METHOD and s), None)
-    if reference is None:
+    # one PEBS run against one other is a 0 or a 1 with a zero-width interval: not an estimate
+    if reference is None or len(reference["success_rate_per_seed"]) < MIN_IMPROVEMENT_SEEDS:
         return
     for row, summary, record in zip(rows, summaries, records):
         if summary is None or row.pursuer == REFERENCE_METHOD:

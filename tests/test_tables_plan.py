@@ -35,6 +35,7 @@ def test_a_subset_of_methods_says_which_tables_it_cannot_fill():
         plan("all", "quick", 1, "/tmp", methods=["sac_mlp_full"], sac_method="sac_cnn")
 
 
+@pytest.mark.slow  # bootstrap intervals
 def test_rliable_intervals_over_seeds_repeat_and_bracket_the_point():
     values = [0.70, 0.72, 0.69]
     a, b = seed_intervals(values), seed_intervals(values)
@@ -49,3 +50,23 @@ def test_rank_agreement_is_kendalls_tau_over_shared_names():
     agreement = rank_agreement({"a": 0.1, "b": 0.5, "c": 0.9, "ours_only": 0.3}, {"a": 0.2, "b": 0.4, "c": 0.6, "d": 1})
     assert agreement["methods"] == ["a", "b", "c"] and agreement["tau"] == pytest.approx(1.0)
     assert rank_agreement({"a": 0.1, "b": 0.2}, {"a": 0.1, "b": 0.2}) is None
+
+
+def test_pebs_probability_of_improvement_waits_for_two_of_its_seeds():
+    """One PEBS run against one other is a 0 or a 1 with a zero-width CI, so Table III leaves the
+    column empty until a second PEBS seed is evaluated."""
+    from pebs.tables import Row, table_records
+
+    def summary(per_seed):
+        mean = sum(per_seed) / len(per_seed)
+        return {"capture_time": 0.5, "capture_time_std": 0.1, "capture_time_ci95": [0.4, 0.6],
+                "success_rate": mean, "success_rate_std": 0.4, "success_rate_ci95": [mean - 0.05, mean + 0.05],
+                "capture_time_over_seeds": [0.5, 0.0], "success_rate_over_seeds": [mean, 0.0], "episodes": 200,
+                "seeds": [7] * len(per_seed), "success_rate_per_seed": per_seed,
+                "capture_time_per_seed": [0.5] * len(per_seed)}
+
+    rows = [Row("rls", "rash", False), Row("sac_pebs", "rash", False)]
+    one = table_records("III", rows, [summary([0.78]), summary([0.70])])
+    assert one[0]["P(PEBS better SR)"] is None
+    two = table_records("III", rows, [summary([0.78]), summary([0.70, 0.80])])
+    assert two[0]["P(PEBS better SR)"] == 0.5  # one of PEBS's two seeds above RLS's
