@@ -16,7 +16,11 @@ interval here (it holds its target point for k moves, restarting at each episode
 step), so a k = 1 evaluation env plays it exactly as it was trained, unless its run set
 ``train.play_action_repeat`` (saved in the checkpoint): then it decides at that interval
 (``pebs_quick``: trained every 6 moves, plays every move, which captures the rash evader
-in 0.63 of the games instead of 0.38; docs/notes/2026-12-16-what-makes-the-pursuer-learn.md). ``action_repeat`` overrides both.
+in 0.63 of the games instead of 0.38; docs/notes/2026-12-16-what-makes-the-pursuer-learn.md). ``action_repeat`` overrides both,
+also for a recurrent player (``sac_cnn_rnn``, ``sac_pebs_rnn``), whose GRU memory steps once a
+decision, so another interval changes what its memory sees between two steps: it plays, and
+says in a ``note:`` line the interval it was trained at (``pebs_quick``: trained every 6
+moves, played every move).
 
 ``steering`` says how its target point is played (:mod:`pebs.baselines.steering`):
 ``straight``, the env's action as in training, or ``geodesic``, a waypoint walked to along
@@ -46,7 +50,7 @@ from pebs.export import PLAYER_FILE, is_export, read_player, read_weights
 from pebs.losses.base import EnvInfo, Learner, make_learner
 
 __all__ = ["LearnedPlayer", "resolve_checkpoint", "checkpoint_metadata", "learner_from_checkpoint",
-           "load_learner_state", "shape_mismatch", "player_training_setup", "run_of"]
+           "load_learner_state", "shape_mismatch", "player_training_setup", "run_of", "recurrent_interval_note"]
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -253,6 +257,18 @@ def learner_from_checkpoint(checkpoint: str | Path, agent: str, env_info: EnvInf
     return learner, meta
 
 
+def _moves(k: int) -> str:
+    return "every move" if k == 1 else f"every {k} moves"
+
+
+def recurrent_interval_note(agent: str, name: str, path: Path, plays: int, trained: int) -> str:
+    """The sentence a recurrent player says when it decides at another interval than it was
+    trained at: its memory then steps at a cadence it never learned."""
+    return (f"the {name} {agent} of '{path}' was trained deciding {_moves(trained)} and plays deciding "
+            f"{_moves(plays)}; its GRU memory steps once a decision, so it now steps at a cadence it never "
+            f"learned ({agent}.action_repeat={trained} plays it as trained).")
+
+
 class LearnedPlayer(TensorDictModuleBase):
     """A trained policy as a player: reads what its policy reads, writes the action.
 
@@ -299,6 +315,10 @@ class LearnedPlayer(TensorDictModuleBase):
         self.action_repeat = int(saved_repeat if action_repeat is None else action_repeat)
         if self.action_repeat < 1:
             raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
+        if self.learner.recurrent and self.action_repeat != self.trained_action_repeat:
+            note = recurrent_interval_note(agent, self.learner.name, path, self.action_repeat,
+                                           self.trained_action_repeat)
+            print(f"note: {note}")
         self._held_action: torch.Tensor | None = None
         self._moves_since_decision: torch.Tensor | None = None
         # the run's train.play_steering (older checkpoints: straight, as trained)

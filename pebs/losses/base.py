@@ -19,7 +19,9 @@ A learner owns the networks, losses and optimisers of the side(s) it trains. The
 - :meth:`compile_updates`: ``torch.compile`` what its updates run, where it has such a part
   (``train.compile``: a setting of the machine, not of the algorithm);
 - :meth:`env_transforms`: transforms its policy needs appended to the env it acts in (a
-  recurrent policy's hidden-state primer);
+  recurrent policy's hidden-state primer); ``recurrent``: whether its policy carries a state
+  from one decision to the next (a GRU memory; the learned player notes another decision
+  interval than the trained one);
 - :meth:`training_state` / :meth:`load_training_state`: models, targets, optimisers;
 - optional :meth:`acting_metrics` (per-row scalars on the states it acted in, e.g. PEBS's
   held-out belief IoU) and :meth:`figures` (pictures from a sampled batch).
@@ -113,6 +115,9 @@ class Learner(nn.Module):
 
     #: whether one instance must own both sides (``maddpg``); per-player learners are built once per side
     owns_both_sides: ClassVar[bool] = False
+    #: whether its policy carries a state from one decision to the next (a GRU memory that steps
+    #: once a decision): another decision interval feeds that memory a cadence it never learned
+    recurrent: ClassVar[bool] = False
 
     def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, acting_only: bool = False,
                  **params):

@@ -1,9 +1,11 @@
-"""SAC with memory: ``sac_cnn_rnn``, the paper's CNN+RNN baseline (SPEC §7).
+"""SAC with memory: the recurrent machinery (:class:`RecurrentSACLearner`) and ``sac_cnn_rnn``,
+the paper's CNN+RNN baseline (SPEC §7).
 
-Per decision t: PEBS's 4-layer CNN on ``(agent, "pixels")`` and the observation vector go
-through a one-layer GRU (TorchRL's ``GRUModule``), whose output m_t ``[rnn_hidden]`` is the
-player's memory; the SAC actor and twin critics read ``[m_t, observation]`` (the same SAC as
-``sac_cnn``; the SAC losses train the CNN and the GRU).
+Per decision t the learner's per-step inputs (``sac_cnn_rnn``: PEBS's 4-layer CNN on
+``(agent, "pixels")``; ``sac_pebs_rnn``, :mod:`pebs.losses.sac_pebs_rnn`: the PEBS belief) and
+the observation vector go through a one-layer GRU (TorchRL's ``GRUModule``), whose output m_t
+``[rnn_hidden]`` is the player's memory; the SAC actor and twin critics read
+``[m_t, observation]`` (the same SAC as the feed-forward learners).
 
 **Acting.** The GRU runs one step at a time: it reads ``(agent, "recurrent_state")``
 ``[B, 1, rnn_hidden]`` and the root ``"is_init"`` (where True, the state is zeroed: an
@@ -11,7 +13,10 @@ episode's first decision, including sub-envs restarted by a partial reset) and w
 ``("next", agent, "recurrent_state")``, which the env carries to the next step. The env
 learns the key from the hidden-state primer (:meth:`env_transforms`, TorchRL's
 ``GRUModule.make_tensordict_primer``), which also zeroes it on every reset row. The trainer
-and ``pebs-eval`` append it to the env they play in.
+and ``pebs-eval`` append it to the env they play in. The state moves once a decision, so a
+player deciding at another interval than it was trained at feeds its memory a cadence it
+never learned (``Learner.recurrent``: :class:`pebs.baselines.learned.LearnedPlayer` says so
+in a note).
 
 **Replay.** The buffer keeps the compact state of every decision (images are rendered at
 sampling) with the GRU state it acted from and the collector's trajectory id. TorchRL's
@@ -30,7 +35,7 @@ shorter at a trajectory's ends; the sampler marks each slice's last step).
 3. the GRU runs with gradient over the trained steps from the warmed state (memory m_t),
    and without gradient over their next observations, starting from the state after the
    slice's first trained step (the next-state memory of the SAC target); the SAC losses
-   run on the trained steps.
+   (and an auxiliary loss, PEBS's belief loss) run on the trained steps.
 """
 from __future__ import annotations
 
@@ -39,12 +44,13 @@ from dataclasses import dataclass
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
+from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import SliceSampler
 from torchrl.modules import GRUModule, set_recurrent_mode
 
-from pebs.losses.base import adam, register_algorithm
-from pebs.losses.sac import OBSERVATION_DIM
+from pebs.losses.base import EnvInfo, adam, register_algorithm
+from pebs.losses.sac import OBSERVATION_DIM, SACLearner
 from pebs.losses.sac_baselines import SACCNNLearner
 
 TRAJECTORY_KEY = ("collector", "traj_ids")  # written by TorchRL's Collector, unique per trajectory
@@ -56,40 +62,53 @@ class _Concat(nn.Module):
         return torch.cat(inputs, dim=-1)
 
 
-@register_algorithm("sac_cnn_rnn")
-class SACCNNRNNLearner(SACCNNLearner):
-    """SAC on a GRU memory of the CNN features and observations (see the module docstring)."""
+@dataclass
+class RecurrentParams:
+    """The memory's hyper-parameters; a recurrent learner's ``Params`` lists it first among its
+    bases, so these fields come after the SAC ones."""
 
-    @dataclass
-    class Params(SACCNNLearner.Params):
-        rnn_hidden: int = 128  # GRU state size (units)
-        sequence_length: int = 16  # decisions per sampled slice, burn-in included
-        burn_in: int = 4  # first decisions of a mid-episode slice that only warm the GRU state up
+    rnn_hidden: int = 128  # GRU state size (units)
+    sequence_length: int = 16  # decisions per sampled slice, burn-in included
+    burn_in: int = 4  # first decisions of a mid-episode slice that only warm the GRU state up
 
-        def __post_init__(self):
-            if self.rnn_hidden < 1:
-                raise ValueError(f"sac_cnn_rnn: rnn_hidden={self.rnn_hidden} must be at least 1.")
-            if self.burn_in < 0 or self.sequence_length <= self.burn_in:
-                raise ValueError(f"sac_cnn_rnn: sequence_length={self.sequence_length} must be longer than "
-                                 f"burn_in={self.burn_in} (and burn_in at least 0); raise algo.sequence_length "
-                                 f"or lower algo.burn_in.")
 
-    def __init__(self, agents, env_info, seed: int = 0, acting_only: bool = False, **params):
+class RecurrentSACLearner(SACLearner):
+    """A SAC learner whose actor and critics read a GRU memory of its per-step inputs (see the
+    module docstring). A subclass lists it before a feed-forward SAC learner, whose
+    :meth:`encode` fills the per-step inputs, and declares :meth:`memory_input_keys`::
+
+        class SACCNNRNNLearner(RecurrentSACLearner, SACCNNLearner): ...
+    """
+
+    recurrent = True
+
+    def __init__(self, agents, env_info: EnvInfo, seed: int = 0, acting_only: bool = False, **params):
         p = self.Params(**params)
+        if p.rnn_hidden < 1:
+            raise ValueError(f"{self.name}: rnn_hidden={p.rnn_hidden} must be at least 1.")
+        if p.burn_in < 0 or p.sequence_length <= p.burn_in:
+            raise ValueError(f"{self.name}: sequence_length={p.sequence_length} must be longer than "
+                             f"burn_in={p.burn_in} (and burn_in at least 0); raise algo.sequence_length "
+                             f"or lower algo.burn_in.")
         episode = env_info.decisions_per_episode
         if p.sequence_length > episode:
-            raise ValueError(f"sac_cnn_rnn: sequence_length={p.sequence_length} is longer than an episode "
+            raise ValueError(f"{self.name}: sequence_length={p.sequence_length} is longer than an episode "
                              f"({episode} decisions: env.max_steps={env_info.max_steps} / env.action_repeat="
                              f"{env_info.action_repeat}); set algo.sequence_length to at most {episode}.")
         super().__init__(agents, env_info, seed=seed, acting_only=acting_only, **params)
 
+    # ------------------------------------------------------------------ declared by subclasses
+    def memory_input_keys(self) -> tuple[list[NestedKey], int]:
+        """``(keys the GRU reads at each step, their total size)``, filled by :meth:`encode`."""
+        raise NotImplementedError
+
     # ------------------------------------------------------------------ inputs
     def build_inputs(self) -> None:
-        super().build_inputs()  # the CNN: (agent, "pixels") -> (agent, "features")
-        agent, p = self.agent, self.params
-        self.rnn_input = TensorDictModule(_Concat(), in_keys=[(agent, "features"), (agent, "observation")],
-                                          out_keys=[(agent, "rnn_input")])
-        self.gru = GRUModule(input_size=p.feature_dim + OBSERVATION_DIM, hidden_size=p.rnn_hidden,
+        super().build_inputs()  # the per-step encoder first (parameter initialisation order)
+        agent = self.agent
+        keys, size = self.memory_input_keys()
+        self.rnn_input = TensorDictModule(_Concat(), in_keys=keys, out_keys=[(agent, "rnn_input")])
+        self.gru = GRUModule(input_size=size, hidden_size=self.params.rnn_hidden,
                              in_keys=[(agent, "rnn_input"), (agent, "recurrent_state")],
                              out_keys=[(agent, "memory"), ("next", agent, "recurrent_state")])
 
@@ -97,12 +116,16 @@ class SACCNNRNNLearner(SACCNNLearner):
         keys = [(self.agent, "memory"), (self.agent, "observation")]
         return keys, keys, self.params.rnn_hidden + OBSERVATION_DIM
 
-    def input_optimizers(self):
-        parameters = [*self.encoder.parameters(), *self.gru.parameters()]
-        return {"encoder": adam(parameters, lr=self.params.encoder_lr)}
-
     def acting_modules(self):
-        return [self.encoder, self.rnn_input, self.gru]
+        return [*super().acting_modules(), self.rnn_input, self.gru]
+
+    def acting_networks(self) -> list:
+        return [*super().acting_networks(), self.gru]  # a module listed twice keeps its tensors once
+
+    def encode(self, td: TensorDictBase) -> TensorDictBase:
+        """The per-step inputs and ``(agent, "rnn_input")`` of every step of ``td`` (the memory
+        itself runs over sequences: :meth:`prepare`)."""
+        return self.rnn_input(super().encode(td))
 
     def env_transforms(self, agent: str) -> list:
         primer = self.gru.make_tensordict_primer()
@@ -134,9 +157,19 @@ class SACCNNRNNLearner(SACCNNLearner):
         with set_recurrent_mode(True):
             return self.gru(steps).get((agent, "memory"))
 
+    def remember(self, train: TensorDictBase) -> TensorDictBase:
+        """``(agent, "memory")`` of the trained steps :meth:`prepare` returned, run again from
+        their ``(agent, "rnn_input")`` (e.g. one with another graph, for the cloning loss)."""
+        agent = self.agent
+        train.set((agent, "memory"), self._memory(train, train.get((agent, "sequence_start")),
+                                                  train.get((agent, "state_before"))))
+        return train
+
     def prepare(self, batch: TensorDictBase) -> TensorDictBase:
         """The trained steps of the sampled slices with ``(agent, "memory")`` (gradient) and
-        ``("next", agent, "memory")`` (none) filled (see the module docstring)."""
+        ``("next", agent, "memory")`` (none) filled (see the module docstring); where the GRU
+        sequences of the trained steps start and the state each step starts from are kept as
+        ``(agent, "sequence_start")`` and ``(agent, "state_before")`` (for :meth:`remember`)."""
         agent, burn_in = self.agent, self.params.burn_in
         batch = batch.reshape(-1)
         n = batch.shape[0]
@@ -154,8 +187,7 @@ class SACCNNRNNLearner(SACCNNLearner):
         stored = batch.get((agent, "recurrent_state"))[:, 0]
         stored = torch.where(exact.unsqueeze(-1), torch.zeros_like(stored), stored)
 
-        self.encoder(batch)  # CNN features of every step (gradient only through the trained ones)
-        self.rnn_input(batch)
+        self.encode(batch)  # per-step inputs of every step (gradient only through the trained ones)
         with torch.no_grad():
             after = self._memory(batch.detach(), starts, stored)  # state after each step
         before = torch.cat([stored[:1], after[:-1]])  # state before each step, within a slice...
@@ -164,15 +196,33 @@ class SACCNNRNNLearner(SACCNNLearner):
         train = batch[trained]
         train_starts = trained & (starts | ~torch.cat([trained.new_zeros(1), trained[:-1]]))
         train_starts = train_starts[trained]
-        train.set((agent, "memory"), self._memory(train, train_starts, before[trained]))
+        train.set((agent, "sequence_start"), train_starts)
+        train.set((agent, "state_before"), before[trained])
+        self.remember(train)
         with torch.no_grad():
             nxt = train.get("next")
-            self.encoder(nxt)
-            self.rnn_input(nxt)
+            self.encode(nxt)
             # the next observation of a trained step follows it: the sequence of next
             # observations starts from the state after the first trained step
             nxt.set((agent, "memory"), self._memory(nxt, train_starts, after[trained]))
         return train
 
 
-__all__ = ["SACCNNRNNLearner"]
+@register_algorithm("sac_cnn_rnn")
+class SACCNNRNNLearner(RecurrentSACLearner, SACCNNLearner):
+    """SAC on a GRU memory of the CNN features and observations (see the module docstring);
+    the SAC losses train the CNN and the GRU."""
+
+    @dataclass
+    class Params(RecurrentParams, SACCNNLearner.Params):
+        pass
+
+    def memory_input_keys(self):
+        return [(self.agent, "features"), (self.agent, "observation")], self.params.feature_dim + OBSERVATION_DIM
+
+    def input_optimizers(self):
+        parameters = [*self.encoder.parameters(), *self.gru.parameters()]
+        return {"encoder": adam(parameters, lr=self.params.encoder_lr)}
+
+
+__all__ = ["RecurrentSACLearner", "RecurrentParams", "SACCNNRNNLearner", "TRAJECTORY_KEY", "SLICE_END_KEY"]
