@@ -1,18 +1,16 @@
 """The committed benchmark (results/quick) is reproducible from a fresh clone: a committed
 player replays its committed games exactly, with no training."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "quick"
-BIN = Path(sys.executable).parent
 REPLAYED = "III__sac_pebs__vs__rash__seed0"  # Table III's PEBS row, training seed 0
 
 
-def test_a_committed_player_replays_its_committed_games(tmp_path):
+@pytest.mark.slow  # pebs-eval plays 32 games
+def test_a_committed_player_replays_its_committed_games(tmp_path, run_cli):
     """The first round of the committed evaluation (one game per sub-env, the same eval seed
     and polygons) played again from the committed player gives the committed outcomes."""
     committed = json.loads((RESULTS / "eval" / REPLAYED / "eval.json").read_text())
@@ -26,8 +24,8 @@ def test_a_committed_player_replays_its_committed_games(tmp_path):
         if key in ("eval.episodes", "eval.record"):
             continue
         overrides.append(f"{key}={value}")
-    out = subprocess.run([str(BIN / "pebs-eval"), *overrides, f"eval.episodes={round_size}",
-                          f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    out = run_cli("pebs-eval", *overrides, f"eval.episodes={round_size}", f"hydra.run.dir={tmp_path}", cwd=tmp_path,
+                  timeout=600)
     assert out.returncode == 0, out.stderr[-3000:]
     replayed = json.loads((tmp_path / "eval.json").read_text())
     assert replayed["episodes_detail"] == committed["episodes_detail"][:round_size]

@@ -1,18 +1,12 @@
 """Exported players (pebs.export): every registered algorithm plays the same actions from its
 export as from its run dir, bit for bit; what a player file holds; broken files refused."""
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
-import pebs.config  # noqa: F401
-import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.baselines.learned import LearnedPlayer
-from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.export import PLAYER_FILE, export_run, read_player
@@ -20,17 +14,20 @@ from pebs.losses.base import ALGORITHMS
 from pebs.players import add_player_transforms
 from pebs.trainer import run_training
 
-BIN = Path(sys.executable).parent
+pytestmark = pytest.mark.slow  # every test needs a training (the two module fixtures), some an app in a subprocess
 
 
-def saved_run(run_dir: Path, *overrides) -> Path:
-    """A smoke run of ``overrides`` trained one epoch and checkpointed (small networks)."""
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
-        cfg = compose(config_name="train", overrides=["experiment=smoke", "train.epochs=1", "train.eval_every=0",
-                                                      "train.plots=false", "train.min_buffer=64",
-                                                      "train.updates_per_epoch=2", *overrides])
-    run_training(cfg, run_dir)
-    return run_dir
+@pytest.fixture(scope="module")
+def saved_run(smoke_config):
+    """``saved_run(run_dir, *overrides)``: ``run_dir`` once a quiet smoke run of ``overrides``
+    has trained there one epoch and checkpointed (small networks)."""
+
+    def saved_run(run_dir: Path, *overrides) -> Path:
+        run_training(smoke_config("train.epochs=1", "train.min_buffer=64", "train.updates_per_epoch=2", *overrides,
+                                  quiet=True), run_dir)
+        return run_dir
+
+    return saved_run
 
 
 class Recorded:
@@ -57,7 +54,7 @@ def actions_of(checkpoint: Path, episodes: int = 4) -> list[list[torch.Tensor]]:
 
 
 @pytest.fixture(scope="module", params=sorted(ALGORITHMS))
-def run_and_export(request, tmp_path_factory):
+def run_and_export(request, tmp_path_factory, saved_run):
     root = tmp_path_factory.mktemp(request.param)
     run = saved_run(root / "run", f"algo={request.param}")
     return request.param, run, export_run(run, root / "player")
@@ -87,7 +84,7 @@ def test_an_export_holds_only_what_acts_and_describes_itself(run_and_export):
 
 
 @pytest.fixture(scope="module")
-def pebs_export(tmp_path_factory):
+def pebs_export(tmp_path_factory, saved_run):
     root = tmp_path_factory.mktemp("pebs")
     return export_run(saved_run(root / "run"), root / "player")
 
@@ -98,13 +95,6 @@ def broken_copy(player: Path, tmp_path: Path) -> Path:
     copy = tmp_path / "copy"
     shutil.copytree(player, copy)
     return copy
-
-
-def evaluate(checkpoint, *extra, cwd):
-    return subprocess.run([str(BIN / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={checkpoint}",
-                           "evader=rash", "eval.episodes=2", "env.batch_size=2", "env.max_steps=10",
-                           "eval.progress=false", f"hydra.run.dir={cwd}", *extra],
-                          capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
 def damaged(pebs_export: Path, tmp_path: Path, damage: str) -> Path:
@@ -137,9 +127,11 @@ def test_a_broken_export_is_one_sentence(pebs_export, tmp_path, damage, resoluti
     assert message.format(p=player) in str(error.value) and "\n" not in str(error.value)
 
 
-def test_a_broken_export_on_the_command_line_exits_with_one_line(pebs_export, tmp_path):
+def test_a_broken_export_on_the_command_line_exits_with_one_line(pebs_export, tmp_path, run_cli):
     player = damaged(pebs_export, tmp_path, "altered")
-    out = evaluate(player, cwd=tmp_path)
+    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={player}", "evader=rash", "eval.episodes=2",
+                  "env.batch_size=2", "env.max_steps=10", "eval.progress=false", f"hydra.run.dir={tmp_path}",
+                  cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr[-2000:]
     assert out.stderr.strip() == (f"error: exported player '{player}': pursuer.safetensors does not match the "
                                   f"sha256 in player.json (altered or partly copied); export it again (pebs-export "
@@ -157,14 +149,12 @@ def test_a_half_written_export_is_never_a_player(pebs_export, tmp_path):
             LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(path))
 
 
-def test_pebs_export_cli_writes_a_player_and_refuses_to_export_one(pebs_export, tmp_path):
+def test_pebs_export_cli_writes_a_player_and_refuses_to_export_one(pebs_export, tmp_path, run_cli):
     run = pebs_export.parent / "run"
-    out = subprocess.run([str(BIN / "pebs-export"), str(run), "--out", str(tmp_path / "p")], capture_output=True,
-                         text=True, timeout=300)
+    out = run_cli("pebs-export", str(run), "--out", str(tmp_path / "p"))
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith(f"wrote {tmp_path / 'p'} (evader sac_pebs, pursuer sac_pebs; epoch 1")
-    again = subprocess.run([str(BIN / "pebs-export"), str(tmp_path / "p")], capture_output=True, text=True,
-                           timeout=300)
+    again = run_cli("pebs-export", str(tmp_path / "p"))
     assert again.returncode == 2 and "is already an exported player" in again.stderr
 
 

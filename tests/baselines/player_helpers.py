@@ -1,7 +1,10 @@
-"""Helpers shared by the scripted-player tests: hand-made banks, observations, the env's step."""
+"""Helpers shared by the scripted-player tests: hand-made banks, observations, the env's step,
+a player built from its config."""
+import hydra
 import numpy as np
 import shapely
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from pebs.config import EnvConfig
@@ -37,3 +40,11 @@ def env_move(vertices, position, action, step_length=V):
     """The env's step for a float32 action ``[-1, 1]^2``."""
     target = (np.asarray(action, dtype=np.float64) + 1.0) * 0.5
     return np.array(move_point(vertices, float(position[0]), float(position[1]), target[0], target[1], step_length))
+
+
+def instantiate_player(cfg, side, name, env):
+    """The player that ``cfg``'s ``side`` group (composed from ``+<side>=<name>``) builds through
+    Hydra for ``env``, as the apps build it."""
+    params = OmegaConf.to_container(cfg[side], resolve=True)
+    assert params.pop("name") == name
+    return hydra.utils.instantiate(params, agent=side, bank=env.bank, env_config=env.config, seed=0, _convert_="all")

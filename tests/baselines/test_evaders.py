@@ -5,14 +5,9 @@ Rollouts use the real env; scripted scenarios apply the env's own step rule
 """
 from __future__ import annotations
 
-from pathlib import Path
-
-import hydra
 import numpy as np
 import pytest
-from player_helpers import COMB, V, env_move, hand_bank, observe
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
+from player_helpers import COMB, V, env_move, hand_bank, instantiate_player, observe
 
 from pebs.baselines.evaders import GreedyEvader, RandomEvader, RashEvader
 from pebs.baselines.scripted import EVADERS, RootedTree, make_player
@@ -21,7 +16,6 @@ from pebs.envs.dynamics import move_point
 from pebs.envs.geodesic import PolygonPaths
 from pebs.envs.pursuit_evasion import make_env
 
-CONF = Path(__file__).resolve().parents[2] / "conf"
 # float32 observations and actions: a player told to stay may drift this much
 STILL = 1e-6
 
@@ -64,6 +58,7 @@ def test_static_evader_never_moves():
         assert np.all(moved[~done] <= STILL)
 
 
+@pytest.mark.slow  # full games
 def test_rash_evader_does_not_move_while_hidden_and_flees_when_seen():
     env = small_env()
     config = env.base_env.config
@@ -113,6 +108,7 @@ def test_rash_evader_runs_down_the_tree_away_from_the_pursuer():
         assert np.hypot(*(env_move(paths.vertices, evader, td["evader", "action"][0].numpy()) - evader)) <= STILL
 
 
+@pytest.mark.slow  # long rollouts
 def test_greedy_evader_step_is_best_against_the_pursuers_best_reply():
     env = small_env(full_visibility=True)
     config = env.base_env.config
@@ -154,6 +150,7 @@ def test_greedy_evader_ties_go_out_of_the_pursuers_sight():
     assert np.hypot(*(end - evader)) > 0.25 * V
 
 
+@pytest.mark.slow  # long rollouts
 def test_random_evader_is_deterministic_per_seed_and_walks():
     def positions(seed):
         env = small_env()
@@ -169,14 +166,10 @@ def test_random_evader_is_deterministic_per_seed_and_walks():
 
 
 @pytest.mark.parametrize("name", sorted(EVADERS))
-def test_evader_configs_instantiate_their_player(name):
+def test_evader_configs_instantiate_their_player(name, compose_config):
     env = small_env(transform=False, full_visibility=True)
-    with initialize_config_dir(config_dir=str(CONF), version_base=None):
-        cfg = compose(overrides=[f"+evader={name}"])
-    params = OmegaConf.to_container(cfg.evader, resolve=True)
-    assert params.pop("name") == name
-    player = hydra.utils.instantiate(params, agent="evader", bank=env.bank, env_config=env.config, seed=0,
-                                     _convert_="all")
+    cfg = compose_config(f"+evader={name}")
+    player = instantiate_player(cfg, "evader", name, env)
     assert type(player) is EVADERS[name]
     for key, value in vars(player.params).items():
         assert cfg.evader[key] == value

@@ -128,6 +128,7 @@ def test_planner_reads_only_its_own_information():
     assert not torch.equal(actions(emptier), base)
 
 
+@pytest.mark.slow  # full games of the planner and RLS
 def test_planner_finds_static_evaders_faster_than_rls():
     results = {}
     for name in ("planner", "rls"):
@@ -140,6 +141,7 @@ def test_planner_finds_static_evaders_faster_than_rls():
     assert sum(s for _, s in results["planner"]) < sum(s for _, s in results["rls"]), results
 
 
+@pytest.mark.slow  # long rollouts
 def test_planner_is_seeded():
     def trajectory(seed, randomisation):
         env = small_env(seed=6)

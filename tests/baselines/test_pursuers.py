@@ -10,26 +10,22 @@ import math
 import shutil
 from pathlib import Path
 
-import hydra
 import numpy as np
 import pytest
-from player_helpers import COMB, V, env_move, hand_bank, observe
+from player_helpers import COMB, V, env_move, hand_bank, instantiate_player, observe
 import shapely
 import torch
-from hydra import compose, initialize_config_dir
-from omegaconf import OmegaConf
 from scipy.stats import chisquare
 from tensordict.nn import TensorDictSequential
 
 from pebs.baselines.pursuers import GreedyPursuer, RandomPursuer, RLSPursuer
 from pebs.baselines.scripted import CORNER_OFFSET, EVADERS, PURSUERS, PolygonCache, RootedTree, make_player
+from pebs.cli.common import CONFIG_PATH
 from pebs.config import EnvConfig
 from pebs.envs.dynamics import move_point
 from pebs.envs.geodesic import PolygonPaths
 from pebs.envs.geometry import point_in_polygon
 from pebs.envs.pursuit_evasion import make_env
-
-CONF = Path(__file__).resolve().parents[2] / "conf"
 
 U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])
 
@@ -90,6 +86,7 @@ def test_rooted_tree_leaf_counts_match_the_dual_tree():
                                                for c in tree.children[t])
 
 
+@pytest.mark.slow  # 8000 draws
 def test_target_leaf_is_uniform_over_the_other_leaves():
     env = small_env(n_vertices=40, n_reflex=8, transform=False)
     player = RLSPursuer("pursuer", env.bank, env.config)
@@ -146,6 +143,7 @@ def test_search_walks_leaf_to_leaf_at_full_speed():
         assert steps <= math.ceil(walk / V) + 2, (root, target, steps, walk / V)
 
 
+@pytest.mark.slow  # full games
 def test_rls_captures_a_static_evader_in_small_polygons():
     env = small_env()
     config = env.base_env.config
@@ -260,6 +258,7 @@ def test_full_visibility_rls_reacts_to_its_line_of_sight_only(sight, chases):
     assert player._memory[0].mode == "chase"
 
 
+@pytest.mark.slow  # long rollouts
 def test_rls_is_deterministic_per_seed_with_the_calibrated_rules():
     env = small_env()
     logs = []
@@ -308,6 +307,7 @@ def test_full_visibility_players_refuse_partial_visibility():
         make_player("evader", "greedy", env.bank, env.config)
 
 
+@pytest.mark.slow  # long rollouts
 def test_random_pursuer_is_deterministic_per_seed_and_keeps_its_targets():
     def actions(seed):
         env = small_env()
@@ -364,31 +364,22 @@ def test_players_are_tensordict_policies():
     assert env.action_spec.is_in(td.select(("pursuer", "action"), ("evader", "action")))
 
 
-def _instantiate(group, name, env, config_dir=CONF):
-    with initialize_config_dir(config_dir=str(config_dir), version_base=None):
-        cfg = compose(overrides=[f"+{group}={name}"])
-    params = OmegaConf.to_container(cfg[group], resolve=True)
-    assert params.pop("name") == name
-    return hydra.utils.instantiate(params, agent=group, bank=env.bank, env_config=env.config, seed=0,
-                                   _convert_="all"), cfg[group]
-
-
 @pytest.mark.parametrize("name", sorted(PURSUERS))
-def test_pursuer_configs_instantiate_their_player(name):
+def test_pursuer_configs_instantiate_their_player(name, compose_config):
     env = small_env(transform=False, full_visibility=True)
-    player, cfg = _instantiate("pursuer", name, env)
+    cfg = compose_config(f"+pursuer={name}")
+    player = instantiate_player(cfg, "pursuer", name, env)
     assert type(player) is PURSUERS[name]
     for key, value in vars(player.params).items():
-        assert cfg[key] == value
+        assert cfg.pursuer[key] == value
 
 
-def test_misspelt_config_key_fails_at_composition(tmp_path):
-    shutil.copytree(CONF / "pursuer", tmp_path / "pursuer")
+def test_misspelt_config_key_fails_at_composition(tmp_path, compose_config):
+    shutil.copytree(Path(CONFIG_PATH) / "pursuer", tmp_path / "pursuer")
     with open(tmp_path / "pursuer" / "rls.yaml", "a") as f:
         f.write("n_headingz: 8\n")
     with pytest.raises(Exception, match="n_headingz"):
-        with initialize_config_dir(config_dir=str(tmp_path), version_base=None):
-            compose(overrides=["+pursuer=rls"])
+        compose_config("+pursuer=rls", config_dir=tmp_path)
 
 
 def test_corner_targets_sit_just_inside_w():

@@ -1,30 +1,33 @@
 """pebs-eval as a user types it: bad names and values, determinism, one W&B run per job."""
 import json
 
-from test_cli_env import run
+import pytest
 
 from pebs.cli.eval import wandb_run
 
 
-def test_unknown_player_lists_the_valid_names(tmp_path):
-    out = run("pebs-eval", "pursuer=lion", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+@pytest.mark.slow  # an app in a subprocess
+def test_unknown_player_lists_the_valid_names(tmp_path, run_cli):
+    out = run_cli("pebs-eval", "pursuer=lion", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode != 0
     assert "lion" in out.stderr and "rls" in out.stderr and "greedy" in out.stderr
     assert "Traceback" not in out.stderr
 
 
-def test_non_positive_episodes_is_a_clear_error(tmp_path):
-    out = run("pebs-eval", "eval.episodes=0", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+@pytest.mark.slow  # an app in a subprocess
+def test_non_positive_episodes_is_a_clear_error(tmp_path, run_cli):
+    out = run_cli("pebs-eval", "eval.episodes=0", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2
     assert out.stderr.strip() == "error: eval.episodes=0 must be a positive number of episodes"
 
 
-def test_same_seed_same_numbers(tmp_path):
+@pytest.mark.slow  # an app in a subprocess
+def test_same_seed_same_numbers(tmp_path, run_cli):
     results = []
     for k in range(2):
-        out = run("pebs-eval", "pursuer=random", "evader=static", "eval.episodes=6", "env.batch_size=3",
-                  "eval.progress=false", f"eval.out={tmp_path}/r{k}.json", f"hydra.run.dir={tmp_path}/{k}",
-                  cwd=tmp_path)
+        out = run_cli("pebs-eval", "pursuer=random", "evader=static", "eval.episodes=6", "env.batch_size=3",
+                      "eval.progress=false", f"eval.out={tmp_path}/r{k}.json", f"hydra.run.dir={tmp_path}/{k}",
+                      cwd=tmp_path)
         assert out.returncode == 0, out.stderr
         results.append(json.loads((tmp_path / f"r{k}.json").read_text()))
     assert results[0]["episodes_detail"] == results[1]["episodes_detail"]
@@ -32,6 +35,7 @@ def test_same_seed_same_numbers(tmp_path):
         assert results[0][key] == results[1][key]
 
 
+@pytest.mark.slow  # starts W&B twice
 def test_each_job_gets_its_own_wandb_run(tmp_path):
     import wandb
     from omegaconf import OmegaConf
@@ -48,18 +52,20 @@ def test_each_job_gets_its_own_wandb_run(tmp_path):
     assert ids[0] != ids[1]
 
 
-def test_missing_checkpoint_is_one_sentence(tmp_path):
-    out = run("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path}/nope", f"hydra.run.dir={tmp_path}",
-              cwd=tmp_path)
+@pytest.mark.slow  # an app in a subprocess
+def test_missing_checkpoint_is_one_sentence(tmp_path, run_cli):
+    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path}/nope", f"hydra.run.dir={tmp_path}",
+                  cwd=tmp_path)
     assert out.returncode == 2
     assert out.stderr.strip().startswith("error: checkpoint") and "nope" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
 
 
-def test_a_seed_sweep_pools_each_match_up_beside_the_papers_numbers(tmp_path):
-    out = run("pebs-eval", "-m", "pursuer=rls", "evader=static", "eval.seed=0,1", "eval.episodes=3",
-              "env.batch_size=3", "env.pool_size=3", "eval.progress=false", "eval.paper_table=I",
-              f"hydra.sweep.dir={tmp_path}/sweep", cwd=tmp_path)
+@pytest.mark.slow  # an app in a subprocess
+def test_a_seed_sweep_pools_each_match_up_beside_the_papers_numbers(tmp_path, run_cli):
+    out = run_cli("pebs-eval", "-m", "pursuer=rls", "evader=static", "eval.seed=0,1", "eval.episodes=3",
+                  "env.batch_size=3", "env.pool_size=3", "eval.progress=false", "eval.paper_table=I",
+                  f"hydra.sweep.dir={tmp_path}/sweep", cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     pooled = json.loads((tmp_path / "sweep" / "pooled.json").read_text())
     assert len(pooled) == 1 and pooled[0]["episodes"] == 6 and pooled[0]["seeds"] == [0, 1]
@@ -71,8 +77,9 @@ def test_a_seed_sweep_pools_each_match_up_beside_the_papers_numbers(tmp_path):
     assert row.endswith("| 6 | 0, 1 | 0.3 (0.2) | 1.0 (0.0) |")  # the paper's Table I RLS vs static
 
 
-def test_unknown_paper_table_is_one_sentence(tmp_path):
-    out = run("pebs-eval", "eval.paper_table=V", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+@pytest.mark.slow  # an app in a subprocess
+def test_unknown_paper_table_is_one_sentence(tmp_path, run_cli):
+    out = run_cli("pebs-eval", "eval.paper_table=V", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2
     assert out.stderr.strip() == "error: eval.paper_table='V' is not a table of the paper; use one of I, II, III, IV or null."
 

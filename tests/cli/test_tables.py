@@ -4,29 +4,24 @@ import csv
 import json
 import shutil
 import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-BIN = Path(sys.executable).parent
 METHODS = ["sac_mlp", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "maddpg", "sac_pebs",
            "sac_pebs_two_step"]
-
-
-def run(*args, cwd, timeout=900):
-    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=timeout, cwd=cwd)
+TABLE_TIMEOUT_S = 900  # seconds a smoke table may take (it trains every method)
 
 
 @pytest.fixture(scope="module")
-def table_run(tmp_path_factory):
+def table_run(tmp_path_factory, run_cli):
     directory = tmp_path_factory.mktemp("tables") / "III_smoke"
-    out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
-              f"results={directory.parent / 'results'}", cwd=directory.parent)
+    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
+                  f"results={directory.parent / 'results'}", cwd=directory.parent, timeout=TABLE_TIMEOUT_S)
     assert out.returncode == 0, out.stderr[-3000:]
     return directory, out
 
 
+@pytest.mark.slow  # an app that trains, in a subprocess
 def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
     directory, out = table_run
     for method in METHODS:
@@ -45,6 +40,7 @@ def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
     assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
 
 
+@pytest.mark.slow  # an app that trains, in a subprocess
 def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_run):
     directory, _ = table_run
     results = directory.parent / "results"
@@ -66,31 +62,34 @@ def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_ru
     assert not list(results.rglob("checkpoints")) and not list(results.rglob(".*.tmp"))
 
 
-def test_a_fresh_run_dir_takes_the_published_work_and_trains_nothing(table_run, tmp_path):
+@pytest.mark.slow  # an app that trains, in a subprocess
+def test_a_fresh_run_dir_takes_the_published_work_and_trains_nothing(table_run, tmp_path, run_cli):
     """What a clone of the repository does: the results folder holds the players and the
     evaluations, so the same command in a new run dir retrains and re-evaluates nothing."""
     directory, _ = table_run
     fresh = tmp_path / "III_smoke"
-    out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={fresh}",
-              f"results={directory.parent / 'results'}", cwd=tmp_path)
+    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={fresh}",
+                  f"results={directory.parent / 'results'}", cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
     assert out.returncode == 0, out.stderr[-3000:]
     assert "launching" not in out.stdout and not (fresh / "train").exists()
     assert all(f"{m}_seed0: taken from" in out.stdout for m in METHODS)
     assert (fresh / "table_III.md").read_text() == (directory / "table_III.md").read_text()
 
 
-def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_run, tmp_path):
+@pytest.mark.slow  # an app that trains, in a subprocess
+def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_run, tmp_path, run_cli):
     directory, _ = table_run
     broken = directory / "eval" / "III__sac_mlp__vs__rash__seed0" / "eval.json"
     broken.write_text('{"episodes": 4')
-    out = run("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
-              cwd=directory.parent)
+    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
+                  cwd=directory.parent, timeout=TABLE_TIMEOUT_S)
     assert out.returncode == 0, out.stderr[-3000:]
     assert all(f"train {m}_seed0: found finished, skipped" in out.stdout for m in METHODS)
     assert "eval: launching 1 job(s) (basic): III__sac_mlp__vs__rash__seed0" in out.stdout
     assert json.loads(broken.read_text())["episodes"] == 4
 
 
+@pytest.mark.slow  # an app in a subprocess
 @pytest.mark.parametrize("args, message", [
     (["table=V"], "error: unknown table 'V'; known tables: I, II, III, IV, crossplay, or all for every one."),
     (["phases=[train,test]", "table=III", "scale=smoke", "methods=[sac_mlp]"],
@@ -100,15 +99,16 @@ def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_
     (["table=IV", "map_set=nowhere"], "error: Table IV plays on the imported Gibson maps, but nowhere holds no map "
                                       "set; run `pebs-maps source=gibson out=nowhere` first (or set map_set=DIR)."),
 ])
-def test_bad_input_is_one_sentence(args, message, tmp_path):
-    out = run("pebs-tables", *args, f"hydra.run.dir={tmp_path}", cwd=tmp_path, timeout=120)
+def test_bad_input_is_one_sentence(args, message, tmp_path, run_cli):
+    out = run_cli("pebs-tables", *args, f"hydra.run.dir={tmp_path}", cwd=tmp_path, timeout=120)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip() == message
 
 
-def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_path):
+@pytest.mark.slow  # an app that trains, in a subprocess
+def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_path, run_cli):
     directory, _ = table_run
-    out = run("pebs-report", str(directory), "--out", str(tmp_path / "report.html"), cwd=tmp_path, timeout=300)
+    out = run_cli("pebs-report", str(directory), "--out", str(tmp_path / "report.html"), cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
@@ -123,18 +123,19 @@ def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_
     assert "evaluated at commit" in dom
 
 
-def test_report_of_a_missing_folder_is_one_sentence(tmp_path):
-    out = run("pebs-report", str(tmp_path / "nothing"), cwd=tmp_path, timeout=120)
+def test_report_of_a_missing_folder_is_one_sentence(tmp_path, run_cli):
+    out = run_cli("pebs-report", str(tmp_path / "nothing"), cwd=tmp_path, timeout=120)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip().startswith(f"error: '{tmp_path / 'nothing'}' is not a directory")
 
 
-def test_the_runner_submits_its_jobs_through_submitit(tmp_path):
+@pytest.mark.slow  # an app that trains, in a subprocess
+def test_the_runner_submits_its_jobs_through_submitit(tmp_path, run_cli):
     """The path a Slurm user takes (launcher=submitit_slurm), on submitit's local executor:
     every job pickled, submitted and logged apart, and the table filled."""
     directory = tmp_path / "III_smoke"
-    out = run("pebs-tables", "table=III", "scale=smoke", "methods=[sac_mlp]", "launcher=submitit_local",
-              f"hydra.run.dir={directory}", cwd=tmp_path, timeout=900)
+    out = run_cli("pebs-tables", "table=III", "scale=smoke", "methods=[sac_mlp]", "launcher=submitit_local",
+                  f"hydra.run.dir={directory}", cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
     assert out.returncode == 0, out.stderr[-3000:]
     rows = list(csv.DictReader((directory / "table_III.csv").open()))
     assert [r["pursuer"] for r in rows] == ["rls", "planner", "sac_mlp"] and all(r["SR mean"] for r in rows)

@@ -99,6 +99,7 @@ def hidden_opponent_always_near_contaminated(env, steps, generator):
     return checks
 
 
+@pytest.mark.slow  # long rollouts
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 1000), n_reflex=st.integers(5, 20), resolution=st.sampled_from([64, 128]))
 def test_contaminated_region_is_conservative_over_long_rollouts(seed, n_reflex, resolution):
@@ -107,6 +108,7 @@ def test_contaminated_region_is_conservative_over_long_rollouts(seed, n_reflex, 
     assert checks > 500
 
 
+@pytest.mark.slow  # 200 steps of 32 games
 def test_players_never_leave_w_and_step_at_most_v():
     env = small_env(batch_size=32)
     base = env.base_env
@@ -223,6 +225,7 @@ def test_partial_reset_keeps_the_other_envs():
     assert (base._polygon_index[keep] == index_before[keep]).all()
 
 
+@pytest.mark.slow  # long rollouts
 def test_same_seed_same_games_and_disjoint_streams():
     def play(seed):
         env = small_env(seed=seed)

@@ -3,8 +3,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -381,16 +379,14 @@ def test_load_map_set_errors_name_the_directory(map_set, damage):
 # --------------------------------------------------------------------------------------
 
 
-def test_maps_yaml_matches_the_schema_and_the_import_defaults():
+def test_maps_yaml_matches_the_schema_and_the_import_defaults(compose_config):
     from dataclasses import asdict
 
-    from hydra import compose, initialize_config_dir
     from omegaconf import OmegaConf
 
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base=None):
-        cfg = compose("maps", overrides=["out=somewhere"])
-        with pytest.raises(Exception, match="outt"):
-            compose("maps", overrides=["outt=somewhere"])
+    cfg = compose_config("out=somewhere", config_name="maps")
+    with pytest.raises(Exception, match="outt"):
+        compose_config("outt=somewhere", config_name="maps")
     values = OmegaConf.to_container(cfg)
     for key, default in asdict(ImportSettings()).items():
         assert values[key] == (list(default) if isinstance(default, tuple) else default), key
@@ -425,20 +421,15 @@ def test_run_maps_imports_a_folder(tmp_path):
     assert [m.name for m in report.maps] == ["a"] and [d.name for d in report.discarded] == ["b"]
 
 
-def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, "-m", "pebs.cli.maps", *args], cwd=cwd, capture_output=True, text=True, timeout=120
-    )
-
-
-def test_cli_single_plan_and_bad_file(tmp_path):
+@pytest.mark.slow  # an app in a subprocess
+def test_cli_single_plan_and_bad_file(tmp_path, run_cli):
     plan = write_png(tmp_path / "house.png", house()[0])
-    ok = _cli("source=image", f"path={plan}", f"out={tmp_path / 'maps'}", cwd=tmp_path)
+    ok = run_cli("pebs-maps", "source=image", f"path={plan}", f"out={tmp_path / 'maps'}", cwd=tmp_path, timeout=120)
     assert ok.returncode == 0, ok.stderr
     assert load_map_set(tmp_path / "maps")[0][0] == "house"
     assert not (tmp_path / "outputs").exists()  # Hydra writes no run folder
     blank = write_png(tmp_path / "blank.png", np.full((64, 64), 255, np.uint8))
-    bad = _cli("source=image", f"path={blank}", f"out={tmp_path / 'bad'}", cwd=tmp_path)
+    bad = run_cli("pebs-maps", "source=image", f"path={blank}", f"out={tmp_path / 'bad'}", cwd=tmp_path, timeout=120)
     assert bad.returncode != 0
     assert_one_sentence(bad.stderr.strip(), "blank.png")
 

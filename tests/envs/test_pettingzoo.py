@@ -162,6 +162,7 @@ def test_human_mode_draws_the_picture_in_a_figure(monkeypatch):
     assert not plt.fignum_exists(figure.number)
 
 
+@pytest.mark.slow  # two games of the committed player
 def test_a_learned_player_acts_from_the_env_reproducibly_leaving_torchs_stream_alone():
     env = parallel_env(**SMALL_GAME)
     actions = []

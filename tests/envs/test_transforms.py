@@ -1,5 +1,6 @@
 """The image transform: channels, the numba/torch backends pinned together, replay rendering."""
 import numpy as np
+import pytest
 import torch
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 
@@ -85,6 +86,7 @@ def rollout_step(env, td):
     return env.step(td)["next"]
 
 
+@pytest.mark.slow  # rollouts through TorchRL's generic path
 def test_image_env_partial_reset_equals_torchrl_generic_merge():
     # ImageEnv's shortcuts (step, maybe_reset, partial-reset merge) must give what TorchRL's
     # generic TransformedEnv gives
@@ -95,6 +97,7 @@ def test_image_env_partial_reset_equals_torchrl_generic_merge():
     _assert_same_rollouts(fast, generic)
 
 
+@pytest.mark.slow  # rollouts through TorchRL's generic path
 def test_image_env_with_an_appended_transform_takes_torchrl_path_and_agrees():
     from torchrl.envs import Compose, StepCounter, TransformedEnv
 

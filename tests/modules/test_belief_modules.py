@@ -225,6 +225,7 @@ def test_belief_image_loss_is_mean_binary_cross_entropy():
     assert belief_image_loss(target.float(), target) == 0
 
 
+@pytest.mark.slow  # an optimisation
 def test_encoder_decoder_renderer_fit_a_rectangle():
     """A few Adam steps on one fixed image: the rendered belief matches its contaminated channel."""
     torch.manual_seed(0)

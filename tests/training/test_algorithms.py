@@ -2,17 +2,13 @@
 trip, and pebs-eval loading it without ``algo=`` or ``env.resolution=``. A new algorithm is
 tested by being registered."""
 import json
-import subprocess
-import sys
 from dataclasses import fields
+from functools import partial
 from pathlib import Path
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
-import pebs.config  # noqa: F401
-import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH
 from pebs.baselines.learned import LearnedPlayer, learner_from_checkpoint
 from pebs.baselines.scripted import make_player
@@ -23,13 +19,11 @@ from pebs.players import add_player_transforms
 from pebs.trainer import Trainer, run_training
 from training_helpers import assert_same_training_state
 
-BIN = Path(sys.executable).parent
 
-
-def config(*overrides):
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
-        return compose(config_name="train", overrides=["experiment=smoke", "train.epochs=2", "train.eval_every=0",
-                                                       "train.plots=false", *overrides])
+@pytest.fixture(scope="module")
+def config(smoke_config):
+    """The quiet smoke preset for 2 epochs, then the test's overrides."""
+    return partial(smoke_config, "train.epochs=2", quiet=True)
 
 
 def test_every_conf_algo_file_is_a_registered_algorithm():
@@ -47,8 +41,9 @@ def small(name):
     return [f"algo.{k}={v}" for k, v in SMALL.items() if k in keys]
 
 
+@pytest.mark.slow  # a training
 @pytest.mark.parametrize("name", sorted(ALGORITHMS))
-def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path):
+def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path, config):
     run_dir = tmp_path / "run"
     overrides = [f"algo={name}", "train.expert_share=0.25", "algo.imitation_weight=1", *small(name)]
     trainer = run_training(config(*overrides), run_dir)
@@ -80,7 +75,8 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path):
     assert len(episodes) == 2
 
 
-def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path):
+@pytest.mark.slow  # a training
+def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path, config):
     cfg = config("pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8",
                  "+pursuer.params.feature_dim=16")
     trainer = run_training(cfg, tmp_path)
@@ -94,7 +90,8 @@ def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path):
     assert meta["commit"] is None or len(meta["commit"]) >= 40
 
 
-def test_a_frozen_side_is_saved_with_the_run(tmp_path):
+@pytest.mark.slow  # a training
+def test_a_frozen_side_is_saved_with_the_run(tmp_path, config):
     first = run_training(config("algo=sac_mlp"), tmp_path / "first")
     second = run_training(config("algo=sac_mlp", f"evader.checkpoint={tmp_path / 'first'}", "evader.frozen=true"),
                           tmp_path / "second")
@@ -107,8 +104,9 @@ def test_a_frozen_side_is_saved_with_the_run(tmp_path):
         assert torch.equal(a, b), key
 
 
+@pytest.mark.slow  # a training
 @pytest.mark.parametrize("name", sorted(ALGORITHMS))
-def test_algorithm_trains_with_full_visibility(name, tmp_path):
+def test_algorithm_trains_with_full_visibility(name, tmp_path, config):
     """Table I's learned rows train with env.full_visibility=true (the region is the revealed disk)."""
     trainer = Trainer(config(f"algo={name}", "env.full_visibility=true", *small(name)), tmp_path)
     collector = trainer.make_collector()
@@ -121,11 +119,8 @@ def test_algorithm_trains_with_full_visibility(name, tmp_path):
     assert updates and all(torch.isfinite(torch.tensor(v)) for u in updates for v in u.values())
 
 
-def run_cli(*args, cwd):
-    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=300, cwd=cwd)
-
-
-def test_unknown_algorithm_on_a_side_lists_the_registered_ones(tmp_path):
+@pytest.mark.slow  # an app in a subprocess
+def test_unknown_algorithm_on_a_side_lists_the_registered_ones(tmp_path, run_cli):
     out = run_cli("pebs-train", "experiment=smoke", "pursuer.algo=sac_foo", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.strip() == ("error: unknown algorithm 'sac_foo'; registered algorithms: "
@@ -134,21 +129,24 @@ def test_unknown_algorithm_on_a_side_lists_the_registered_ones(tmp_path):
     assert group.returncode != 0 and "sac_mlp_lidar" in group.stderr and "Traceback" not in group.stderr
 
 
-def test_an_algorithm_on_a_scripted_side_is_an_error_naming_the_side(tmp_path):
+@pytest.mark.slow  # an app in a subprocess
+def test_an_algorithm_on_a_scripted_side_is_an_error_naming_the_side(tmp_path, run_cli):
     out = run_cli("pebs-train", "experiment=smoke", "pursuer=rls", "pursuer.algo=sac_cnn",
                   f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert "pursuer.algo" in out.stderr
 
 
-def test_unknown_parameter_of_a_side_is_one_sentence(tmp_path):
+@pytest.mark.slow  # an app in a subprocess
+def test_unknown_parameter_of_a_side_is_one_sentence(tmp_path, run_cli):
     out = run_cli("pebs-train", "experiment=smoke", "pursuer.algo=sac_mlp", "+pursuer.params.n_rays=8",
                   f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.startswith("error: unknown parameter(s) n_rays for algorithm 'sac_mlp'; valid parameters: ")
 
 
-def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path):
+@pytest.mark.slow  # a training
+def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path, config, run_cli):
     trainer = run_training(config("algo=sac_mlp"), tmp_path / "run")
     manifest = sorted((tmp_path / "run" / "checkpoints").glob("epoch*/manifest.json"))[-1]
     # a resolution the user set that the checkpoint contradicts names both

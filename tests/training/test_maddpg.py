@@ -1,23 +1,18 @@
 """maddpg: centralised critics that read the true state and the opponent's action,
 decentralised actors that read neither, noise only while collecting, and an evaluation
 player built without critics."""
-import subprocess
-import sys
-from pathlib import Path
+from functools import partial
 
+import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-import pebs.players  # noqa: F401  (schemas)
 from pebs.baselines.learned import LearnedPlayer
-from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
 from pebs.trainer import run_training
 
-BIN = Path(sys.executable).parent
 AGENTS = ("pursuer", "evader")
 
 
@@ -75,14 +70,15 @@ def test_noise_explores_while_collecting_anneals_and_is_off_in_the_policy():
     assert abs(float(maddpg.noise["evader"].sigma) - 0.1) < 1e-6
 
 
-def config(*overrides):
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
-        return compose(config_name="train", overrides=["experiment=smoke", "train.epochs=2", "train.eval_every=0",
-                                                       "train.plots=false", "algo=maddpg", "algo.encoder_channels=8",
-                                                       "algo.feature_dim=16", *overrides])
+@pytest.fixture(scope="module")
+def config(smoke_config):
+    """The quiet smoke preset for 2 epochs of a small maddpg, then the test's overrides."""
+    return partial(smoke_config, "train.epochs=2", "algo=maddpg", "algo.encoder_channels=8", "algo.feature_dim=16",
+                   quiet=True)
 
 
-def test_evaluation_builds_the_actors_alone(tmp_path):
+@pytest.mark.slow  # a training
+def test_evaluation_builds_the_actors_alone(tmp_path, config):
     trainer = run_training(config(), tmp_path)
     assert list(trainer.learners) == ["pursuer+evader"] and trainer.sides["pursuer"] is trainer.sides["evader"]
     sigma = float(trainer.sides["pursuer"].noise["pursuer"].sigma)
@@ -94,9 +90,10 @@ def test_evaluation_builds_the_actors_alone(tmp_path):
     assert not {"state", ("pursuer", "observation"), ("pursuer", "action")} & set(player.in_keys)
 
 
-def test_maddpg_with_one_learned_side_says_it_trains_both(tmp_path):
-    out = subprocess.run([str(BIN / "pebs-train"), "experiment=smoke", "algo=maddpg", "pursuer=rls",
-                          f"hydra.run.dir={tmp_path}"], capture_output=True, text=True, timeout=300, cwd=tmp_path)
+@pytest.mark.slow  # an app in a subprocess
+def test_maddpg_with_one_learned_side_says_it_trains_both(tmp_path, run_cli):
+    out = run_cli("pebs-train", "experiment=smoke", "algo=maddpg", "pursuer=rls", f"hydra.run.dir={tmp_path}",
+                  cwd=tmp_path)
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert out.stderr.strip() == ("error: algorithm 'maddpg' trains both players; set pursuer=learned and "
                                   "evader=learned, both with maddpg.")

@@ -1,20 +1,15 @@
 """sac_cnn_rnn: slices within one episode, a hidden state that resets at is_init in collection
 and in pebs-eval, memory of the past (not of the future), and replay memory equal to the
 memory the policy acted with."""
-import subprocess
-import sys
-from pathlib import Path
+from functools import partial
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-import pebs.players  # noqa: F401  (schemas)
 from pebs.baselines.learned import LearnedPlayer
 from pebs.baselines.scripted import make_player
-from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
@@ -24,13 +19,12 @@ from pebs.trainer import Trainer, run_training
 
 SMALL = ["algo=sac_cnn_rnn", "algo.encoder_channels=8", "algo.feature_dim=16", "algo.rnn_hidden=16",
          "algo.sequence_length=6", "algo.burn_in=2"]
-BIN = Path(sys.executable).parent
 
 
-def config(*overrides):
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
-        return compose(config_name="train", overrides=["experiment=smoke", "train.eval_every=0", "train.plots=false",
-                                                       *SMALL, *overrides])
+@pytest.fixture(scope="module")
+def config(smoke_config):
+    """The quiet smoke preset with a small sac_cnn_rnn, then the test's overrides."""
+    return partial(smoke_config, *SMALL, quiet=True)
 
 
 def learner(**params):
@@ -41,7 +35,7 @@ def learner(**params):
 
 
 @pytest.fixture(scope="module")
-def collected(tmp_path_factory):
+def collected(tmp_path_factory, config):
     """A trainer after 4 epochs of collection (partial resets every ~20 steps), and the data."""
     trainer = Trainer(config(), tmp_path_factory.mktemp("rnn"))
     collector = trainer.make_collector()
@@ -57,6 +51,7 @@ def collected(tmp_path_factory):
     trainer.close()
 
 
+@pytest.mark.slow  # collects 4 epochs
 def test_hidden_state_is_zero_at_every_is_init_in_collection(collected):
     _, data = collected
     first = data["is_init"].squeeze(-1)
@@ -70,6 +65,7 @@ def test_hidden_state_is_zero_at_every_is_init_in_collection(collected):
         assert torch.equal(state[:, 1:][~first[:, 1:]], nxt[:, :-1][~first[:, 1:]])
 
 
+@pytest.mark.slow  # collects 4 epochs
 def test_sampled_slices_never_span_two_episodes(collected):
     trainer, _ = collected
     buffer, agent_learner = trainer.buffers["pursuer"], trainer.learners["pursuer"]
@@ -151,7 +147,8 @@ def test_replay_memory_equals_the_memory_the_policy_acted_with():
         torch.testing.assert_close(train["next", agent, "memory"], memory[shifted], rtol=0, atol=1e-5)
 
 
-def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_path):
+@pytest.mark.slow  # a training
+def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_path, config):
     run_training(config("train.epochs=2"), tmp_path / "run")
     env = make_env(batch_size=3, pool_size=3, resolution=64, n_vertices=20, n_reflex=5, split="test",
                    polygon_order="sequential", max_steps=20)
@@ -188,11 +185,8 @@ def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_pa
     assert bool(moved[::3].all()) and not bool(moved[1::3].any()) and not bool(moved[2::3].any())
 
 
-def run_cli(*args, cwd):
-    return subprocess.run([str(BIN / args[0]), *args[1:]], capture_output=True, text=True, timeout=300, cwd=cwd)
-
-
-def test_bad_sequence_lengths_are_one_sentence(tmp_path):
+@pytest.mark.slow  # an app in a subprocess
+def test_bad_sequence_lengths_are_one_sentence(tmp_path, run_cli):
     short = run_cli("pebs-train", "experiment=smoke", "algo=sac_cnn_rnn", "algo.sequence_length=4", "algo.burn_in=4",
                     f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path)
     assert short.returncode != 0 and "Traceback" not in short.stderr

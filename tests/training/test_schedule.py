@@ -2,23 +2,20 @@
 a finished stage is skipped on resume."""
 import json
 import shutil
+from functools import partial
 
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 
-import pebs.players  # noqa: F401  (schemas)
 from pebs.baselines.learned import learner_from_checkpoint
-from pebs.cli.common import CONFIG_PATH
 from pebs.schedule import stage_dirs
 from pebs.trainer import run_training
 
 
-def config(*overrides):
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
-        return compose(config_name="train", overrides=["experiment=smoke", "train.eval_every=0", "train.plots=false",
-                                                       "train.schedule=two_step", "train.epochs=4",
-                                                       "algo=sac_mlp", *overrides])
+@pytest.fixture(scope="module")
+def config(smoke_config):
+    """The quiet smoke preset on the two-step schedule, 4 epochs of sac_mlp, then the test's overrides."""
+    return partial(smoke_config, "train.schedule=two_step", "train.epochs=4", "algo=sac_mlp", quiet=True)
 
 
 def metadata(run):
@@ -26,7 +23,8 @@ def metadata(run):
     return json.loads(manifest.read_text())["metadata"]
 
 
-def test_two_step_runs_three_stages_each_from_the_one_before(tmp_path):
+@pytest.mark.slow  # a training
+def test_two_step_runs_three_stages_each_from_the_one_before(tmp_path, config):
     last = run_training(config(), tmp_path)
     first, second, third = stage_dirs(tmp_path)
     assert third == tmp_path and last.epoch == 2  # shares 0.25, 0.25, 0.5 of 4 epochs
@@ -49,6 +47,6 @@ def test_two_step_runs_three_stages_each_from_the_one_before(tmp_path):
         assert sorted(p.stat().st_mtime_ns for p in (d / "checkpoints").glob("*/manifest.json")) == kept[d]
 
 
-def test_two_step_refuses_an_algorithm_that_trains_both_sides(tmp_path):
+def test_two_step_refuses_an_algorithm_that_trains_both_sides(tmp_path, config):
     with pytest.raises(ValueError, match="trains one player at a time, but maddpg trains both"):
         run_training(config("algo=maddpg"), tmp_path)

@@ -1,41 +1,30 @@
 """A few epochs of the smoke preset: logs, checkpoints, resume round trip, learned players."""
 import csv
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from hydra import compose, initialize_config_dir
 from omegaconf import open_dict
 
-import pebs.config  # noqa: F401
-import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.baselines.learned import LearnedPlayer, load_learner_state
 from pebs.baselines.steering import GeodesicSteering
 from pebs.losses.base import EnvInfo, make_learner
 from pebs.players import side_algorithm_config
-from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.trainer import Trainer, run_training, stage_reflex
 from training_helpers import assert_same_training_state
 
 
-def smoke_config(*overrides):
-    with initialize_config_dir(config_dir=CONFIG_PATH, version_base=None):
-        return compose(config_name="train", overrides=["experiment=smoke", *overrides])
-
-
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
+def trained(tmp_path_factory, smoke_config):
     run_dir = tmp_path_factory.mktemp("smoke")
     cfg = smoke_config("train.epochs=4")
     trainer = run_training(cfg, run_dir)
     return cfg, run_dir, trainer
 
 
+@pytest.mark.slow  # a training
 def test_smoke_run_writes_logs_checkpoints_progress_and_plots(trained):
     cfg, run_dir, trainer = trained
     assert trainer.epoch == 4 and trainer.env_steps == 4 * cfg.train.frames_per_epoch
@@ -53,14 +42,15 @@ def test_smoke_run_writes_logs_checkpoints_progress_and_plots(trained):
         assert (run_dir / picture).stat().st_size > 5_000
 
 
-def test_curriculum_stages():
+def test_curriculum_stages(smoke_config):
     cfg = smoke_config()
     assert [stage_reflex(cfg, e) for e in (0, 2, 3, 5, 6, 60)] == [5, 5, 10, 10, 15, 20]
     paper = smoke_config("train.curriculum_every=200")
     assert [stage_reflex(paper, e) for e in (0, 199, 200, 400, 600, 10_000)] == [5, 5, 10, 15, 20, 20]
 
 
-def test_resume_restores_parameters_optimisers_and_counters(trained):
+@pytest.mark.slow  # a training
+def test_resume_restores_parameters_optimisers_and_counters(trained, smoke_config):
     cfg, run_dir, trainer = trained
     fresh = Trainer(smoke_config("train.epochs=4"), run_dir)
     assert fresh.resume()
@@ -74,12 +64,13 @@ def test_resume_restores_parameters_optimisers_and_counters(trained):
     assert more.epoch == 6 and more.env_steps == 6 * cfg.train.frames_per_epoch
 
 
-def test_resume_without_checkpoint_says_so(tmp_path):
+def test_resume_without_checkpoint_says_so(tmp_path, smoke_config):
     with pytest.raises(FileNotFoundError, match="start_fresh_if_missing"):
         run_training(smoke_config("resume=true"), tmp_path)
 
 
-def test_checkpoint_that_does_not_fit_is_a_clear_error(trained):
+@pytest.mark.slow  # needs the module's training
+def test_checkpoint_that_does_not_fit_is_a_clear_error(trained, smoke_config):
     _, run_dir, _ = trained
     cfg = smoke_config("algo.hidden=32")
     learner = make_learner(side_algorithm_config(cfg, "pursuer"), ("pursuer",), EnvInfo(64))
@@ -87,14 +78,12 @@ def test_checkpoint_that_does_not_fit_is_a_clear_error(trained):
         load_learner_state(learner, run_dir, "pursuer")
 
 
-def test_learned_players_load_into_pebs_eval(trained, tmp_path):
+@pytest.mark.slow  # a training, then pebs-eval in a subprocess
+def test_learned_players_load_into_pebs_eval(trained, tmp_path, run_cli):
     _, run_dir, _ = trained
-    bin_dir = Path(sys.executable).parent
     for side, other in (("pursuer", "evader=static"), ("evader", "pursuer=random")):
-        out = subprocess.run(
-            [str(bin_dir / "pebs-eval"), f"{side}=learned", f"{side}.checkpoint={run_dir}", other,
-             "eval.episodes=3", "env.pool_size=3", "eval.progress=false", f"hydra.run.dir={tmp_path / side}"],
-            capture_output=True, text=True, timeout=300)
+        out = run_cli("pebs-eval", f"{side}=learned", f"{side}.checkpoint={run_dir}", other, "eval.episodes=3",
+                      "env.pool_size=3", "eval.progress=false", f"hydra.run.dir={tmp_path / side}")
         assert out.returncode == 0, out.stderr
         assert f"note: env.resolution=64, from the {side} checkpoint" in out.stdout  # the user did not say
         result = json.loads((tmp_path / side / "eval.json").read_text())
@@ -105,16 +94,14 @@ def test_learned_players_load_into_pebs_eval(trained, tmp_path):
         assert 0.0 <= result[f"{side}_belief_iou"] <= 1.0
 
 
-def test_sampling_learned_player_repeats_per_eval_seed(trained, tmp_path):
+@pytest.mark.slow  # a training, then pebs-eval in a subprocess
+def test_sampling_learned_player_repeats_per_eval_seed(trained, tmp_path, run_cli):
     _, run_dir, _ = trained
-    bin_dir = Path(sys.executable).parent
     details = []
     for k in range(2):  # the default samples the policy; the seed fixes the samples
-        out = subprocess.run(
-            [str(bin_dir / "pebs-eval"), "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=random",
-             "env.resolution=64", "eval.episodes=4", "env.pool_size=4", "eval.progress=false", "eval.seed=3",
-             f"hydra.run.dir={tmp_path / str(k)}"],
-            capture_output=True, text=True, timeout=300)
+        out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=random",
+                      "env.resolution=64", "eval.episodes=4", "env.pool_size=4", "eval.progress=false",
+                      "eval.seed=3", f"hydra.run.dir={tmp_path / str(k)}")
         assert out.returncode == 0, out.stderr
         result = json.loads((tmp_path / str(k) / "eval.json").read_text())
         assert result["config"]["pursuer"]["deterministic"] is False
@@ -132,7 +119,8 @@ def collect_and_store(trainer):
     return data
 
 
-def test_expert_share_mixes_scripted_opponents_into_collection(tmp_path):
+@pytest.mark.slow  # collects and stores
+def test_expert_share_mixes_scripted_opponents_into_collection(tmp_path, smoke_config):
     cfg = smoke_config("train.expert_share=0.25", "env.action_repeat=2")
     trainer = Trainer(cfg, tmp_path)
     games = trainer.expert_games
@@ -151,12 +139,12 @@ def test_expert_share_mixes_scripted_opponents_into_collection(tmp_path):
     trainer.close()
 
 
-def test_expert_share_too_large_is_a_clear_error(tmp_path):
+def test_expert_share_too_large_is_a_clear_error(tmp_path, smoke_config):
     with pytest.raises(ValueError, match=r"train.expert_share=0.75 must give 1 to 4 of the 8 sub-envs"):
         Trainer(smoke_config("train.expert_share=0.75"), tmp_path)
 
 
-def test_an_expert_share_that_fills_the_batch_says_so(tmp_path, capsys):
+def test_an_expert_share_that_fills_the_batch_says_so(tmp_path, capsys, smoke_config):
     """Two blocks of 4 in 8 sub-envs leave no self-play game: allowed, with a note naming the share."""
     trainer = Trainer(smoke_config("train.expert_share=0.5"), tmp_path)
     assert sum(rows.sum() for rows in trainer.expert_games.values()) == 8
@@ -168,8 +156,10 @@ def test_an_expert_share_that_fills_the_batch_says_so(tmp_path, capsys):
     assert "expert blocks" not in capsys.readouterr().out
 
 
+@pytest.mark.slow  # collects and stores
 @pytest.mark.parametrize("demonstration_games", [True, False])
-def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_path, demonstration_games):
+def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_path, smoke_config,
+                                                                           demonstration_games):
     """The two-step schedule's stage 2 (a pursuer against a frozen evader) and any scripted
     opponent: its expert only ever played a learning opponent, so without these games the
     pursuer would have no demonstrations at all."""
@@ -187,6 +177,7 @@ def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_p
     trainer.close()
 
 
+@pytest.mark.slow  # needs the module's training
 def test_learned_player_holds_its_target_for_the_trained_decision_interval(trained):
     _, run_dir, _ = trained
     env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=5)
@@ -203,9 +194,9 @@ def test_learned_player_holds_its_target_for_the_trained_decision_interval(train
     assert not torch.equal(actions[4][0], actions[3][0])  # a new episode decides at once
 
 
-def pursuer_of_a_saved_run(tmp_path, overrides, **player_settings):
-    """The LearnedPlayer pursuer of a fresh smoke run (``overrides``) saved once, untrained."""
-    trainer = Trainer(smoke_config(*overrides), tmp_path)
+def pursuer_of_a_saved_run(cfg, tmp_path, **player_settings):
+    """The LearnedPlayer pursuer of a fresh run of ``cfg`` saved once, untrained."""
+    trainer = Trainer(cfg, tmp_path)
     checkpoint = trainer.save()
     trainer.close()
     env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
@@ -214,24 +205,26 @@ def pursuer_of_a_saved_run(tmp_path, overrides, **player_settings):
 
 
 @pytest.mark.parametrize("play_every, override, expected", [(None, None, 3), (1, None, 1), (1, 2, 2)])
-def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, play_every, override, expected):
+def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, smoke_config, play_every, override, expected):
     """Trained every 3 moves: it plays every 3 unless the run set train.play_action_repeat
     (saved in the checkpoint); the player's own action_repeat overrides both."""
     overrides = ["env.action_repeat=3"] + ([f"train.play_action_repeat={play_every}"] if play_every else [])
-    player = pursuer_of_a_saved_run(tmp_path, overrides, action_repeat=override)
+    player = pursuer_of_a_saved_run(smoke_config(*overrides), tmp_path, action_repeat=override)
     assert player.trained_action_repeat == 3 and player.action_repeat == expected
 
 
 @pytest.mark.parametrize("play_steering, override, expected",
                          [(None, None, "straight"), ("geodesic", None, "geodesic"), ("geodesic", "straight", "straight")])
-def test_a_checkpoint_plays_its_target_points_as_its_run_says(tmp_path, play_steering, override, expected):
+def test_a_checkpoint_plays_its_target_points_as_its_run_says(tmp_path, smoke_config, play_steering, override,
+                                                              expected):
     """train.play_steering is saved in the checkpoint; the player's own steering overrides it."""
     overrides = [f"train.play_steering={play_steering}"] if play_steering else []
-    player = pursuer_of_a_saved_run(tmp_path, overrides, steering=override)
+    player = pursuer_of_a_saved_run(smoke_config(*overrides), tmp_path, steering=override)
     assert player.steering == expected and (player._steer is not None) == (expected == "geodesic")
 
 
-def test_the_evaluation_during_training_plays_the_run_s_steering(tmp_path):
+@pytest.mark.slow  # an evaluation
+def test_the_evaluation_during_training_plays_the_run_s_steering(tmp_path, smoke_config):
     trainer = Trainer(smoke_config("train.play_steering=geodesic", "train.eval_episodes=4"), tmp_path)
     result = trainer.evaluate()
     steered = trainer._eval_players["pursuer"]
@@ -239,17 +232,18 @@ def test_the_evaluation_during_training_plays_the_run_s_steering(tmp_path):
     assert isinstance(steered[-1], GeodesicSteering) and 0.0 <= result["eval/success_rate"] <= 1.0
 
 
-def test_an_unknown_play_steering_is_a_clear_error(tmp_path):
+def test_an_unknown_play_steering_is_a_clear_error(tmp_path, smoke_config):
     with pytest.raises(ValueError, match=r"train.play_steering='sideways' is not a steering; use straight or geodesic"):
         Trainer(smoke_config("train.play_steering=sideways"), tmp_path)
 
 
-def test_a_play_interval_below_one_is_a_clear_error(tmp_path):
+def test_a_play_interval_below_one_is_a_clear_error(tmp_path, smoke_config):
     with pytest.raises(ValueError, match=r"train.play_action_repeat=0 must be at least 1 \(moves per decision\)"):
         Trainer(smoke_config("train.play_action_repeat=0"), tmp_path)
 
 
-def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path):
+@pytest.mark.slow  # collects, stores and updates
+def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path, smoke_config):
     cfg = smoke_config("train.expert_share=0.25", "algo.imitation_weight=1.0")
     trainer = Trainer(cfg, tmp_path)
     data = collect_and_store(trainer)
@@ -297,7 +291,8 @@ def test_expert_mix_plays_its_rows_and_labels_the_policys():
     assert ("pursuer", "expert_action") in mix.out_keys
 
 
-def test_expert_labels_flag_every_own_move_with_the_experts_action(tmp_path):
+@pytest.mark.slow  # collects and stores
+def test_expert_labels_flag_every_own_move_with_the_experts_action(tmp_path, smoke_config):
     """train.expert_labels (DAgger): the pursuer's own games are demonstrations too, labelled
     with what its expert (RLS in the smoke preset) would have played there."""
     cfg = smoke_config("train.expert_share=0.25", "algo.imitation_weight=1.0", "train.expert_labels=true")
@@ -316,7 +311,7 @@ def test_expert_labels_flag_every_own_move_with_the_experts_action(tmp_path):
     trainer.close()
 
 
-def test_expert_labels_without_a_cloning_learner_is_a_clear_error(tmp_path):
+def test_expert_labels_without_a_cloning_learner_is_a_clear_error(tmp_path, smoke_config):
     with pytest.raises(ValueError, match=r"train.expert_labels=true labels the states of a cloning learner"):
         Trainer(smoke_config("train.expert_labels=true", "algo.imitation_weight=0"), tmp_path)
 
@@ -364,6 +359,7 @@ def test_imitation_loss_is_the_mean_log_likelihood_over_the_expert_rows_alone():
     assert float(learner.imitation_loss(batch).detach()) == 0.0
 
 
+@pytest.mark.slow  # torch.compile
 def test_a_compiled_update_equals_the_eager_one():
     """train.compile=true (compile_updates: torch.compile of the belief encoder in updates)
     changes the speed, not the numbers: the same batch gives the same losses and parameters."""
