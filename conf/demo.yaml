@@ -10,7 +10,7 @@ defaults:
 env:                        # the env of Fig. 3's snapshot (the games use pebs-eval's test set)
   batch_size: 1             # one game
   pool_size: 1              # one polygon
-  resolution: 64
+  resolution: ${demo.resolution}  # the games' raster size (the committed player's)
 
 demo:
   player: results/quick/players/sac_pebs_seed0

@@ -180,4 +180,13 @@ def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
     return records, recordings
 
 
-__all__ = ["EpisodeRecord", "Recording", "summarize", "pooled_summary", "wilson_interval", "play_episodes"]
+def recorded_belief(pursuer, recording: Recording) -> np.ndarray | None:
+    """The belief ``pursuer`` renders on each state of ``recording`` ``(T, R, R)`` in [0, 1]
+    (:meth:`~pebs.baselines.learned.LearnedPlayer.rendered_belief`), or None for a player
+    without one (a scripted player, a learner without a belief)."""
+    render = getattr(pursuer, "rendered_belief", None)
+    return render(np.stack(recording.pursuer_pixels)) if render is not None else None
+
+
+__all__ = ["EpisodeRecord", "Recording", "summarize", "pooled_summary", "wilson_interval", "play_episodes",
+           "recorded_belief"]

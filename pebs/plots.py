@@ -19,6 +19,16 @@ def draw_polygon(ax, polygon, **kwargs) -> None:
     ax.plot(xs, ys, color=kwargs.pop("color", "black"), linewidth=kwargs.pop("linewidth", 1.0), **kwargs)
 
 
+def game_axes(ax, polygon) -> None:
+    """``ax`` as the unit square with the polygon's outline: equal aspect, no ticks."""
+    draw_polygon(ax, polygon)
+    ax.set_xlim(0, 1)
+    ax.set_ylim(0, 1)
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+
+
 def show_image(ax, image: np.ndarray, **kwargs):
     """Show an (R, R) raster with row 0 at the bottom (rows follow y) over the unit square;
     returns the ``AxesImage`` (its ``set_data`` redraws it)."""
@@ -37,15 +47,10 @@ def image_channels_figure(polygon, positions: dict, images: dict, path: str | Pa
     fig, axes = plt.subplots(len(players), 4, figsize=(12, 3.1 * len(players)), squeeze=False)
     for row, player in enumerate(players):
         ax = axes[row, 0]
-        draw_polygon(ax, polygon)
+        game_axes(ax, polygon)
         for other, (x, y) in positions.items():
             marker = "o" if other == "pursuer" else "x"
             ax.plot(x, y, marker, color=PLAYER_COLOURS[other], markersize=8, label=other)
-        ax.set_xlim(0, 1)
-        ax.set_ylim(0, 1)
-        ax.set_aspect("equal")
-        ax.set_xticks([])
-        ax.set_yticks([])
         ax.set_title(f"{player}'s view of the game" if row else "game", fontsize=9)
         if row == 0:
             ax.legend(loc="lower right", fontsize=7)
@@ -60,18 +65,13 @@ def image_channels_figure(polygon, positions: dict, images: dict, path: str | Pa
 
 def _draw_trajectories(ax, polygon, positions: np.ndarray, upto: int) -> None:
     """Polygon, both trajectories up to step ``upto`` (pursuer circles, evader crosses)."""
-    draw_polygon(ax, polygon)
+    game_axes(ax, polygon)
     path = positions[: upto + 1]
     ax.plot(path[:, 0, 0], path[:, 0, 1], "-", color=PLAYER_COLOURS["pursuer"], linewidth=0.8, alpha=0.6)
     ax.scatter(path[:, 0, 0], path[:, 0, 1], c=np.arange(len(path)), cmap="autumn", s=6, zorder=3)
     ax.plot(path[:, 1, 0], path[:, 1, 1], "-", color=PLAYER_COLOURS["evader"], linewidth=0.8, alpha=0.6)
     ax.plot(path[-1, 0, 0], path[-1, 0, 1], "o", color=PLAYER_COLOURS["pursuer"], markersize=7)
     ax.plot(path[-1, 1, 0], path[-1, 1, 1], "x", color=PLAYER_COLOURS["evader"], markersize=8, mew=2)
-    ax.set_xlim(0, 1)
-    ax.set_ylim(0, 1)
-    ax.set_aspect("equal")
-    ax.set_xticks([])
-    ax.set_yticks([])
 
 
 def episode_strip(recording, path: str | Path, n_snapshots: int = 5, title: str = "") -> Path:
@@ -104,12 +104,7 @@ def episode_frames(recording, belief: np.ndarray | None = None, title: str = "",
     panels = 2 if belief is None else 3
     fig, axes = plt.subplots(1, panels, figsize=(3.2 * panels, 3.3 + 0.25 * bool(title)))
     game = axes[0]
-    draw_polygon(game, recording.polygon)
-    game.set_xlim(0, 1)
-    game.set_ylim(0, 1)
-    game.set_aspect("equal")
-    game.set_xticks([])
-    game.set_yticks([])
+    game_axes(game, recording.polygon)
     paths, heads = {}, {}
     for k, (agent, marker) in enumerate((("pursuer", "o"), ("evader", "x"))):
         colour = PLAYER_COLOURS[agent]

@@ -40,7 +40,8 @@ def _data_uri(path: Path) -> str:
     return f"data:{kind};base64,{base64.b64encode(path.read_bytes()).decode()}"
 
 
-def _img(path: Path, caption: str, width: int | None = None) -> str:
+def figure_html(path: Path, caption: str, width: int | None = None) -> str:
+    """A captioned image, inline (a ``data:`` URI), at most ``width`` pixels wide."""
     style = f' style="max-width:{width}px"' if width else ""
     return (f'<figure><img src="{_data_uri(path)}" alt="{html.escape(caption)}"{style}>'
             f"<figcaption>{html.escape(caption)}</figcaption></figure>")
@@ -239,7 +240,7 @@ def build_report(root: Path, out: Path | None = None) -> Path:
     crossplay = find_files(root, "crossplay.md")
     if crossplay:
         parts = [markdown_table_html(c.read_text()) for c in crossplay]
-        parts += [_img(p, f"cross-play success rates ({p.relative_to(root)})", 900)
+        parts += [figure_html(p, f"cross-play success rates ({p.relative_to(root)})", 900)
                   for p in find_files(root, "crossplay.png")]
         sections.append("<h2>Cross-play</h2>" + "\n".join(parts))
     groups = training_runs(root)
@@ -248,7 +249,7 @@ def build_report(root: Path, out: Path | None = None) -> Path:
 
         with tempfile.TemporaryDirectory() as tmp:
             figure = curves_over_seeds(groups, Path(tmp) / "curves.png")
-            curves = _img(figure, "learning curves: mean over training seeds, band ± std (the paper's Fig. 4)") \
+            curves = figure_html(figure, "learning curves: mean over training seeds, band ± std (the paper's Fig. 4)") \
                 if figure else "<p>No logged scalars yet.</p>"
         listing = "".join(f"<li>{html.escape(m)}: {', '.join(html.escape(str(r.relative_to(root))) for r in runs)}</li>"
                           for m, runs in sorted(groups.items()))
@@ -256,13 +257,13 @@ def build_report(root: Path, out: Path | None = None) -> Path:
     strips = find_files(root, "episode_*_strip.png")
     gifs = find_files(root, "episode_*.gif")[:MAX_GIFS]
     if strips or gifs:
-        figures = [_img(p, f"recorded game ({p.parent.relative_to(root)})", 900) for p in strips]
-        figures += [_img(p, f"animation ({p.parent.relative_to(root)})", 320) for p in gifs]
+        figures = [figure_html(p, f"recorded game ({p.parent.relative_to(root)})", 900) for p in strips]
+        figures += [figure_html(p, f"animation ({p.parent.relative_to(root)})", 320) for p in gifs]
         sections.append("<h2>Recorded games (the paper's Fig. 5)</h2>" + "\n".join(figures))
     beliefs = [p for p in find_files(root, "belief_*.png") if "stages" not in p.relative_to(root).parts]
     if beliefs:
         sections.append("<h2>Belief figures</h2>" + "\n".join(
-            _img(p, f"{p.stem} ({p.parent.relative_to(root)})", 600) for p in beliefs))
+            figure_html(p, f"{p.stem} ({p.parent.relative_to(root)})", 600) for p in beliefs))
     sections.append("<h2>Where every number comes from</h2>" + provenance_html(root))
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
     page = (f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>pebs report: {html.escape(root.name)}"
@@ -273,4 +274,4 @@ def build_report(root: Path, out: Path | None = None) -> Path:
     return out
 
 
-__all__ = ["build_report", "markdown_table_html", "training_runs", "curves_over_seeds", "read_scalar_csv"]
+__all__ = ["build_report", "figure_html", "markdown_table_html", "training_runs", "curves_over_seeds", "read_scalar_csv"]

@@ -21,7 +21,6 @@ import json
 from pathlib import Path
 
 import hydra
-import numpy as np
 import torch
 from omegaconf import DictConfig
 
@@ -29,7 +28,9 @@ import pebs.players  # noqa: F401  (registers the players' and algorithms' schem
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import AGENTS, make_env
-from pebs.plots import image_channels_figure
+from pebs.evaluation import recorded_belief
+from pebs.io import atomic_write_json, atomic_write_text, code_commit
+from pebs.plots import episode_frames, image_channels_figure, write_gif
 
 LEARNED = "learned"  # the name in demo.pursuers of the committed player demo.player
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -59,16 +60,12 @@ def main(cfg: DictConfig) -> None:
             rows.append({"pursuer": name, "label": match.players["pursuer"]["label"], "setting": setting,
                          **{k: match.summary[k] for k in ("episodes", "success_rate", "success_rate_ci95",
                                                           "capture_time", "capture_time_ci95")}})
-        from pebs.plots import write_gif
-
         gifs[name] = write_gif(frames, directory / f"{name if name != LEARNED else 'pebs'}.gif", fps=demo.fps)
         here = [r for r in rows if r["pursuer"] == name]
         print(f"{display_name(name):<12} " + "   ".join(
             f"{r['setting']}: SR {r['success_rate']:.2f}, CT {r['capture_time']:.2f}" for r in here)
             + f"   ({here[0]['episodes']} games each)  {gifs[name]}")
     table = results_table(rows, demo.evader)
-    from pebs.io import atomic_write_json, atomic_write_text
-
     atomic_write_text(directory / "demo.md", table + "\n")
     atomic_write_json(directory / "demo.json", {"rows": rows, "player": str(player) if player else None,
                                                 "seed": demo.seed, "evader": demo.evader})
@@ -134,7 +131,6 @@ def play(name: str, player: Path | None, demo: DictConfig, overrides: list[str],
     from hydra import compose
 
     from pebs.cli.eval import play_match
-    from pebs.plots import episode_frames
 
     # no belief-IoU metric every move: the GIF shows the belief, and the demo keeps to its 2 minutes
     pursuer = [f"pursuer={name}"] + ([f"pursuer.checkpoint={player}", "+pursuer.metrics=false"]
@@ -144,8 +140,7 @@ def play(name: str, player: Path | None, demo: DictConfig, overrides: list[str],
         "eval.record=1", "eval.progress=false", f"env.resolution={demo.resolution}", *overrides])
     match = play_match(cfg)
     recording = match.recordings[0]
-    belief = match.pursuer.rendered_belief(np.stack(recording.pursuer_pixels)) \
-        if hasattr(match.pursuer, "rendered_belief") else None
+    belief = recorded_belief(match.pursuer, recording)
     outcome = f"captured at t = {len(recording.positions) - 1}" if recording.captured else "not captured (timeout)"
     title = f"{display_name(name)} vs {demo.evader} on {setting[:-1] if setting.endswith('s') else setting}: {outcome}"
     return match, episode_frames(recording, belief, title=title, every=demo.frame_every)
@@ -165,8 +160,7 @@ def results_table(rows: list[dict], evader: str) -> str:
 
 def demo_page(path: Path, table: str, gifs: dict, fig3: Path, player: Path | None, demo: DictConfig) -> Path:
     """One self-contained page (images inline): the table, the GIFs, Fig. 3, where it came from."""
-    from pebs.io import atomic_write_text, code_commit
-    from pebs.report import LOADED_SCRIPT, STYLE, _img, markdown_table_html
+    from pebs.report import LOADED_SCRIPT, STYLE, figure_html, markdown_table_html
 
     provenance = ""
     if player is not None:
@@ -176,7 +170,7 @@ def demo_page(path: Path, table: str, gifs: dict, fig3: Path, player: Path | Non
                       + (f", trained with seed {meta.get('train_seed')} at commit <code>"
                          f"{html.escape(str(meta.get('commit') or '?'))[:12]}</code>"
                          if meta else "") + ".</p>")
-    figures = "\n".join(_img(gif, f"{display_name(name)} against {demo.evader}: a polygon game, then a Gibson "
+    figures = "\n".join(figure_html(gif, f"{display_name(name)} against {demo.evader}: a polygon game, then a Gibson "
                                   f"map game", 980) for name, gif in gifs.items())
     body = (f"<h1>pebs demo</h1><p>A pursuer sees the evader only along unobstructed lines of sight, so it has to "
             f"reason about where the evader may be: the <em>contaminated region</em>. PEBS learns a belief of that "
@@ -185,7 +179,7 @@ def demo_page(path: Path, table: str, gifs: dict, fig3: Path, player: Path | Non
             f"polygons and {demo.games} on Gibson floor plans (eval seed {demo.seed}).</p>"
             f"<h2>Results</h2>{markdown_table_html(table)}{provenance}"
             f"<h2>Games</h2>{figures}<h2>The images a player sees (the paper's Fig. 3)</h2>"
-            f"{_img(fig3, 'Fig. 3: the game and each player its three image channels', 980)}"
+            f"{figure_html(fig3, 'Fig. 3: the game and each player its three image channels', 980)}"
             f"<p>Commit <code>{html.escape(code_commit() or '?')}</code>.</p>")
     page = (f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>pebs demo</title>"
             f"<style>{STYLE}</style></head><body>{body}{LOADED_SCRIPT}</body></html>")
@@ -199,7 +193,6 @@ def train_and_evaluate(cfg: DictConfig, directory) -> None:
     from pebs.baselines.learned import LearnedPlayer
     from pebs.baselines.scripted import make_player
     from pebs.evaluation import play_episodes, summarize
-    from pebs.io import atomic_write_json
     from pebs.players import add_player_transforms
     from pebs.trainer import run_training
 

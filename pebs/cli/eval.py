@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import hydra
-import numpy as np
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
@@ -25,7 +24,7 @@ import pebs.players  # noqa: F401  (registers the players' and algorithms' schem
 import pebs.config  # noqa: F401  (registers the schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import make_env
-from pebs.evaluation import play_episodes, pooled_summary, summarize
+from pebs.evaluation import play_episodes, pooled_summary, recorded_belief, summarize
 from pebs.io import atomic_write_json, atomic_write_text, code_commit
 from pebs.paper import PAPER_TABLES, paper_cell, paper_row
 from pebs.players import add_player_transforms, build_player, is_learned, needs_full_visibility
@@ -153,11 +152,10 @@ def evaluate(cfg: DictConfig) -> dict:
     if recordings:
         from pebs.plots import episode_gif, episode_strip
 
-        rendered_belief = getattr(match.pursuer, "rendered_belief", None)  # PEBS: its belief beside the truth
         for recording in recordings:
             stem = directory / f"episode_{recording.episode:04d}"
-            belief = rendered_belief(np.stack(recording.pursuer_pixels)) if rendered_belief else None
-            episode_gif(recording, stem.with_suffix(".gif"), belief=belief)
+            # PEBS: its rendered belief beside the true region
+            episode_gif(recording, stem.with_suffix(".gif"), belief=recorded_belief(match.pursuer, recording))
             episode_strip(recording, f"{stem}_strip.png", n_snapshots=cfg.eval.record_snapshots)
     with wandb_run(cfg, directory, f"{cfg.pursuer.name}_vs_{cfg.evader.name}") as run:
         if run is not None:
