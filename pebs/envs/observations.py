@@ -30,6 +30,9 @@ from pebs.envs.transforms import unpack_bits_torch
 
 __all__ = ["lidar_ranges", "lidar_ranges_banked", "sample_region_points", "LidarRanges", "RegionPoints"]
 
+# How far outside an edge's ends (a fraction of the edge) a ray still counts as meeting it.
+VERTEX_SLACK = 1e-12
+
 
 @numba.njit(cache=True, parallel=True)
 def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
@@ -63,7 +66,9 @@ def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
                 wy = ay - py
                 t = (wx * ey - wy * ex) / denom
                 s = (wx * dy - wy * dx) / denom
-                if t >= 0.0 and 0.0 <= s <= 1.0 and t < best:
+                # s within a hair of [0, 1]: a ray through a vertex meets one of its two edges
+                # although rounding puts s just outside both (it would read inf, as if outside W)
+                if t >= 0.0 and -VERTEX_SLACK <= s <= 1.0 + VERTEX_SLACK and t < best:
                     best = t
             out[b, k] = best
     return out

@@ -51,6 +51,28 @@ def test_lidar_ranges_equal_the_float64_reference_on_random_polygons(seed):
     assert np.all(ranges > 0)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_lidar_rays_through_a_vertex_meet_the_boundary_by_it(seed):
+    """A ray aimed exactly at a vertex: rounding can put it just outside both edges there,
+    which once read inf and made a policy's action NaN (sac_mlp_lidar, seed 0, epoch 10)."""
+    polygon = random_polygon(20, 5, seed=seed)
+    rng = np.random.default_rng(seed)
+    n_rays = 32
+    points, reach = [], []
+    for vertex in polygon_vertices(polygon):
+        for k in range(n_rays):
+            angle = 2 * math.pi * k / n_rays
+            r = rng.uniform(0.01, 0.3)
+            point = vertex - r * np.array([math.cos(angle), math.sin(angle)])
+            if polygon.contains(shapely.Point(point)):
+                points.append(point)
+                reach.append((k, r))
+    ranges = lidar_ranges(polygon, np.array(points), n_rays)
+    assert np.isfinite(ranges).all()
+    for row, (k, r) in zip(ranges, reach):
+        assert row[k] <= r + 1e-9  # the ray meets the boundary at the vertex or before it
+
+
 def test_lidar_in_a_square_from_its_centre():
     square = shapely.Polygon([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)])
     ranges = lidar_ranges(square, np.array([[0.5, 0.5]]), 8)[0]
