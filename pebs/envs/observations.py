@@ -32,6 +32,9 @@ __all__ = ["lidar_ranges", "lidar_ranges_banked", "sample_region_points", "Lidar
 
 # How far outside an edge's ends (a fraction of the edge) a ray still counts as meeting it.
 VERTEX_SLACK = 1e-12
+# How far outside W (unit-square units) an observed position may lie: float32 rounding of a
+# position within ~6e-8 of a wall, with a margin.
+OUTSIDE_SLACK = 1e-6
 
 
 @numba.njit(cache=True, parallel=True)
@@ -39,10 +42,17 @@ def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
     """``(B, K)`` float64 distances: point b's rays against polygon ``polygon_index[b]``'s edges.
 
     ``vertices (P, Vmax, 2)`` CCW, ``n_vertices (P,)``, ``polygon_index (B,)``, ``points (B, 2)``.
-    A ray that meets no edge (a point outside W) reads ``inf``.
+
+    A reading is where the ray leaves W: from inside W, its nearest edge crossing, which
+    crosses from the edge's inner side (an exit: ``denom > 0`` on a CCW ring). An observed
+    position is float32, and a player that walked to a point within ~6e-8 of a wall is
+    observed a rounding error outside W. Its rays into W first enter W across that wall,
+    within ``OUTSIDE_SLACK``: they read their nearest exit, the far wall. Its rays away from
+    W enter it nowhere near, or never: they read 0 (it stands at the wall). Both are within
+    that rounding error of the readings from its true position.
     """
     n = points.shape[0]
-    out = np.full((n, n_rays), np.inf)
+    out = np.empty((n, n_rays))
     for b in numba.prange(n):
         p = polygon_index[b]
         nv = n_vertices[p]
@@ -52,7 +62,8 @@ def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
             angle = 2.0 * math.pi * k / n_rays
             dx = math.cos(angle)
             dy = math.sin(angle)
-            best = np.inf
+            exit_t = np.inf
+            entry_t = np.inf
             for e in range(nv):
                 ax = vertices[p, e, 0]
                 ay = vertices[p, e, 1]
@@ -67,10 +78,16 @@ def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
                 t = (wx * ey - wy * ex) / denom
                 s = (wx * dy - wy * dx) / denom
                 # s within a hair of [0, 1]: a ray through a vertex meets one of its two edges
-                # although rounding puts s just outside both (it would read inf, as if outside W)
-                if t >= 0.0 and -VERTEX_SLACK <= s <= 1.0 + VERTEX_SLACK and t < best:
-                    best = t
-            out[b, k] = best
+                # although rounding puts s just outside both (it would read as if outside W)
+                if t >= 0.0 and -VERTEX_SLACK <= s <= 1.0 + VERTEX_SLACK:
+                    if denom > 0.0:
+                        exit_t = min(exit_t, t)
+                    else:
+                        entry_t = min(entry_t, t)
+            if exit_t < np.inf and (exit_t <= entry_t or entry_t < OUTSIDE_SLACK):
+                out[b, k] = exit_t
+            else:
+                out[b, k] = 0.0
     return out
 
 

@@ -73,6 +73,30 @@ def test_lidar_rays_through_a_vertex_meet_the_boundary_by_it(seed):
         assert row[k] <= r + 1e-9  # the ray meets the boundary at the vertex or before it
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_lidar_from_a_rounding_error_outside_the_wall_reads_as_from_inside(seed):
+    """A player that walked to within ~6e-8 of a wall is observed (float32) just outside W;
+    that once read inf (sac_mlp_lidar seed 0's evaluation at epoch 10: 1.7e-8 outside)."""
+    polygon = random_polygon(30, 10, seed=seed)
+    vertices = polygon_vertices(polygon)
+    rng = np.random.default_rng(seed)
+    nxt = np.roll(vertices, -1, axis=0)
+    edge = nxt - vertices
+    normal = np.stack([edge[:, 1], -edge[:, 0]], 1) / np.hypot(*edge.T)[:, None]  # outward on a CCW ring
+    where = rng.uniform(0.2, 0.8, size=len(vertices))[:, None]
+    on_wall = vertices + where * edge
+    inside, outside = on_wall - 1e-8 * normal, on_wall + 2e-8 * normal
+    assert shapely.contains_xy(polygon, *inside.T).all() and not shapely.contains_xy(polygon, *outside.T).any()
+    from_inside, from_outside = lidar_ranges(polygon, inside, 32), lidar_ranges(polygon, outside, 32)
+    assert np.isfinite(from_outside).all() and (from_outside >= 0).all()
+    # a ray within a few degrees of the wall's line runs beside it for a while on either side:
+    # the two readings differ there by more than the rounding error, as they would from inside
+    angles = 2 * np.pi * np.arange(32) / 32
+    rays = np.stack([np.cos(angles), np.sin(angles)], 1)
+    steep = np.abs(rays @ normal.T).T > 0.05
+    np.testing.assert_allclose(from_outside[steep], from_inside[steep], rtol=0, atol=1e-6)
+
+
 def test_lidar_in_a_square_from_its_centre():
     square = shapely.Polygon([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)])
     ranges = lidar_ranges(square, np.array([[0.5, 0.5]]), 8)[0]
