@@ -2,7 +2,7 @@
 #   pebs-maps source=image path=plan.png out=runs/maps/mine
 #   pebs-maps source=gibson out=runs/maps/gibson
 # Schema: MapsConfig in pebs/cli/maps.py (a misspelt key fails at start-up);
-# the pipeline and the meaning of each setting: pebs/envs/floorplans.py.
+# the pipeline and the meaning of each setting: pebs/world/floorplans.py.
 defaults:
   - maps_schema
   - _self_

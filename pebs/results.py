@@ -25,7 +25,7 @@ import shutil
 import time
 from pathlib import Path
 
-from pebs.export import is_export, read_player
+from pebs.checkpoints import is_export, read_player
 from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
 
 __all__ = ["JOB_FILE", "record_job", "read_job", "player_dir", "publish_training", "publish_evaluation", "adopt",

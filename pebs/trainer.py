@@ -42,7 +42,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
-from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
+from torchrl.checkpoint import Checkpoint, GlobalRNGState
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
 from torchrl.envs.utils import ExplorationType, set_exploration_type
@@ -50,13 +50,13 @@ from tqdm import tqdm
 
 from pebs.baselines.learned import load_learner_state
 from pebs.baselines.steering import GeodesicSteering, check_steering
+from pebs.checkpoints import checkpoint_rotation
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 from pebs.evaluation import play_episodes, summarize
 from pebs.io import atomic_write_json, atomic_write_text, code_commit
 from pebs.losses.base import EnvInfo, algorithm_class, make_learner
 from pebs.players import build_player, is_learned, side_algorithm_config
 
-CHECKPOINT_PREFIX = "epoch"
 
 
 def stage_reflex(cfg: DictConfig, epoch: int) -> int:
@@ -152,8 +152,7 @@ class Trainer:
         self.history: list[dict] = []
         self._running_return = np.zeros((cfg.env.batch_size, 2))
         self._episode_scalars: dict[str, list] = defaultdict(list)
-        self.rotation = CheckpointRotation(self.run_dir / "checkpoints", keep_last=cfg.train.keep_checkpoints,
-                                           prefix=CHECKPOINT_PREFIX)
+        self.rotation = checkpoint_rotation(self.run_dir, keep_last=cfg.train.keep_checkpoints)
         self._eval_env = None
         self._eval_players: dict = {}
         self.loggers = self._make_loggers()

@@ -1,7 +1,8 @@
 """Compile the numba kernels once into numba's cache, so the first game does not pay for it.
 
 The geometry, raster and image kernels are compiled on first use and cached in
-``pebs/envs/__pycache__`` (``cache=True``). A fresh clone has no cache, so its first
+``pebs/world/__pycache__``, ``pebs/envs/__pycache__`` and ``pebs/baselines/__pycache__``
+(``cache=True``). A fresh clone has no cache, so its first
 ``pebs-demo`` spent about 90 of its 180 s compiling on 2 cores. ``scripts/setup.sh`` runs
 ``python -m pebs.warmup`` after it installs: two short games each of RLS and the planner
 against the rash evader, at the resolution the committed players use. Between them they

@@ -17,9 +17,9 @@ if [ "$(cat "$stamp" 2>/dev/null || true)" != "$want" ]; then
   .venv/bin/python -m pip install -q --no-deps gibson-env-utilities==1.2.1
   echo "$want" > "$stamp"
 fi
-# numba's cache of the game's kernels (pebs/envs/__pycache__/*.nbi): a fresh clone compiles them
-# here once (about 90 s on 2 cores) instead of in its first game (pebs/warmup.py)
-if ! compgen -G "pebs/envs/__pycache__/*.nbi" >/dev/null; then
+# numba's cache of the game's kernels (pebs/{world,envs}/__pycache__/*.nbi): a fresh clone compiles
+# them here once (about 90 s on 2 cores) instead of in its first game (pebs/warmup.py)
+if ! compgen -G "pebs/world/__pycache__/*.nbi" >/dev/null || ! compgen -G "pebs/envs/__pycache__/*.nbi" >/dev/null; then
   .venv/bin/python -m pebs.warmup
 fi
 # a real headless browser for the report's test (pebs-report); Debian's chromium, as root only

@@ -35,7 +35,7 @@ def test_a_committed_player_replays_its_committed_games(tmp_path, run_cli):
 @pytest.mark.parametrize("name", sorted(p.name for p in (RESULTS / "players").iterdir()) if (RESULTS / "players").is_dir()
                          else [])
 def test_every_committed_player_is_whole(name):
-    from pebs.export import read_player, read_weights
+    from pebs.checkpoints import read_player, read_weights
 
     meta = read_player(RESULTS / "players" / name)
     for component in meta["weights"]:

@@ -14,15 +14,9 @@ from typing import List
 
 import numpy as np
 
-from pebs.baselines.scripted import (
-    CachedPolygon,
-    EpisodeMemory,
-    ScriptedPlayer,
-    geodesic_step,
-    heading_targets,
-    register_player,
-    simulate_moves,
-)
+from pebs.baselines.scripted import EpisodeMemory, ScriptedPlayer, register_player
+from pebs.world.motion import simulate_moves
+from pebs.world.navigation import CachedPolygon, geodesic_step, heading_targets
 
 __all__ = ["StaticEvader", "GreedyEvader", "RashEvader", "RandomEvader", "greedy_scores"]
 

@@ -2,8 +2,8 @@
 
 ``pebs-eval pursuer=learned pursuer.checkpoint=PATH``: PATH is a checkpoint directory
 (``.../checkpoints/epoch_...``), a run dir (its latest checkpoint is used) or an exported
-player (:mod:`pebs.export`: safetensors weights and a ``player.json``). Checkpoints
-describe themselves (:func:`checkpoint_metadata`): each side's algorithm and parameters,
+player (safetensors weights and a ``player.json``); :mod:`pebs.checkpoints` reads both. Checkpoints
+describe themselves (:func:`~pebs.checkpoints.checkpoint_metadata`): each side's algorithm and parameters,
 the env settings its policy depends on (resolution, decision interval) and the code's
 commit, so a player is rebuilt through the algorithm registry without being told ``algo=``.
 It samples its SAC policy as in training (``play_episodes`` seeds torch's generator with the
@@ -33,146 +33,23 @@ and renderer pass every move), e.g. for the demo.
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
-from torchrl.checkpoint import Checkpoint, CheckpointRotation
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.export import PLAYER_FILE, is_export, read_player, read_weights
+from pebs.checkpoints import checkpoint_metadata, is_export, read_modules, read_weights, resolve_checkpoint, run_of
 from pebs.losses.base import EnvInfo, Learner, make_learner
+from pebs.runs import player_training_setup
 
-__all__ = ["LearnedPlayer", "resolve_checkpoint", "checkpoint_metadata", "learner_from_checkpoint",
-           "load_learner_state", "shape_mismatch", "player_training_setup", "run_of", "recurrent_interval_note"]
-
-
-def resolve_checkpoint(path: str | Path) -> Path:
-    """A checkpoint directory from a checkpoint path or a run dir; clear errors otherwise."""
-    path = Path(path)
-    if not path.exists():
-        raise FileNotFoundError(f"checkpoint '{path}' does not exist; give a checkpoint dir, a pebs-train run dir "
-                                f"or an exported player (pebs-export).")
-    if (path / "manifest.json").exists() or is_export(path):
-        return path
-    for candidate in (path / "checkpoints", path):
-        if candidate.is_dir():
-            latest = CheckpointRotation(candidate, keep_last=1_000_000, prefix="epoch").latest()
-            if latest is not None:
-                return latest
-    raise FileNotFoundError(f"'{path}' holds no pebs-train checkpoint (no checkpoints/epoch_* with a manifest.json) "
-                            f"and is no exported player (no {PLAYER_FILE}).")
-
-
-def checkpoint_metadata(path: Path) -> dict:
-    """The checkpoint's description: ``players`` (per side: ``algo`` config, ``learner`` (the
-    checkpoint component holding it), ``frozen``), ``env`` (:class:`EnvInfo` fields),
-    ``agents`` (the sides it trained), ``epoch``, ``env_steps``, ``commit``.
-
-    Checkpoints written before the learner seam (one ``algo`` for every side, ``resolution``
-    and ``action_repeat`` at the top) are read into the same form; an exported player's
-    ``player.json`` is this form already (:func:`pebs.export.read_player`).
-    """
-    if is_export(path):
-        return read_player(path)
-    try:
-        manifest = json.loads((path / "manifest.json").read_text())
-        meta = manifest["metadata"]
-    except (OSError, ValueError, KeyError) as error:
-        raise ValueError(f"checkpoint '{path}' has no readable manifest.json metadata ({error}).") from None
-    if "players" not in meta:  # the first format: SAC-PEBS for every trained side
-        meta = {"players": {a: {"algo": meta["algo"], "learner": a, "frozen": False} for a in meta["agents"]},
-                "env": {"resolution": int(meta["resolution"]), "action_repeat": int(meta.get("action_repeat", 1))},
-                "agents": meta["agents"], "epoch": meta.get("epoch"), "env_steps": meta.get("env_steps"),
-                "commit": None}
-    for player in meta["players"].values():
-        # algo.compile became train.compile (a setting of the machine, not of the algorithm)
-        player["algo"].pop("compile", None)
-    return meta
-
-
-#: config keys that say how a run was driven, not what it trained
-_RUN_ONLY_KEYS = ("resume", "start_fresh_if_missing")
-# train.play_action_repeat and play_steering too: they set how the trained players play, not what they learn;
-# train.compile how fast the updates run
-_RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard",
-                        "play_action_repeat", "play_steering", "compile")
-
-
-def training_setup(run: Path) -> tuple[int | None, str | None]:
-    """``(train.seed, what the run trained without its seed)`` from a pebs-train run dir's
-    saved config (``config.yaml``, written by the training; ``.hydra/config.yaml`` for runs
-    from before it); ``(None, None)`` for a run without one.
-
-    Two runs with equal setups differ only in their training seed: ``pebs-eval``'s multirun
-    summary pools them into one row with the spread between those seeds. The setup is the
-    run's config as JSON, without the training seed, the keys that only drive the run
-    (resume, progress bars, loggers) and ``train.play_action_repeat`` / ``play_steering`` (how its
-    players play).
-    """
-    config_file = Path(run) / "config.yaml"
-    if not config_file.exists():
-        config_file = Path(run) / ".hydra" / "config.yaml"
-    if not config_file.exists():
-        return None, None
-    from omegaconf import OmegaConf
-
-    config = OmegaConf.to_container(OmegaConf.load(config_file), resolve=False)
-    if set(config) == {"run", "job"}:  # a pebs-tables job from before config.yaml: composed from jobs.json
-        config = tables_job_config(Path(config["run"]), config["job"])
-        if config is None:
-            return None, None
-    train = dict(config.get("train") or {})
-    seed = train.get("seed")
-    for key in _RUN_ONLY_TRAIN_KEYS:
-        train.pop(key, None)
-    setup = {k: v for k, v in config.items() if k not in _RUN_ONLY_KEYS and k != "train"}
-    setup["train"] = train
-    if isinstance(setup.get("algo"), dict):  # algo.compile (before train.compile): how fast, not what
-        setup["algo"] = {k: v for k, v in setup["algo"].items() if k != "compile"}
-    return (None if seed is None else int(seed)), json.dumps(setup, sort_keys=True, default=str)
-
-
-def tables_job_config(run: Path, job: str) -> dict | None:
-    """The training config of pebs-tables job ``job`` of ``run``, composed from its overrides in
-    ``run/jobs.json`` as the job composed it (``None`` when the plan or the job is gone)."""
-    from hydra import compose, initialize_config_dir
-    from hydra.core.global_hydra import GlobalHydra
-    from omegaconf import OmegaConf
-
-    try:
-        planned = json.loads((Path(run) / "jobs.json").read_text())
-        overrides = next(j["overrides"] for j in planned["train"] if j["name"] == job)
-    except (OSError, ValueError, KeyError, StopIteration):
-        return None
-    if GlobalHydra.instance().is_initialized():  # inside a Hydra app: compose with its search path
-        config = compose(config_name="train", overrides=overrides)
-    else:
-        conf = str(Path(__file__).resolve().parents[2] / "conf")
-        with initialize_config_dir(config_dir=conf, version_base=None):
-            config = compose(config_name="train", overrides=overrides)
-    return OmegaConf.to_container(config, resolve=False)
-
-
-def run_of(checkpoint: Path) -> Path:
-    """The run dir of a checkpoint dir (``RUN/checkpoints/epoch-*``); the path itself otherwise."""
-    checkpoint = Path(checkpoint)
-    return checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint
-
-
-def player_training_setup(path: Path) -> tuple[int | None, str | None]:
-    """:func:`training_setup` of the run a checkpoint or an exported player came from."""
-    path = Path(path)
-    if is_export(path):
-        meta = read_player(path)
-        return meta.get("train_seed"), meta.get("training_setup")
-    return training_setup(run_of(path))
+__all__ = ["LearnedPlayer", "learner_from_checkpoint", "load_learner_state", "shape_mismatch",
+           "recurrent_interval_note"]
 
 
 def shape_mismatch(expected: dict, saved: dict) -> str:
@@ -207,21 +84,7 @@ def load_learner_state(learner: Learner, checkpoint: str | Path, component: str,
                              f"{component}: {mismatch}; use the algo settings it was trained with.")
         learner.load_state_dict(saved, strict=False)  # what acting reads; the rest is never used
         return
-    holder = {}
-
-    class _Capture:
-        def state_dict(self):
-            return {}
-
-        def load_state_dict(self, state):
-            holder["state"] = state
-
-    try:
-        Checkpoint(**{component: _Capture()}).load(path, components=[component], map_location="cpu",
-                                                    strict="error")
-    except (KeyError, ValueError, RuntimeError, OSError) as error:
-        raise ValueError(f"checkpoint '{path}' holds no readable {component} networks ({error}).") from None
-    saved = holder["state"]["modules"]
+    saved = read_modules(path, component)
     expected = learner.state_dict()
     if learner.acting_only:  # a player without critics: the policies' part of the saved networks
         saved = {k: v for k, v in saved.items() if k in expected}

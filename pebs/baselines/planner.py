@@ -44,11 +44,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from pebs.baselines.pursuers import RLSPursuer, _RLSMemory, arc_length_at
-from pebs.baselines.scripted import CachedPolygon, corner_points, geodesic_step, register_player
-from pebs.envs.geodesic import PreparedPoints, point_along_path
+from pebs.baselines.pursuers import RLSPursuer, RLSMemory, arc_length_at
+from pebs.baselines.scripted import register_player
+from pebs.world.navigation import CachedPolygon, corner_points, geodesic_step
+from pebs.world.geodesic import PreparedPoints, point_along_path
 from pebs.envs.pursuit_evasion import growth_steps
-from pebs.envs.raster import grow_bits, hidden_bits, unpack_bits
+from pebs.world.raster import grow_bits, hidden_bits, unpack_bits
 
 __all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]
 
@@ -56,7 +57,7 @@ FALLBACK_SAMPLES = 4  # pixels of C tried as viewpoints when no fixed one sees w
 
 
 # --------------------------------------------------------------------------------------
-# Compiled kernels on bit-packed (R, W) uint64 masks (layout of pebs.envs.raster)
+# Compiled kernels on bit-packed (R, W) uint64 masks (layout of pebs.world.raster)
 # --------------------------------------------------------------------------------------
 
 
@@ -81,7 +82,7 @@ def _gain(region, mask):
 def viewpoint_masks(vertices, beyond_y, free, y_lo, y_hi, halo_px, points):
     """``(K, R, W)`` uint64: the free pixels a viewer at each of ``points (K, 2)`` surely
     sees, i.e. what the env clears from its region there (free space minus the shadows and
-    the window halos of :func:`~pebs.envs.raster.hidden_bits`)."""
+    the window halos of :func:`~pebs.world.raster.hidden_bits`)."""
     k_points = points.shape[0]
     out = np.empty((k_points,) + free.shape, dtype=np.uint64)
     hidden = np.empty_like(free)
@@ -246,7 +247,7 @@ class Viewpoints:
 
 
 @dataclass
-class _PlannerMemory(_RLSMemory):
+class _PlannerMemory(RLSMemory):
     target: np.ndarray | None = None  # the viewpoint walked to (None: plan on the next move)
     path: np.ndarray | None = None  # (K, 2): the inset shortest path to it, kept between moves
     target_mask: np.ndarray | None = None  # (R, W): what it surely sees
@@ -356,7 +357,7 @@ class PlannerPursuer(RLSPursuer):
         return self._step_to_target(polygon, memory, own)
 
     def _step_to_target(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray) -> np.ndarray:
-        """:func:`~pebs.baselines.scripted.geodesic_step` to the target, with the path kept
+        """:func:`~pebs.world.navigation.geodesic_step` to the target, with the path kept
         between moves: a step along a straight stretch of it needs no new shortest path."""
         v, target = self.step_length, memory.target
         if memory.stuck:

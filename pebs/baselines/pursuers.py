@@ -10,18 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pebs.baselines.scripted import (
-    CachedPolygon,
-    EpisodeMemory,
-    RootedTree,
-    ScriptedPlayer,
-    farthest_point_within,
-    geodesic_step,
-    reach_point,
-    register_player,
-    simulate_moves,
-)
-from pebs.envs.geodesic import PolygonPaths, point_along_path
+from pebs.baselines.scripted import EpisodeMemory, ScriptedPlayer, register_player
+from pebs.world.motion import simulate_moves
+from pebs.world.navigation import CachedPolygon, RootedTree, farthest_point_within, geodesic_step, reach_point
+from pebs.world.geodesic import PolygonPaths, point_along_path
 
 __all__ = ["RLSPursuer", "GreedyPursuer", "RandomPursuer", "choose_target_leaf", "arc_length_at"]
 
@@ -49,7 +41,7 @@ def _sees(polygon: CachedPolygon, a: np.ndarray, b: np.ndarray) -> bool:
 
 
 @dataclass
-class _RLSMemory(EpisodeMemory):
+class RLSMemory(EpisodeMemory):
     mode: str = "search"  # "search" | "chase" | "lost"
     root_leaf: int = -1  # leaf the current search round is rooted at (-1: not at a leaf yet)
     target_leaf: int = -1  # leaf the round walks to (-1: none chosen)
@@ -109,14 +101,14 @@ class RLSPursuer(ScriptedPlayer):
                 raise ValueError(f"rls pursuer: sight={self.sight!r} is not one of {', '.join(SIGHT)}; "
                                  f"set pursuer.sight to one of them")
 
-    Memory = _RLSMemory
+    Memory = RLSMemory
 
     def choose_target_leaf(self, paths: PolygonPaths, root: int, rng: np.random.Generator | None = None) -> int:
         """A target leaf for a search round rooted at triangle ``root`` (see the module
         function :func:`choose_target_leaf`)."""
         return choose_target_leaf(RootedTree.build(paths, root), self.rng if rng is None else rng)
 
-    def act(self, observation: np.ndarray, memory: _RLSMemory) -> np.ndarray:
+    def act(self, observation: np.ndarray, memory: RLSMemory) -> np.ndarray:
         polygon = self.polygon(memory)
         own = observation[0:2]
         if self._in_sight(polygon, observation):
@@ -155,7 +147,7 @@ class RLSPursuer(ScriptedPlayer):
             return True  # under partial visibility the flag is the env's exact line of sight
         return _sees(polygon, observation[0:2], observation[3:5])
 
-    def _search(self, polygon: CachedPolygon, memory: _RLSMemory, own: np.ndarray) -> np.ndarray:
+    def _search(self, polygon: CachedPolygon, memory: RLSMemory, own: np.ndarray) -> np.ndarray:
         memory.stuck_steps = memory.stuck_steps + 1 if memory.stuck else 0
         here = polygon.locate(own)
         if memory.target_leaf < 0:
@@ -173,12 +165,12 @@ class RLSPursuer(ScriptedPlayer):
         goal = polygon.paths.centroids[memory.target_leaf]
         return geodesic_step(polygon, own, goal, self.step_length, self.params.n_headings, stuck=memory.stuck)
 
-    def _start_round(self, polygon: CachedPolygon, memory: _RLSMemory, root: int) -> None:
+    def _start_round(self, polygon: CachedPolygon, memory: RLSMemory, root: int) -> None:
         memory.root_leaf = int(root)
         memory.target_leaf = choose_target_leaf(polygon.rooted(root), self.rng)
         memory.stuck_steps = 0
 
-    def _chase(self, polygon: CachedPolygon, memory: _RLSMemory, own: np.ndarray,
+    def _chase(self, polygon: CachedPolygon, memory: RLSMemory, own: np.ndarray,
                evader: np.ndarray) -> np.ndarray:
         v = self.step_length
         if np.hypot(*(evader - own)) <= v and _sees(polygon, own, evader):
@@ -194,7 +186,7 @@ class RLSPursuer(ScriptedPlayer):
     def lion_target(self, polygon: CachedPolygon, root: np.ndarray, own: np.ndarray,
                     evader: np.ndarray) -> np.ndarray | None:
         """The lion's step: the target on the shortest path ``root -> evader`` (inset at its
-        corners, :meth:`~pebs.baselines.scripted.CachedPolygon.inset_path`) farthest from
+        corners, :meth:`~pebs.world.navigation.CachedPolygon.inset_path`) farthest from
         ``root`` along it that lies within one step of ``own`` and that a straight step
         reaches (a corner of the path may hide the farthest point within ``v``: then the
         farthest reachable point of the path, at worst the corner). ``None`` when the path

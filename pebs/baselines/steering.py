@@ -4,7 +4,7 @@ The env (SPEC §2) moves a player straight towards its target point and a wall s
 step, so a sampled target behind a wall costs a move spent against it. With
 ``steering="geodesic"`` the policy's target point is a *waypoint* instead: each move the
 player steps along the shortest path in W towards it, with the controller the scripted
-players walk their own goals with (:func:`~pebs.baselines.scripted.geodesic_step`: corners
+players walk their own goals with (:func:`~pebs.world.navigation.geodesic_step`: corners
 rounded, a player stuck against a wall aimed back into W). The player still reads only its
 own observation and the map (``"polygon_index"``), as the scripted players do; a waypoint
 in sight within a step is the env's action unchanged, so an expert's step (always in sight)
@@ -22,7 +22,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from pebs.baselines.scripted import STUCK_TOLERANCE, PolygonCache, geodesic_step
+from pebs.world.navigation import STUCK_TOLERANCE, PolygonCache, geodesic_step
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
 

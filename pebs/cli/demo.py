@@ -114,7 +114,7 @@ def random_players_figure(cfg: DictConfig, path: Path) -> Path:
 
 def import_maps(n: int, out: Path) -> Path:
     """The first ``n`` Gibson plans (by name) that import, as a map set in ``out``."""
-    from pebs.envs.floorplans import gibson_plans, import_plans
+    from pebs.world.floorplans import gibson_plans, import_plans
 
     plans = gibson_plans()
     # 4 of the 190 plans are discarded as not navigable; a few spare ones keep n maps

@@ -67,7 +67,7 @@ def resolution_from_checkpoints(cfg: DictConfig) -> None:
     set it (saying so); a value the user set that a checkpoint contradicts is an error."""
     from hydra.core.hydra_config import HydraConfig
 
-    from pebs.baselines.learned import checkpoint_metadata, resolve_checkpoint
+    from pebs.checkpoints import checkpoint_metadata, resolve_checkpoint
 
     task_overrides = HydraConfig.get().overrides.task if HydraConfig.initialized() else []
     user_set = any(o.split("=", 1)[0].lstrip("+~") == "env.resolution" for o in task_overrides)

@@ -1,5 +1,5 @@
 """``pebs-export RUN [--out DIR]``: a trained run's players as only what they need to act
-(:mod:`pebs.export`: safetensors weights and a ``player.json``), from its latest checkpoint;
+(:mod:`pebs.checkpoints`: safetensors weights and a ``player.json``), from its latest checkpoint;
 ``DIR`` defaults to ``RUN/player``. ``pursuer.checkpoint=DIR`` then plays it anywhere a run
 dir is accepted (``pebs-eval``, ``pebs-tables``, ``pebs-exploit``, ``pebs-demo``)."""
 from __future__ import annotations
@@ -16,8 +16,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("run", help="a pebs-train run dir (or one of its checkpoints/epoch-* dirs)")
     parser.add_argument("--out", default=None, help="the player directory to write (default: RUN/player)")
     args = parser.parse_args(argv)
-    from pebs.baselines.learned import resolve_checkpoint, run_of
-    from pebs.export import export_run, read_player
+    from pebs.checkpoints import read_player, resolve_checkpoint, run_of
+    from pebs.export import export_run
 
     out = Path(args.out) if args.out else run_of(resolve_checkpoint(args.run)) / "player"
     export_run(args.run, out)

@@ -5,7 +5,7 @@
     pebs-maps source=gibson out=runs/maps/gibson                # the 190 Gibson maps
 
 Writes ``out/<name>.json`` polygons, ``out/index.json`` and ``out/contact_sheet.png``
-(:mod:`pebs.envs.floorplans` describes the pipeline and the files). A single plan that
+(:mod:`pebs.world.floorplans` describes the pipeline and the files). A single plan that
 cannot be imported, a bad config value or a missing package is reported as one sentence on
 stderr (``error: ...``) with a non-zero exit status; a bulk import lists its discarded plans
 in the index and fails only when no plan survives.
@@ -22,7 +22,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from pebs.cli.common import CONFIG_PATH, user_errors_are_one_line
-from pebs.envs.floorplans import (
+from pebs.world.floorplans import (
     ImportSettings,
     MapSetReport,
     gibson_plans,

@@ -29,7 +29,8 @@ import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.cli.exploit import HEADER as EXPLOIT_HEADER
-from pebs.export import export_run, is_export
+from pebs.checkpoints import is_export
+from pebs.export import export_run
 from pebs.io import atomic_write_text
 from pebs.results import (adopt, copy_atomically, player_dir, publish_evaluation, publish_training, record_job,
                           write_manifest)

@@ -1,7 +1,8 @@
-"""The game: polygons, exact geometry, rasters, the batched TorchRL env and its transforms.
+"""The game as a TorchRL env: its compiled dynamics, the batched env and its transforms.
 
+The world it is played in (polygons, exact geometry, rasters, geodesics) is :mod:`pebs.world`.
 ``pebs.envs.make_env(**overrides)`` builds the env with its image transform (imported
-lazily, so that the geometry modules load without TorchRL). :mod:`pebs.envs.pettingzoo` and
+lazily, so that ``pebs.envs`` loads without TorchRL). :mod:`pebs.envs.pettingzoo` and
 :mod:`pebs.envs.gymnasium` present the game to PettingZoo and Gymnasium (imported on demand;
 the latter registers ``pebs/Evader-v0`` and ``pebs/Pursuer-v0``).
 """

@@ -3,7 +3,7 @@
 Arrays (B sub-envs, P polygons in the bank, players indexed 0 = pursuer, 1 = evader):
 - ``positions``: ``(B, 2, 2)`` float64, unit-square coordinates ``[player, (x, y)]``.
 - ``actions``: ``(B, 2, 2)`` float, target points in ``[-1, 1]^2`` (mapped to ``[0, 1]^2``).
-- ``contaminated``: ``(B, 2, R, W)`` uint64 bit-packed regions (see :mod:`pebs.envs.raster`);
+- ``contaminated``: ``(B, 2, R, W)`` uint64 bit-packed regions (see :mod:`pebs.world.raster`);
   ``contaminated[b, k]`` is where player k believes its opponent may be.
 - Bank arrays: ``vertices (P, Vmax, 2)``, ``n_vertices (P,)``, ``beyond_y (P, Vmax, 2)``,
   ``free (P, R, W)``, ``passable (P, 4, R, W)``, ``y_range (P, 2)``; ``polygon_index (B,)``
@@ -14,52 +14,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pebs.envs.geometry import first_wall_hit_edge, line_of_sight, point_in_polygon
-from pebs.envs.raster import (clip_to_hidden, disk_bits, disk_row_span, disk_rows, grow_bits, hidden_bits,
+from pebs.world.geometry import line_of_sight, point_in_polygon
+from pebs.world.motion import move_point
+from pebs.world.raster import (clip_to_hidden, disk_bits, disk_row_span, disk_rows, grow_bits, hidden_bits,
                               own_pixel, span_word)
 from pebs.envs.streaming import store_bits_as_pixels, store_fence
-
-# How far from a wall a blocked step stops, perpendicular to the wall, in unit-square units
-# (SPEC: "just inside"). Well above float32 resolution (~6e-8 near 1), so an observed
-# position of a player at a wall is still inside W.
-WALL_CLEARANCE = 1e-6
-# A target closer than this is "stay": float32 actions cannot name a point more exactly.
-STAY_TOLERANCE = 1e-7
-
-
-@numba.njit(cache=True)
-def move_point(vertices, x, y, tx, ty, step_length):
-    """One holonomic step from (x, y) towards target (tx, ty) of length min(v, distance).
-
-    A step that would touch the boundary stops ``WALL_CLEARANCE`` from the wall it meets,
-    measured perpendicular to that wall (on a grazing approach the player stops earlier
-    along its heading). The result is always inside W: if the stop point fails the inside
-    test the player stays put.
-    """
-    dx = tx - x
-    dy = ty - y
-    dist = np.sqrt(dx * dx + dy * dy)
-    if dist < STAY_TOLERANCE:
-        return x, y
-    ux = dx / dist
-    uy = dy / dist
-    length = min(step_length, dist)
-    nx = x + ux * length
-    ny = y + uy * length
-    t, edge = first_wall_hit_edge(vertices, x, y, nx, ny)
-    if t <= 1.0:
-        k2 = edge + 1 if edge + 1 < vertices.shape[0] else 0
-        ex = vertices[k2, 0] - vertices[edge, 0]
-        ey = vertices[k2, 1] - vertices[edge, 1]
-        sine = abs(ux * ey - uy * ex) / max(np.sqrt(ex * ex + ey * ey), 1e-300)
-        back_off = WALL_CLEARANCE / max(sine, 1e-12)
-        travel = max(t * length - back_off, 0.0)
-        nx = x + ux * travel
-        ny = y + uy * travel
-    if not point_in_polygon(vertices, nx, ny):
-        return x, y
-    return nx, ny
-
 
 @numba.njit(cache=True)
 def _update_region(region, work, vertices, beyond_y, free, passable, y_lo, y_hi,
@@ -194,7 +153,7 @@ def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_ra
     disk, contaminated]. R must be a multiple of 64 and ``out`` 64-byte aligned (the caller,
     :func:`pebs.envs.transforms.render_images`, checks both). ``contaminated``:
     ``(B, R, W)`` bits; ``own_positions``: ``(B, 2)``. The own disk is
-    :func:`~pebs.envs.raster.disk_bits`'s disk, drawn even where it overlaps a wall pixel.
+    :func:`~pebs.world.raster.disk_bits`'s disk, drawn even where it overlaps a wall pixel.
 
     Written with streaming 64-pixel stores (:mod:`pebs.envs.streaming`), one channel after
     the other: interleaving the three channels row by row was 1.5x slower (three write

@@ -3,7 +3,7 @@
 This is the *speed baseline* of ``pebs-bench`` (the obvious implementation a researcher
 would write first), not a second backend of the env: its contaminated-region growth is
 the one-shot disk dilation that SPEC §8 warns leaks through thin walls. Only its
-visibility raster is pinned (approximately) to :func:`pebs.envs.geometry.visibility_mask`
+visibility raster is pinned (approximately) to :func:`pebs.world.raster.visibility_mask`
 by a test, so the benchmark compares like with like.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from scipy import ndimage
 from skimage.draw import disk as draw_disk
 from skimage.draw import polygon as draw_polygon
 
-from pebs.envs.geometry import polygon_vertices
+from pebs.world.geometry import polygon_vertices
 
 
 def visibility_polygon(polygon: shapely.Polygon, point) -> shapely.Geometry:

@@ -24,7 +24,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.transforms import Transform
 
-from pebs.envs.geometry import as_vertices
+from pebs.world.geometry import as_vertices
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.transforms import unpack_bits_torch
 

@@ -6,8 +6,8 @@ free-space channel at any time, also at replay-buffer sampling time, without sto
 
 Arrays (P polygons, padded to ``max_vertices``; R = resolution, W = ceil(R / 64) words):
 ``vertices (P, Vmax, 2)`` float64 CCW, ``n_vertices (P,)``, ``beyond_y (P, Vmax, 2)``
-(:func:`~pebs.envs.raster.beyond_y_ranges`), ``free (P, R, W)`` uint64,
-``passable (P, 4, R, W)`` uint64 (see :mod:`pebs.envs.raster`), ``y_range (P, 2)``.
+(:func:`~pebs.world.raster.beyond_y_ranges`), ``free (P, R, W)`` uint64,
+``passable (P, 4, R, W)`` uint64 (see :mod:`pebs.world.raster`), ``y_range (P, 2)``.
 """
 from __future__ import annotations
 
@@ -17,8 +17,8 @@ import numpy as np
 import shapely
 import torch
 
-from pebs.envs.geometry import polygon_vertices, reflex_vertex_mask
-from pebs.envs.raster import beyond_y_ranges, free_bits_kernel, n_words, passable_bits_kernel
+from pebs.world.geometry import polygon_vertices, reflex_vertex_mask
+from pebs.world.raster import beyond_y_ranges, free_bits_kernel, n_words, passable_bits_kernel
 
 
 @dataclass

@@ -6,7 +6,7 @@ Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer
 - ``(agent, "observation")`` float32 ``[B, 5]``: [own x, own y, visible flag, opponent x,
   opponent y], the opponent's coordinates zero when not visible (unit-square units).
 - ``(agent, "contaminated")`` int64 ``[B, R, W]``: the bit-packed region where the opponent
-  may be (bits as in :mod:`pebs.envs.raster`). Compact on purpose: the
+  may be (bits as in :mod:`pebs.world.raster`). Compact on purpose: the
   :class:`~pebs.envs.transforms.BeliefImages` transform turns it into ``(agent, "pixels")``.
 - ``(agent, "action")`` float32 ``[B, 2]`` in ``[-1, 1]``: a target point, mapped to
   ``[0, 1]^2``; the player steps ``min(v, distance)`` towards it.
@@ -48,7 +48,7 @@ from torchrl.envs import EnvBase
 from pebs.config import EnvConfig
 from pebs.envs.dynamics import observation_kernel, reset_kernel, step_kernel
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.envs.raster import n_words
+from pebs.world.raster import n_words
 
 AGENTS = ("pursuer", "evader")
 # Candidate start points drawn per reset; acceptance is area(W) * P(hidden) ~ 0.2 at worst.
@@ -121,11 +121,11 @@ class PursuitEvasionEnv(EnvBase):
         if cfg.polygon_file and cfg.map_set:
             raise ValueError("set env.polygon_file or env.map_set, not both")
         if cfg.polygon_file:
-            from pebs.envs.polygons import load_polygon
+            from pebs.world.polygons import load_polygon
 
             self.pool = np.array([self.bank.add(load_polygon(cfg.polygon_file), name=str(cfg.polygon_file))])
         elif cfg.map_set:
-            from pebs.envs.floorplans import load_map_set
+            from pebs.world.floorplans import load_map_set
 
             self.pool = np.array([self.bank.add(p, name=n) for n, p in load_map_set(cfg.map_set)])
         else:
@@ -136,7 +136,7 @@ class PursuitEvasionEnv(EnvBase):
 
         Sub-envs keep their polygon until their next reset.
         """
-        from pebs.envs.polygons import random_polygon
+        from pebs.world.polygons import random_polygon
 
         cfg = self.config
         if cfg.polygon_file or cfg.map_set:

@@ -8,7 +8,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from pebs.config import EnvConfig
-from pebs.envs.dynamics import move_point
+from pebs.world.motion import move_point
 from pebs.envs.polygon_bank import PolygonBank
 
 V = EnvConfig().step_length  # the env's default step length

@@ -1,7 +1,7 @@
 """Tests of the scripted evaders (SPEC §5) and their Hydra configs.
 
 Rollouts use the real env; scripted scenarios apply the env's own step rule
-(:func:`pebs.envs.dynamics.move_point`) to the decoded float32 action.
+(:func:`pebs.world.motion.move_point`) to the decoded float32 action.
 """
 from __future__ import annotations
 
@@ -10,10 +10,11 @@ import pytest
 from player_helpers import COMB, V, env_move, hand_bank, instantiate_player, observe
 
 from pebs.baselines.evaders import GreedyEvader, RandomEvader, RashEvader
-from pebs.baselines.scripted import EVADERS, RootedTree, make_player
+from pebs.baselines.scripted import EVADERS, make_player
+from pebs.world.navigation import RootedTree
 from pebs.config import EnvConfig
-from pebs.envs.dynamics import move_point
-from pebs.envs.geodesic import PolygonPaths
+from pebs.world.motion import move_point
+from pebs.world.geodesic import PolygonPaths
 from pebs.envs.pursuit_evasion import make_env
 
 # float32 observations and actions: a player told to stay may drift this much

@@ -10,7 +10,7 @@ from test_pursuers import first_episodes, play, small_env
 from pebs.baselines.planner import PlannerPursuer, _visit, plan_scores, update_explored, viewpoint_masks
 from pebs.baselines.scripted import PURSUERS, make_player
 from pebs.envs.pursuit_evasion import growth_steps
-from pebs.envs.raster import grow_bits, pack_bits, unpack_bits
+from pebs.world.raster import grow_bits, pack_bits, unpack_bits
 
 
 def _bank_rasters(bank, index):

@@ -1,8 +1,8 @@
 """Tests of the scripted pursuers (SPEC §5), their registry and their Hydra configs.
 
 Dynamics in the scripted scenarios are the env's own step rule
-(:func:`pebs.envs.dynamics.move_point`) applied to the decoded float32 action; geodesics
-come from :class:`pebs.envs.geodesic.PolygonPaths` (tested in ``tests/envs``).
+(:func:`pebs.world.motion.move_point`) applied to the decoded float32 action; geodesics
+come from :class:`pebs.world.geodesic.PolygonPaths` (tested in ``tests/envs``).
 """
 from __future__ import annotations
 
@@ -19,12 +19,13 @@ from scipy.stats import chisquare
 from tensordict.nn import TensorDictSequential
 
 from pebs.baselines.pursuers import GreedyPursuer, RandomPursuer, RLSPursuer
-from pebs.baselines.scripted import CORNER_OFFSET, EVADERS, PURSUERS, PolygonCache, RootedTree, make_player
+from pebs.baselines.scripted import EVADERS, PURSUERS, make_player
+from pebs.world.navigation import CORNER_OFFSET, PolygonCache, RootedTree
 from pebs.cli.common import CONFIG_PATH
 from pebs.config import EnvConfig
-from pebs.envs.dynamics import move_point
-from pebs.envs.geodesic import PolygonPaths
-from pebs.envs.geometry import point_in_polygon
+from pebs.world.motion import move_point
+from pebs.world.geodesic import PolygonPaths
+from pebs.world.geometry import point_in_polygon
 from pebs.envs.pursuit_evasion import make_env
 
 U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from pebs.baselines.scripted import PolygonCache, geodesic_step
+from pebs.world.navigation import PolygonCache, geodesic_step
 from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.config import EnvConfig
 from player_helpers import COMB, V, env_move, hand_bank, observe

@@ -100,7 +100,7 @@ def _job(directory, overrides, seed, train_seed, setup, captured):
 def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path):
     from omegaconf import OmegaConf
 
-    from pebs.baselines.learned import training_setup
+    from pebs.runs import training_setup
     from pebs.cli.eval import MultirunSummary
     runs = {}
     for name, seed, weight in (("a_seed0", 0, 1.0), ("a_seed1", 1, 1.0), ("b_seed0", 0, 0.5)):

@@ -7,9 +7,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from torchrl.envs.utils import check_env_specs
 
-from pebs.envs import geometry
+from pebs.world import geometry
 from pebs.envs.pursuit_evasion import AGENTS, make_env, polygon_seed
-from pebs.envs.raster import unpack_bits
+from pebs.world.raster import unpack_bits
 
 
 def small_env(**overrides):

@@ -7,10 +7,10 @@ import shapely
 import torch
 
 from pebs.envs import make_env
-from pebs.envs.geometry import polygon_vertices
+from pebs.world.geometry import polygon_vertices
 from pebs.envs.observations import LidarRanges, RegionPoints, lidar_ranges, sample_region_points
-from pebs.envs.polygons import random_polygon
-from pebs.envs.raster import unpack_bits
+from pebs.world.polygons import random_polygon
+from pebs.world.raster import unpack_bits
 from pebs.envs.transforms import unpack_bits_torch
 
 

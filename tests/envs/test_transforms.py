@@ -5,7 +5,7 @@ import torch
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 
 from pebs.envs.pursuit_evasion import AGENTS, make_env
-from pebs.envs.raster import unpack_bits
+from pebs.world.raster import unpack_bits
 from pebs.envs.transforms import BeliefImages, render_images_torch
 
 

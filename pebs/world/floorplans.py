@@ -51,8 +51,8 @@ Pipeline (every size is an :class:`ImportSettings` value)
    coordinates (below); Douglas-Peucker simplification preserving topology, its tolerance
    growing by ``tolerance_growth`` from ``start_tolerance_px`` until the ring has at most
    ``max_vertices`` vertices and is valid and simple without holes. No ``make_valid``.
-8. Normalise into the unit square (:func:`pebs.envs.polygons.normalize_polygon`) and check
-   that the env's raster free space (:func:`pebs.envs.geometry.free_mask`) is one
+8. Normalise into the unit square (:func:`pebs.world.polygons.normalize_polygon`) and check
+   that the env's raster free space (:func:`pebs.world.geometry.free_mask`) is one
    4-connected piece at every ``check_resolutions``; otherwise the plan is discarded.
 
 Coordinates: *plan coordinates* are image pixels with x to the right from the image's left
@@ -64,8 +64,8 @@ is the square ``[c, c + 1] x [H - r - 1, H - r]`` and a map keeps its image's or
 
 Map set on disk (``DIR``, written by ``pebs-maps``)
 ---------------------------------------------------
-- ``DIR/<name>.json``: the normalised polygon (:func:`pebs.envs.polygons.save_polygon`,
-  read back with :func:`pebs.envs.polygons.load_polygon`).
+- ``DIR/<name>.json``: the normalised polygon (:func:`pebs.world.polygons.save_polygon`,
+  read back with :func:`pebs.world.polygons.load_polygon`).
 - ``DIR/index.json`` (written atomically): ``format``, ``version``, ``source``,
   ``settings``, ``contact_sheet``, ``maps`` (per map: ``name``, ``file``, ``vertices``,
   ``reflex_vertices``, ``area`` in unit-square units, ``area_m2``, ``metres_per_pixel``,
@@ -91,8 +91,8 @@ import shapely
 import shapely.affinity
 from scipy import ndimage
 
-from pebs.envs.geometry import free_mask
-from pebs.envs.polygons import InvalidPolygonError, load_polygon, normalize_polygon, reflex_count, save_polygon
+from pebs.world.geometry import free_mask
+from pebs.world.polygons import InvalidPolygonError, load_polygon, normalize_polygon, reflex_count, save_polygon
 from pebs.io import atomic_write, atomic_write_json
 
 __all__ = [
@@ -783,7 +783,7 @@ def draw_contact_sheet(path, maps: Sequence[MapRecord], discarded: Sequence[Disc
 def load_map_set(directory) -> list[tuple[str, shapely.Polygon]]:
     """The maps of a map set written by ``pebs-maps``, as ``[(name, polygon), ...]`` in index order.
 
-    Polygons are normalised into the unit square (:func:`pebs.envs.polygons.load_polygon`).
+    Polygons are normalised into the unit square (:func:`pebs.world.polygons.load_polygon`).
     Raises :class:`InvalidMapSetError` naming the directory when it, its ``index.json`` or a
     listed polygon file is missing or broken, or when the index lists no maps.
     """

@@ -5,9 +5,9 @@ Conventions (SPEC §1, §4):
   exterior, in unit-square coordinates: its bounding box is scaled (aspect ratio kept)
   and centred so that its longer side spans ``[margin, 1 - margin]``.
 - Vertex arrays are ``(V, 2)`` float64 ``(x, y)``, CCW, the first vertex not repeated
-  (what :func:`pebs.envs.geometry.polygon_vertices` returns).
+  (what :func:`pebs.world.geometry.polygon_vertices` returns).
 - Raster: ``R x R`` pixels, pixel ``(row i, col j)`` centred at ``((j+.5)/R, (i+.5)/R)``;
-  a pixel is free when its centre is inside W (:func:`pebs.envs.geometry.free_mask`).
+  a pixel is free when its centre is inside W (:func:`pebs.world.geometry.free_mask`).
 - A vertex is *reflex* when its interior angle exceeds 180 degrees; the complexity of
   W is its number of reflex vertices (:func:`reflex_count`).
 
@@ -41,7 +41,7 @@ import shapely
 import shapely.wkt
 from scipy import ndimage
 
-from pebs.envs.geometry import as_vertices, free_mask, polygon_vertices, reflex_vertex_mask
+from pebs.world.geometry import as_vertices, free_mask, polygon_vertices, reflex_vertex_mask
 from pebs.io import atomic_write_text
 
 __all__ = [

@@ -5,8 +5,8 @@ import shapely
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pebs.envs import geometry, raster
-from pebs.envs.polygons import random_polygon
+from pebs.world import geometry, raster
+from pebs.world.polygons import random_polygon
 
 # Hand-drawn polygons in the unit square (CCW): a comb, an L, a spiral-ish corridor.
 COMB = np.array([[0.05, 0.05], [0.95, 0.05], [0.95, 0.95], [0.8, 0.95], [0.8, 0.3], [0.65, 0.3],
@@ -60,7 +60,7 @@ def test_visibility_matches_float64_reference_hand_drawn(name):
     vertices = HAND_DRAWN[name]
     rng = np.random.default_rng(1)
     for point in random_inside(vertices, rng, 6):
-        fast = geometry.visibility_mask(vertices, point, 128)
+        fast = raster.visibility_mask(vertices, point, 128)
         reference = geometry.visibility_mask_reference(vertices, point, 128)
         assert (fast == reference).all(), f"{(fast != reference).sum()} pixels differ at {point}"
 
@@ -71,7 +71,7 @@ def test_visibility_matches_float64_reference_random(seed, n_reflex, resolution)
     vertices = geometry.polygon_vertices(random_polygon(40, n_reflex, seed=seed))
     rng = np.random.default_rng(seed)
     for point in random_inside(vertices, rng, 2):
-        fast = geometry.visibility_mask(vertices, point, resolution)
+        fast = raster.visibility_mask(vertices, point, resolution)
         reference = geometry.visibility_mask_reference(vertices, point, resolution)
         assert (fast == reference).all()
 
@@ -84,10 +84,10 @@ def test_visibility_is_symmetric_between_pixel_centres():
     rng = np.random.default_rng(3)
     for _ in range(5):
         a = cells[rng.integers(len(cells))]
-        vis_a = geometry.visibility_mask(vertices, centres[a], 64)
+        vis_a = raster.visibility_mask(vertices, centres[a], 64)
         for b in zip(*np.nonzero(vis_a)):
             if rng.random() < 0.05:
-                assert geometry.visibility_mask(vertices, centres[b], 64)[a]
+                assert raster.visibility_mask(vertices, centres[b], 64)[a]
 
 
 def test_segment_in_polygon_and_wall_hits():

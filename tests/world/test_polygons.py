@@ -1,4 +1,4 @@
-"""Tests of pebs.envs.polygons: random workspaces, normalisation, polygon files.
+"""Tests of pebs.world.polygons: random workspaces, normalisation, polygon files.
 
 Checks of generated polygons are made independently of ``polygon_problems`` where it is
 cheap (shapely distances, scipy labels), so a bug in the generator's own validator
@@ -20,8 +20,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from pebs.envs.geometry import free_mask, polygon_vertices, reflex_vertex_mask
-from pebs.envs.polygons import (
+from pebs.world.geometry import free_mask, polygon_vertices, reflex_vertex_mask
+from pebs.world.polygons import (
     InvalidPolygonError,
     interior_angles,
     load_polygon,

@@ -13,7 +13,7 @@ Conventions (SPEC §1): coordinates are in unit-square units; W is simple, witho
 vertices a ``(V, 2)`` float64 counter-clockwise array without the closing vertex. "Inside"
 means the closed polygon: paths may run along walls and graze reflex corners.
 
-Sight between two points uses :func:`pebs.envs.geometry.line_of_sight`. That predicate is
+Sight between two points uses :func:`pebs.world.geometry.line_of_sight`. That predicate is
 exact for endpoints strictly inside W; an endpoint *on* the boundary (a polygon vertex, or
 a point on an edge) can be joined to another by a segment that leaves W straight into the
 exterior and touches nothing on its way (e.g. across a notch between two of its corners).
@@ -38,7 +38,7 @@ import scipy.sparse
 import shapely
 from scipy.sparse.csgraph import shortest_path as _csgraph_shortest_path
 
-from pebs.envs.geometry import (
+from pebs.world.geometry import (
     line_of_sight,
     point_in_polygon,
     polygon_vertices,

@@ -1,4 +1,4 @@
-"""Floor-plan import (pebs.envs.floorplans, pebs-maps): synthetic plans drawn here, ROS maps, bad input."""
+"""Floor-plan import (pebs.world.floorplans, pebs-maps): synthetic plans drawn here, ROS maps, bad input."""
 from __future__ import annotations
 
 import json
@@ -13,7 +13,7 @@ import shapely
 import shapely.affinity
 
 from pebs.cli.maps import MapsConfig, MapsConfigError, run_maps
-from pebs.envs.floorplans import (
+from pebs.world.floorplans import (
     CONTACT_SHEET_NAME,
     INDEX_NAME,
     FloorPlanError,
@@ -25,8 +25,8 @@ from pebs.envs.floorplans import (
     load_map_set,
     read_plan,
 )
-from pebs.envs.geometry import free_mask
-from pebs.envs.polygons import load_polygon, reflex_count
+from pebs.world.geometry import free_mask
+from pebs.world.polygons import load_polygon, reflex_count
 
 REPO = Path(__file__).resolve().parents[2]
 SIZE = 240  # synthetic plan images are SIZE x SIZE pixels

@@ -11,7 +11,7 @@ Conventions (SPEC §1):
 
 The compiled kernels here (``numba.njit``) are the single implementation of each
 predicate; :func:`visibility_mask_reference` is a plain numpy float64 reference that the
-tests pin the fast raster kernels (``pebs.envs.raster``) to.
+tests pin the fast raster kernels (``pebs.world.raster``) to.
 """
 from __future__ import annotations
 
@@ -28,7 +28,6 @@ __all__ = [
     "segment_in_polygon",
     "first_wall_hit",
     "first_wall_hit_edge",
-    "visibility_mask",
     "visibility_mask_reference",
     "reflex_vertex_mask",
     "as_vertices",
@@ -222,22 +221,9 @@ def free_mask(polygon_or_vertices, resolution: int = 128) -> np.ndarray:
     return inside.reshape(resolution, resolution)
 
 
-def visibility_mask(polygon_or_vertices, point, resolution: int = 128) -> np.ndarray:
-    """``(R, R)`` bool: pixel centre inside W and the segment from ``point`` to it lies in W.
-
-    Fast path: the shadow-interval kernel of :mod:`pebs.envs.raster`; pinned by the tests
-    to :func:`visibility_mask_reference`.
-    """
-    from pebs.envs import raster  # local import: raster depends on this module
-
-    vertices = as_vertices(polygon_or_vertices)
-    free_bits = raster.pack_bits(free_mask(vertices, resolution))
-    bits = raster.visibility_bits(vertices, float(point[0]), float(point[1]), free_bits)
-    return raster.unpack_bits(bits, resolution)
-
-
 def visibility_mask_reference(polygon_or_vertices, point, resolution: int = 128) -> np.ndarray:
-    """Slow float64 reference of :func:`visibility_mask`: a segment test per free pixel."""
+    """Slow float64 reference of :func:`pebs.world.raster.visibility_mask`: a segment test per
+    free pixel."""
     vertices = as_vertices(polygon_or_vertices)
     free = free_mask(vertices, resolution)
     centres = pixel_centres(resolution)

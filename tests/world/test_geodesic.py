@@ -1,4 +1,4 @@
-"""Tests of pebs.envs.geodesic: triangulation, dual tree, geodesic distances and paths.
+"""Tests of pebs.world.geodesic: triangulation, dual tree, geodesic distances and paths.
 
 The geodesic reference is independent of the module under test: a brute-force visibility
 graph over *all* polygon vertices and the query points, with sight decided by shapely
@@ -15,8 +15,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.sparse.csgraph import dijkstra
 
-from pebs.envs import geometry
-from pebs.envs.geodesic import PolygonPaths, path_length, point_along_path
+from pebs.world import geometry
+from pebs.world.geodesic import PolygonPaths, path_length, point_along_path
 
 # --------------------------------------------------------------------------------------
 # Fixture polygons (CCW, inside the unit square)
@@ -304,8 +304,8 @@ def test_geodesic_matches_reference_random_polyomino(seed):
 
 
 def test_geodesic_on_generated_polygons():
-    """The project's generator (pebs.envs.polygons), 40 vertices, test-set reflex counts."""
-    from pebs.envs.polygons import random_polygon
+    """The project's generator (pebs.world.polygons), 40 vertices, test-set reflex counts."""
+    from pebs.world.polygons import random_polygon
 
     for seed, n_reflex in [(0, 15), (1, 18), (2, 20), (3, 5)]:
         polygon = random_polygon(40, n_reflex, seed)

@@ -8,7 +8,7 @@ The visibility kernel uses the shadow-interval idea (SPEC §8): every boundary e
 faces the viewer casts a convex shadow (three open half-planes); a pixel row meets a
 shadow in one open interval of x, which is OR-ed into the row's words. Only front-facing
 edges matter: a segment leaving W first crosses a front-facing edge. The tests pin this
-kernel to :func:`pebs.envs.geometry.visibility_mask_reference`.
+kernel to :func:`pebs.world.geometry.visibility_mask_reference`.
 
 Growth of the contaminated region follows paths inside W: a pixel may pass to a
 neighbour only when the segment between the two pixel centres lies in W ("passable"
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from pebs.envs.geometry import point_in_polygon, segment_in_polygon
+from pebs.world.geometry import as_vertices, free_mask, point_in_polygon, segment_in_polygon
 
 # Forward directions (d_row, d_col) of the passable masks; the backward four are their
 # negations, read from the same masks shifted by one step.
@@ -494,6 +494,18 @@ def visibility_bits(vertices, px, py, free_bits):
                 vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas,
                 np.empty((2, resolution + 8), dtype=np.uint64))
     return free_bits & ~shadow
+
+
+def visibility_mask(polygon_or_vertices, point, resolution: int = 128) -> np.ndarray:
+    """``(R, R)`` bool: pixel centre inside W and the segment from ``point`` to it lies in W.
+
+    The shadow-interval kernel :func:`visibility_bits` unpacked; pinned by the tests to
+    :func:`pebs.world.geometry.visibility_mask_reference`.
+    """
+    vertices = as_vertices(polygon_or_vertices)
+    free_bits = pack_bits(free_mask(vertices, resolution))
+    bits = visibility_bits(vertices, float(point[0]), float(point[1]), free_bits)
+    return unpack_bits(bits, resolution)
 
 
 # --------------------------------------------------------------------------------------
