@@ -9,11 +9,10 @@ from __future__ import annotations
 import typing
 from dataclasses import MISSING as DATACLASS_MISSING
 from dataclasses import dataclass, field, fields, make_dataclass
-
-from omegaconf import MISSING
-from typing import Any, List, Optional
+from typing import Any
 
 from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
 
 
 @dataclass
@@ -23,12 +22,12 @@ class EnvConfig:
     batch_size: int = 64  # number of sub-envs B stepped together
     n_vertices: int = 40  # vertices of each random polygon
     n_reflex: int = 15  # reflex vertices of each random polygon (curriculum stage)
-    n_reflex_max: Optional[int] = None  # if set, each polygon draws its reflex count in [n_reflex, n_reflex_max]
+    n_reflex_max: int | None = None  # if set, each polygon draws its reflex count in [n_reflex, n_reflex_max]
     split: str = "train"  # polygon seed stream: "train" or "test" (disjoint)
     pool_size: int = 64  # random polygons generated per stage; sub-envs draw from this pool
     polygon_order: str = "random"  # "random": each reset draws a pool polygon; "sequential": cycle in order
-    polygon_file: Optional[str] = None  # a polygon file (JSON / GeoJSON / WKT) used by every sub-env
-    map_set: Optional[str] = None  # a directory written by pebs-maps; sub-envs cycle over its polygons
+    polygon_file: str | None = None  # a polygon file (JSON / GeoJSON / WKT) used by every sub-env
+    map_set: str | None = None  # a directory written by pebs-maps; sub-envs cycle over its polygons
     resolution: int = 128  # raster size R (pixels per side of the unit square)
     step_length: float = 0.025  # maximum step v per time step (unit-square units); calibrated, see docs/players.md
     capture_radius: float = 0.03  # capture distance c (unit-square units), c >= v
@@ -61,10 +60,10 @@ class BenchConfig:
     repeats: int = 5  # timed repeats (env and naive loop in turn); medians are reported
     naive_env_steps: int = 256  # naive-loop env-steps per repeat, timed in turn with the env (0: skip)
     turns: int = 8  # slices a repeat: env and naive loop alternate, so both see the machine as it is
-    out: Optional[str] = None  # also write the JSON result to this file
+    out: str | None = None  # also write the JSON result to this file
     player_batch: int = 64  # target=player: sub-envs (decisions per call of the player)
     opponent: str = "rash"  # target=player: the scripted evader it plays against
-    baseline: Optional[str] = "rls"  # target=player: the pursuer timed in turn with it (null: none)
+    baseline: str | None = "rls"  # target=player: the pursuer timed in turn with it (null: none)
 
 
 @dataclass
@@ -72,7 +71,7 @@ class DemoConfig:
     """``pebs-demo``: the committed PEBS pursuer, RLS and the planner against an evader."""
 
     player: str = "results/quick/players/sac_pebs_seed0"  # the learned pursuer (exported player or run dir; relative: to the cwd, else the repository)
-    pursuers: List[str] = field(default_factory=lambda: ["learned", "rls", "planner"])  # "learned" is demo.player; others: conf/pursuer names
+    pursuers: list[str] = field(default_factory=lambda: ["learned", "rls", "planner"])  # "learned" is demo.player; others: conf/pursuer names
     evader: str = "rash"  # conf/evader name
     games: int = 24  # games per pursuer on unseen polygons, and as many on Gibson maps
     seed: int = 7  # eval seed (the benchmark's)
@@ -98,15 +97,15 @@ class EvalConfig:
 
     episodes: int = 200  # episodes played (rounds of env.batch_size sub-envs)
     seed: int = 0  # seed of the start positions and the players' randomness
-    out: Optional[str] = None  # JSON results file (default: eval.json in the run dir)
+    out: str | None = None  # JSON results file (default: eval.json in the run dir)
     record: int = 0  # episodes written as GIFs and Fig. 5-style strips
     record_snapshots: int = 5  # snapshots per strip
     progress: bool = True  # show a progress bar
     wandb: bool = False  # log the results to a W&B run (one per job)
     wandb_project: str = "pebs"  # W&B project name
     wandb_mode: str = "offline"  # W&B mode: offline (no network) | online | disabled
-    paper_table: Optional[str] = None  # a multirun's pooled rows show this table's paper numbers beside ours (I-IV)
-    pool_ignore: List[str] = field(default_factory=list)  # a multirun also pools learned runs whose setups differ in these config keys (e.g. [train.demonstration_games]: added after some runs, no effect on theirs)
+    paper_table: str | None = None  # a multirun's pooled rows show this table's paper numbers beside ours (I-IV)
+    pool_ignore: list[str] = field(default_factory=list)  # a multirun also pools learned runs whose setups differ in these config keys (e.g. [train.demonstration_games]: added after some runs, no effect on theirs)
 
 
 def _eval_env() -> EnvConfig:
@@ -144,7 +143,7 @@ class TrainConfig:
     expert_share: float = 0.0  # share of the sub-envs where each learner plays the scripted expert_* opponent (0: pure self-play)
     demonstration_games: bool = True  # a cloning learner whose opponent does not learn: its own expert plays its side in expert_share of the sub-envs
     expert_labels: bool = False  # DAgger: in the games a cloning learner plays itself, its expert (expert_<side>) labels each state with its own action, cloned too
-    play_action_repeat: Optional[int] = None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
+    play_action_repeat: int | None = None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
     play_steering: str = "straight"  # how the trained players' target points are played (saved in the checkpoints): straight (the env's action, as trained) | geodesic (a waypoint walked to along the shortest path)
     seed: int = 0  # seed of torch, numpy and the env
     compile: bool = False  # torch.compile the part of each learner's update that a learner declares (Learner.compile_updates; SAC-PEBS: its belief encoder); the others have none
@@ -156,7 +155,7 @@ class TrainConfig:
     progress: bool = True  # progress bar with ETA
     plots: bool = True  # learning curves and belief figure at the end
     schedule: str = "self_play"  # self_play | two_step (paper §VI-C: evader vs expert, pursuer vs it frozen, both)
-    stage_shares: List[float] = field(default_factory=lambda: [0.25, 0.25, 0.5])  # two_step: share of train.epochs per stage
+    stage_shares: list[float] = field(default_factory=lambda: [0.25, 0.25, 0.5])  # two_step: share of train.epochs per stage
 
 
 @dataclass
@@ -166,16 +165,16 @@ class TablesAppConfig:
     table: str = "III"  # I | II | III | IV | crossplay | all (every table in one run, the trainings shared)
     scale: str = "quick"  # smoke (tests) | quick (this CPU) | paper (a GPU or a cluster)
     seeds: int = 1  # training seeds per method (0 .. seeds-1); crossplay uses seed 0
-    methods: Optional[List[str]] = None  # a subset of the table's methods (null: all of them)
+    methods: list[str] | None = None  # a subset of the table's methods (null: all of them)
     sac_method: str = "sac_mlp"  # Table I's SAC row (the paper's best SAC state representation)
     eval_seed: int = 7  # evaluation seed of every row (the same episodes for every method)
-    episodes: Optional[int] = None  # episodes per evaluation job (null: the scale's, 186 Gibson maps for IV)
+    episodes: int | None = None  # episodes per evaluation job (null: the scale's, 186 Gibson maps for IV)
     map_set: str = "runs/maps/gibson"  # Table IV's imported maps (pebs-maps source=gibson out=...)
     launcher: str = "joblib"  # Hydra launcher of the jobs: joblib | basic | submitit_slurm | submitit_local
     parallel_jobs: int = 1  # joblib: jobs at once (1 on 2 cores: two trainings at once are ~5x slower each)
-    launcher_overrides: List[str] = field(default_factory=list)  # e.g. "launcher_overrides=['hydra.launcher.partition=gpu']" (quoted: each holds an =)
-    phases: List[str] = field(default_factory=lambda: ["train", "eval"])  # the phases to run; []: only write the tables (and publish) from what is finished
-    results: Optional[str] = None  # a folder to publish into as jobs finish (players, curves, evaluations, tables, manifest, report); its players and evaluations count as finished
+    launcher_overrides: list[str] = field(default_factory=list)  # e.g. "launcher_overrides=['hydra.launcher.partition=gpu']" (quoted: each holds an =)
+    phases: list[str] = field(default_factory=lambda: ["train", "eval"])  # the phases to run; []: only write the tables (and publish) from what is finished
+    results: str | None = None  # a folder to publish into as jobs finish (players, curves, evaluations, tables, manifest, report); its players and evaluations count as finished
 
 
 @dataclass
@@ -187,9 +186,9 @@ class ExploitAppConfig:
     scale: str = "quick"  # the best response's training preset: smoke | quick | paper (as pebs-tables)
     train_seed: int = 0  # the best response's training seed
     eval_seed: int = 7  # evaluation seed: the same episodes against every evader
-    episodes: Optional[int] = None  # episodes per evaluation (null: the scale's, 200 at quick)
-    opponents: List[str] = field(default_factory=lambda: ["best_response", "rash", "random"])  # evaders played
-    train_overrides: List[str] = field(default_factory=list)  # more pebs-train overrides for the best response
+    episodes: int | None = None  # episodes per evaluation (null: the scale's, 200 at quick)
+    opponents: list[str] = field(default_factory=lambda: ["best_response", "rash", "random"])  # evaders played
+    train_overrides: list[str] = field(default_factory=list)  # more pebs-train overrides for the best response
 
 
 @dataclass

@@ -169,8 +169,8 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
             else:  # a scripted match-up is one job
                 add_row("rls", evader, vis, [side("pursuer", "rls") + side("evader", evader)], "rls")
         for evader, vis, dirs in matchups:
-            opponent = (lambda d: side("evader", None, d)) if evader == "learned" else (lambda d: side("evader", evader))
-            add_row(sac_method, evader, vis, [side("pursuer", None, d) + opponent(d) for d in dirs], "sac")
+            opponents = [side("evader", None, d) if evader == "learned" else side("evader", evader) for d in dirs]
+            add_row(sac_method, evader, vis, [side("pursuer", None, d) + o for d, o in zip(dirs, opponents)], "sac")
     else:  # crossplay: seed 0's players of each method, and the scripted ones
         pursuers = [("rls", None), ("planner", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
         evaders = [("static", None), ("rash", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
@@ -410,8 +410,8 @@ def markdown(table: str, records: list[dict], note: str = "") -> str:
     """The table as markdown; Table III also has PEBS's probability of improvement; ``note``
     (e.g. :func:`rank_agreement_note`) follows it."""
     improvement = table == "III"
-    lines = [f"| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] "
-             f"| CT / SR over seeds (mean ± std) | episodes / seeds | SR over seeds: mean / IQM [95% CI] (rliable) "
+    lines = ["| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] "
+             "| CT / SR over seeds (mean ± std) | episodes / seeds | SR over seeds: mean / IQM [95% CI] (rliable) "
              + ("| P(PEBS SR > it) [95% CI] " if improvement else "") + "| paper CT | paper SR |",
              "|---|---|---|---|---|---|---|---|" + ("---|" if improvement else "") + "---|---|"]
     for r in records:

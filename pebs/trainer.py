@@ -58,7 +58,6 @@ from pebs.losses.base import EnvInfo, algorithm_class, make_learner
 from pebs.players import build_player, is_learned, side_algorithm_config
 
 
-
 def stage_reflex(cfg: DictConfig, epoch: int) -> int:
     """Reflex vertices of the curriculum stage at ``epoch`` (SPEC §4)."""
     t = cfg.train

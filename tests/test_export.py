@@ -7,9 +7,9 @@ import pytest
 import torch
 
 from pebs.baselines.learned import LearnedPlayer
+from pebs.checkpoints import PLAYER_FILE, read_player
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
-from pebs.checkpoints import PLAYER_FILE, read_player
 from pebs.export import export_run
 from pebs.losses.base import ALGORITHMS
 from pebs.players import add_player_transforms

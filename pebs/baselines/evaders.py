@@ -10,7 +10,6 @@ is the observed position rounded to float32 and a "still" player may drift by up
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import List
 
 import numpy as np
 
@@ -63,7 +62,7 @@ class GreedyEvader(ScriptedPlayer):
     class Params:
         n_headings: int = 32  # candidate headings, evenly spaced (count)
         # candidate step lengths (fractions of v)
-        step_fractions: List[float] = field(default_factory=lambda: [1.0, 0.5])
+        step_fractions: list[float] = field(default_factory=lambda: [1.0, 0.5])
         tie_tolerance: float = 1e-9  # scores this close to the best are tied (unit-square units)
 
         def __post_init__(self):

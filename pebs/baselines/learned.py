@@ -42,9 +42,9 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.baselines.steering import GeodesicSteering, check_steering
+from pebs.checkpoints import checkpoint_metadata, is_export, read_modules, read_weights, resolve_checkpoint, run_of
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.checkpoints import checkpoint_metadata, is_export, read_modules, read_weights, resolve_checkpoint, run_of
 from pebs.losses.base import EnvInfo, Learner, make_learner
 from pebs.runs import player_training_setup
 

@@ -44,11 +44,11 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from pebs.baselines.pursuers import RLSPursuer, RLSMemory, arc_length_at
+from pebs.baselines.pursuers import RLSMemory, RLSPursuer, arc_length_at
 from pebs.baselines.scripted import register_player
-from pebs.world.navigation import CachedPolygon, corner_points, geodesic_step
-from pebs.world.geodesic import PreparedPoints, point_along_path
 from pebs.envs.pursuit_evasion import growth_steps
+from pebs.world.geodesic import PreparedPoints, point_along_path
+from pebs.world.navigation import CachedPolygon, corner_points, geodesic_step
 from pebs.world.raster import grow_bits, hidden_bits, unpack_bits
 
 __all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]

@@ -11,9 +11,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from pebs.baselines.scripted import EpisodeMemory, ScriptedPlayer, register_player
+from pebs.world.geodesic import PolygonPaths, point_along_path
 from pebs.world.motion import simulate_moves
 from pebs.world.navigation import CachedPolygon, RootedTree, farthest_point_within, geodesic_step, reach_point
-from pebs.world.geodesic import PolygonPaths, point_along_path
 
 __all__ = ["RLSPursuer", "GreedyPursuer", "RandomPursuer", "choose_target_leaf", "arc_length_at"]
 

@@ -45,8 +45,8 @@ __all__ = [
     "EpisodeMemory",
 ]
 
-PURSUERS: dict[str, type["ScriptedPlayer"]] = {}
-EVADERS: dict[str, type["ScriptedPlayer"]] = {}
+PURSUERS: dict[str, type[ScriptedPlayer]] = {}
+EVADERS: dict[str, type[ScriptedPlayer]] = {}
 _REGISTRY = {"pursuer": PURSUERS, "evader": EVADERS}
 
 # --------------------------------------------------------------------------------------

@@ -22,9 +22,9 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from pebs.world.navigation import STUCK_TOLERANCE, PolygonCache, geodesic_step
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
+from pebs.world.navigation import STUCK_TOLERANCE, PolygonCache, geodesic_step
 
 __all__ = ["STEERINGS", "GeodesicSteering", "check_steering"]
 

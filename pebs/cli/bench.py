@@ -20,12 +20,12 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tqdm import tqdm
 
-import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, user_errors_are_one_line
 from pebs.envs.naive_loop import NaiveLoop
-from pebs.io import atomic_write_text
 from pebs.envs.pursuit_evasion import AGENTS, make_env
+from pebs.io import atomic_write_text
 
 
 def _split(total: int, parts: int) -> list[int]:

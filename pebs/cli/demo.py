@@ -24,8 +24,8 @@ import hydra
 import torch
 from omegaconf import DictConfig
 
-import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import AGENTS, make_env
 from pebs.evaluation import recorded_belief
@@ -98,10 +98,12 @@ def random_players_figure(cfg: DictConfig, path: Path) -> Path:
     env = make_env(cfg.env)
     generator = torch.Generator().manual_seed(cfg.env.seed)
     td = env.reset()
-    for step in range(cfg.demo.steps):
+    moves = 0
+    for _ in range(cfg.demo.steps):
         for agent in AGENTS:
             td[agent, "action"] = torch.rand(env.batch_size[0], 2, generator=generator) * 2 - 1
         td = env.step(td)
+        moves += 1
         if td["next", "done"][0].item():
             td = td["next"]
             break
@@ -109,7 +111,7 @@ def random_players_figure(cfg: DictConfig, path: Path) -> Path:
     positions = {agent: tuple(td[agent, "observation"][0, 0:2].tolist()) for agent in AGENTS}
     images = {agent: td[agent, "pixels"][0].numpy() for agent in AGENTS}
     return image_channels_figure(env.base_env.polygon(0), positions, images, path,
-                                 title=f"step {step + 1}, random players: each one's three image channels")
+                                 title=f"step {moves}, random players: each one's three image channels")
 
 
 def import_maps(n: int, out: Path) -> Path:

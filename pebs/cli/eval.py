@@ -20,8 +20,8 @@ import hydra
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict
 
-import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes, pooled_summary, recorded_belief, summarize

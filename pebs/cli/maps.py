@@ -15,7 +15,6 @@ from __future__ import annotations
 import sys
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import List, Optional
 
 import hydra
 from hydra.core.config_store import ConfigStore
@@ -38,7 +37,7 @@ class MapsConfig:
     """``pebs-maps`` options; the import settings mirror :class:`ImportSettings`."""
 
     source: str = "image"  # "image": path is a plan image or a folder of them; "gibson": the Gibson maps
-    path: Optional[str] = None  # source=image: the plan (or folder); source=gibson: optional data folder
+    path: str | None = None  # source=image: the plan (or folder); source=gibson: optional data folder
     out: str = MISSING  # the map-set directory to write
     # the import settings; meaning and unit of each: ImportSettings, conf/maps.yaml
     max_vertices: int = _DEFAULTS.max_vertices
@@ -50,9 +49,9 @@ class MapsConfig:
     tolerance_growth: float = _DEFAULTS.tolerance_growth
     min_iou: float = _DEFAULTS.min_iou
     margin: float = _DEFAULTS.margin
-    check_resolutions: List[int] = field(default_factory=lambda: list(_DEFAULTS.check_resolutions))
+    check_resolutions: list[int] = field(default_factory=lambda: list(_DEFAULTS.check_resolutions))
     min_width_px: float = _DEFAULTS.min_width_px
-    metres_per_pixel: Optional[float] = _DEFAULTS.metres_per_pixel
+    metres_per_pixel: float | None = _DEFAULTS.metres_per_pixel
     contact_sheet: bool = True  # draw out/contact_sheet.png
     progress: bool = True  # tqdm progress bar for a bulk import
 

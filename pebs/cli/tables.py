@@ -20,6 +20,7 @@ import json
 import subprocess
 import sys
 import time
+import traceback
 from pathlib import Path
 
 import hydra
@@ -27,19 +28,44 @@ from omegaconf import DictConfig, OmegaConf
 
 import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
+from pebs.checkpoints import is_export
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.cli.exploit import HEADER as EXPLOIT_HEADER
-from pebs.checkpoints import is_export
 from pebs.export import export_run
-from pebs.io import atomic_write_text
-from pebs.results import (adopt, copy_atomically, player_dir, publish_evaluation, publish_training, record_job,
-                          write_manifest)
+from pebs.io import atomic_write_json, atomic_write_text
+from pebs.results import (
+    adopt,
+    copy_atomically,
+    player_dir,
+    publish_evaluation,
+    publish_training,
+    record_job,
+    write_manifest,
+)
 from pebs.schedule import finished
-from pebs.tables import (ALL, GIBSON_IMPORT, TABLES, Row, crossplay_heatmap, crossplay_markdown, crossplay_matrices,
-                         csv_text, latex, load_plan, markdown, plan, rank_agreement_note, read_result, row_summary,
-                         save_plan, table_records, tables_a_subset_fills)
+from pebs.tables import (
+    ALL,
+    GIBSON_IMPORT,
+    TABLES,
+    Row,
+    crossplay_heatmap,
+    crossplay_markdown,
+    crossplay_matrices,
+    csv_text,
+    latex,
+    load_plan,
+    markdown,
+    plan,
+    rank_agreement_note,
+    read_result,
+    row_summary,
+    save_plan,
+    table_records,
+    tables_a_subset_fills,
+)
 
 PHASES = ("train", "eval")
+FAILED_FILE = "failed.json"  # in a job's directory: its error, until a later try of it runs
 
 
 def eval_episodes(job: dict) -> int:
@@ -104,6 +130,11 @@ def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
     command += list(cfg.launcher_overrides)
     print(f"{phase}: launching {len(jobs)} job(s) ({cfg.launcher}): {', '.join(j['name'] for j in jobs)}", flush=True)
     done = subprocess.run(command)
+    failed = [j["name"] for j in jobs if (run / phase / j["name"] / FAILED_FILE).exists()]
+    if failed:
+        raise ValueError(f"{len(failed)} {phase} job(s) of {run} failed ({', '.join(failed)}); the others ran. "
+                         f"Each error is printed above and in {run / phase}/<job>/{FAILED_FILE}; fix it and run the "
+                         f"same pebs-tables command again (finished jobs are kept).")
     if done.returncode != 0:
         raise ValueError(f"a {phase} job of {run} failed (exit {done.returncode}); its error is printed above and "
                          f"in {run / phase}/<job>/; fix it and run the same pebs-tables command again "
@@ -293,6 +324,7 @@ def job_main(cfg: DictConfig) -> None:
         raise ValueError(f"job {cfg.job!r} is not in {run / 'jobs.json'}; its jobs: {', '.join(jobs)}.")
     phase, job = jobs[cfg.job]
     directory = run_dir()
+    (directory / FAILED_FILE).unlink(missing_ok=True)  # an earlier try's failure; this one tries again
     started, start = time.time(), time.perf_counter()
     if job_finished(run, phase, job):
         print(f"[pebs-tables] {phase} {job['name']}: found finished, skipped", flush=True)
@@ -323,10 +355,13 @@ def job_main(cfg: DictConfig) -> None:
             record_job(directory, started, time.perf_counter() - start)
             summary = f": SR {result['success_rate']:.3f}, CT {result['capture_time']:.3f} ({result['episodes']} episodes)"
     except Exception as error:
-        # Hydra's multirun keeps a job's exception until every job has run: say it now
+        # said at once and recorded, not raised: a launcher (joblib) would cancel the jobs after
+        # this one, and a benchmark's later trainings do not depend on it; launch() reports it
         print(f"[pebs-tables] {phase} {job['name']} FAILED: {type(error).__name__}: {error}", file=sys.stderr,
               flush=True)
-        raise
+        atomic_write_json(directory / FAILED_FILE, {"error": f"{type(error).__name__}: {error}",
+                                                    "traceback": traceback.format_exc()})
+        return
     minutes = (time.perf_counter() - start) / 60
     print(f"[pebs-tables] {phase} {job['name']}: done in {minutes:.1f} min{summary}", flush=True)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 import pebs.config  # noqa: F401  (registers the schemas)
+import pebs.players  # noqa: F401  (registers the players' and algorithms' schemas)
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 
 

@@ -14,11 +14,20 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from pebs.envs.streaming import store_bits_as_pixels, store_fence
 from pebs.world.geometry import line_of_sight, point_in_polygon
 from pebs.world.motion import move_point
-from pebs.world.raster import (clip_to_hidden, disk_bits, disk_row_span, disk_rows, grow_bits, hidden_bits,
-                              own_pixel, span_word)
-from pebs.envs.streaming import store_bits_as_pixels, store_fence
+from pebs.world.raster import (
+    clip_to_hidden,
+    disk_bits,
+    disk_row_span,
+    disk_rows,
+    grow_bits,
+    hidden_bits,
+    own_pixel,
+    span_word,
+)
+
 
 @numba.njit(cache=True)
 def _update_region(region, work, vertices, beyond_y, free, passable, y_lo, y_hi,

@@ -24,9 +24,9 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs.transforms import Transform
 
-from pebs.world.geometry import as_vertices
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.transforms import unpack_bits_torch
+from pebs.world.geometry import as_vertices
 
 __all__ = ["lidar_ranges", "lidar_ranges_banked", "sample_region_points", "LidarRanges", "RegionPoints"]
 

@@ -51,7 +51,7 @@ from pebs.config import params_schema
 __all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner", "expert_action",
            "algorithm_config", "ComputeInputs", "adam"]
 
-ALGORITHMS: dict[str, type["Learner"]] = {}
+ALGORITHMS: dict[str, type[Learner]] = {}
 
 
 @dataclass(frozen=True)
@@ -64,12 +64,12 @@ class EnvInfo:
     max_steps: int = 150  # episode timeout T (moves)
 
     @classmethod
-    def from_env_config(cls, env_config) -> "EnvInfo":
+    def from_env_config(cls, env_config) -> EnvInfo:
         return cls(int(env_config.resolution), int(env_config.action_repeat), float(env_config.self_radius_px),
                    int(env_config.max_steps))
 
     @classmethod
-    def from_saved(cls, saved: Mapping) -> "EnvInfo":
+    def from_saved(cls, saved: Mapping) -> EnvInfo:
         """From a checkpoint's ``env`` metadata (older checkpoints lack the later fields)."""
         known = {f.name for f in fields(cls)}
         return cls(**{k: v for k, v in saved.items() if k in known})

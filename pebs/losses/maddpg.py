@@ -169,7 +169,7 @@ class MADDPGLearner(Learner):
             raise RuntimeError("this maddpg learner was built to act only (acting_only=True); it cannot update.")
         p = self.params
         with torch.no_grad():  # both players' next actions from their target actors
-            for agent, loss in self.losses.items():
+            for loss in self.losses.values():
                 with loss.target_actor_network_params.to_module(loss.actor_network, preserve_module_state=False):
                     loss.actor_network(batch["next"])
         out, total = {}, 0.0
@@ -186,7 +186,7 @@ class MADDPGLearner(Learner):
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
         total.backward()
-        for agent, loss in self.losses.items():
+        for loss in self.losses.values():
             nn.utils.clip_grad_norm_(loss.actor_network_params.flatten_keys().values(), p.max_grad_norm, foreach=True)
             nn.utils.clip_grad_norm_(loss.value_network_params.flatten_keys().values(), p.max_grad_norm, foreach=True)
         for optimizer in self.optimizers.values():

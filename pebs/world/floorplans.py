@@ -81,19 +81,19 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field, fields
 from importlib.util import find_spec
 from pathlib import Path
-from typing import Callable, Iterable, Optional, Sequence
 
 import numpy as np
 import shapely
 import shapely.affinity
 from scipy import ndimage
 
+from pebs.io import atomic_write, atomic_write_json
 from pebs.world.geometry import free_mask
 from pebs.world.polygons import InvalidPolygonError, load_polygon, normalize_polygon, reflex_count, save_polygon
-from pebs.io import atomic_write, atomic_write_json
 
 __all__ = [
     "ImportSettings",
@@ -142,7 +142,7 @@ class ImportSettings:
     margin: float = 0.05  # unit-square margin of the normalised polygon (SPEC §1)
     check_resolutions: tuple[int, ...] = (128, 64)  # env rasters whose free space must be one piece
     min_width_px: float = 1.5  # parts narrower than this are cut off (pixels of the coarsest check raster)
-    metres_per_pixel: Optional[float] = None  # scale for plans without metadata (metres per pixel)
+    metres_per_pixel: float | None = None  # scale for plans without metadata (metres per pixel)
 
 
 class FloorPlanError(ValueError):
@@ -175,7 +175,7 @@ class FloorPlan:
     walls: np.ndarray  # bool: wall or occupied
     unknown: np.ndarray  # bool: unknown cells of a ROS map (never wall)
     grey: np.ndarray  # float32 in [0, 1], for drawing
-    metres_per_pixel: Optional[float]
+    metres_per_pixel: float | None
 
 
 def _sentence(text: str) -> str:
@@ -189,10 +189,10 @@ def _read_yaml(path: Path, plan_path: Path) -> dict:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except OSError as err:
         reason = f"its metadata file {path} cannot be read ({err.strerror})"
-        raise FloorPlanError(plan_path, reason, "unreadable .yaml")
+        raise FloorPlanError(plan_path, reason, "unreadable .yaml") from None
     except (yaml.YAMLError, UnicodeDecodeError) as err:
         first = str(err).splitlines()[0] if str(err) else type(err).__name__
-        raise FloorPlanError(plan_path, f"its metadata file {path} is not valid YAML ({first})", "bad .yaml")
+        raise FloorPlanError(plan_path, f"its metadata file {path} is not valid YAML ({first})", "bad .yaml") from None
     if not isinstance(data, dict):
         raise FloorPlanError(plan_path, f"its metadata file {path} is not a YAML mapping", "bad .yaml")
     return data
@@ -218,11 +218,11 @@ def _read_pixels(path: Path) -> np.ndarray:
             warnings.simplefilter("ignore")
             pixels = np.asarray(iio.imread(path, index=0))
     except FileNotFoundError:
-        raise FloorPlanError(path, "the file does not exist", "missing")
+        raise FloorPlanError(path, "the file does not exist", "missing") from None
     except Exception as err:  # imageio/pillow raise many types for broken files
         detail = str(err).splitlines()[0][:120] if str(err) else type(err).__name__
         detail = detail.replace("`", "'").rstrip(".")
-        raise FloorPlanError(path, f"the file cannot be read as an image ({detail})", "unreadable")
+        raise FloorPlanError(path, f"the file cannot be read as an image ({detail})", "unreadable") from None
     if pixels.ndim == 3 and pixels.shape[-1] == 1:
         pixels = pixels[..., 0]
     channels_ok = pixels.ndim == 2 or (pixels.ndim == 3 and pixels.shape[-1] in (2, 3, 4))
@@ -345,7 +345,7 @@ def _inside_mask(walls: np.ndarray, gap_close_px: int) -> np.ndarray:
     return ~outside[pad:-pad, pad:-pad]
 
 
-def _area_text(pixels: float, metres_per_pixel: Optional[float]) -> str:
+def _area_text(pixels: float, metres_per_pixel: float | None) -> str:
     if metres_per_pixel:
         return f"{pixels * metres_per_pixel**2:.1f} m²"
     return f"{int(pixels)} px"
@@ -507,9 +507,9 @@ class MapRecord:
     vertices: int
     reflex_vertices: int
     area: float
-    area_m2: Optional[float]
-    metres_per_pixel: Optional[float]
-    metres_per_unit: Optional[float]
+    area_m2: float | None
+    metres_per_pixel: float | None
+    metres_per_unit: float | None
     image: str
     image_size_px: list[int]
     plan_to_unit: dict
@@ -517,7 +517,7 @@ class MapRecord:
     iou_simplified: float
     polygon: shapely.Polygon = field(repr=False, default=None)  # normalised, unit square
     plan_polygon: shapely.Polygon = field(repr=False, default=None)  # plan coordinates
-    thumbnail: Optional[Thumbnail] = field(repr=False, default=None)
+    thumbnail: Thumbnail | None = field(repr=False, default=None)
 
     def to_json(self) -> dict:
         return {f.name: getattr(self, f.name) for f in fields(self) if f.name not in _NOT_IN_INDEX}
@@ -529,7 +529,7 @@ class DiscardRecord:
     image: str
     reason: str
     short: str = field(repr=False, default="")
-    thumbnail: Optional[Thumbnail] = field(repr=False, default=None)
+    thumbnail: Thumbnail | None = field(repr=False, default=None)
 
     def to_json(self) -> dict:
         return {"name": self.name, "image": self.image, "reason": self.reason}
@@ -540,10 +540,10 @@ class MapSetReport:
     maps: list[MapRecord]
     discarded: list[DiscardRecord]
     index_path: Path
-    contact_sheet_path: Optional[Path]
+    contact_sheet_path: Path | None
 
 
-def _thumbnail(grey: np.ndarray, around: Optional[shapely.Polygon] = None) -> Thumbnail:
+def _thumbnail(grey: np.ndarray, around: shapely.Polygon | None = None) -> Thumbnail:
     """The image (cropped to a square around ``around``, plan coordinates), downscaled by a
     block minimum so that thin dark lines survive."""
     from skimage.measure import block_reduce
@@ -615,7 +615,7 @@ def _plan_record(
 
 
 def import_plan(
-    path, out_dir, settings: ImportSettings = ImportSettings(), metadata=None, name: Optional[str] = None
+    path, out_dir, settings: ImportSettings = ImportSettings(), metadata=None, name: str | None = None
 ) -> MapRecord:
     """Read, trace, check and save one plan as ``out_dir/<name>.json``; no index is written.
 
@@ -650,7 +650,7 @@ def import_plans(
     source: str = "image",
     strict: bool = False,
     contact_sheet: bool = True,
-    progress: Optional[Callable[[Iterable], Iterable]] = None,
+    progress: Callable[[Iterable], Iterable] | None = None,
 ) -> MapSetReport:
     """Import plans into the map set ``out_dir``: polygon files, ``index.json``, contact sheet.
 
@@ -724,7 +724,7 @@ def write_index(
     discarded: Sequence[DiscardRecord],
     source: str,
     settings: ImportSettings,
-    contact_sheet: Optional[Path] = None,
+    contact_sheet: Path | None = None,
 ) -> Path:
     """Write ``out_dir/index.json`` atomically; returns its path."""
     out_dir = Path(out_dir)
@@ -797,7 +797,7 @@ def load_map_set(directory) -> list[tuple[str, shapely.Polygon]]:
     try:
         index = json.loads(index_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
-        raise InvalidMapSetError(f"map set {directory}: {INDEX_NAME} cannot be read as JSON ({err}); {fix}.")
+        raise InvalidMapSetError(f"map set {directory}: {INDEX_NAME} cannot be read as JSON ({err}); {fix}.") from None
     entries = index.get("maps") if isinstance(index, dict) else None
     def well_formed(entry) -> bool:
         return isinstance(entry, dict) and isinstance(entry.get("name"), str) and isinstance(entry.get("file"), str)

@@ -303,7 +303,7 @@ class PreparedPoints:
     (:meth:`PolygonPaths.prepare_points`): a :class:`DistanceField` of any source then
     answers for them with one sight test per point (a player's fixed viewpoints)."""
 
-    def __init__(self, paths: "PolygonPaths", points):
+    def __init__(self, paths: PolygonPaths, points):
         self.points = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         self.snapped, self.kinds, self.indices, self.offset = paths._prepare(self.points)
         if paths.graph_ids.shape[0]:
@@ -325,7 +325,7 @@ class DistanceField:
     each for :class:`PreparedPoints`).
     """
 
-    def __init__(self, paths: "PolygonPaths", source):
+    def __init__(self, paths: PolygonPaths, source):
         self.paths = paths
         self.source = np.asarray(source, dtype=np.float64).reshape(2).copy()
         prepared = PreparedPoints(paths, self.source)

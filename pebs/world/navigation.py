@@ -81,7 +81,7 @@ class RootedTree:
     depth: np.ndarray
 
     @classmethod
-    def build(cls, paths: PolygonPaths, root: int) -> "RootedTree":
+    def build(cls, paths: PolygonPaths, root: int) -> RootedTree:
         parent, children = paths.root_tree(int(root))
         order = [int(root)]
         for t in order:  # breadth-first: parents before children
@@ -169,7 +169,7 @@ class PolygonCache:
     change, an index stays valid forever).
     """
 
-    _shared: "weakref.WeakKeyDictionary[PolygonSource, PolygonCache]" = weakref.WeakKeyDictionary()
+    _shared: weakref.WeakKeyDictionary[PolygonSource, PolygonCache] = weakref.WeakKeyDictionary()
 
     def __init__(self, bank: PolygonSource, max_polygons: int = 256):
         self.bank = bank
@@ -177,7 +177,7 @@ class PolygonCache:
         self._entries: OrderedDict[int, CachedPolygon] = OrderedDict()
 
     @classmethod
-    def for_bank(cls, bank: PolygonSource) -> "PolygonCache":
+    def for_bank(cls, bank: PolygonSource) -> PolygonCache:
         cache = cls._shared.get(bank)
         if cache is None:
             cache = cls._shared[bank] = cls(bank)

@@ -41,8 +41,8 @@ import shapely
 import shapely.wkt
 from scipy import ndimage
 
-from pebs.world.geometry import as_vertices, free_mask, polygon_vertices, reflex_vertex_mask
 from pebs.io import atomic_write_text
+from pebs.world.geometry import as_vertices, free_mask, polygon_vertices, reflex_vertex_mask
 
 __all__ = [
     "InvalidPolygonError",

@@ -8,8 +8,8 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 
 from pebs.config import EnvConfig
-from pebs.world.motion import move_point
 from pebs.envs.polygon_bank import PolygonBank
+from pebs.world.motion import move_point
 
 V = EnvConfig().step_length  # the env's default step length
 

@@ -11,11 +11,11 @@ from player_helpers import COMB, V, env_move, hand_bank, instantiate_player, obs
 
 from pebs.baselines.evaders import GreedyEvader, RandomEvader, RashEvader
 from pebs.baselines.scripted import EVADERS, make_player
-from pebs.world.navigation import RootedTree
 from pebs.config import EnvConfig
-from pebs.world.motion import move_point
-from pebs.world.geodesic import PolygonPaths
 from pebs.envs.pursuit_evasion import make_env
+from pebs.world.geodesic import PolygonPaths
+from pebs.world.motion import move_point
+from pebs.world.navigation import RootedTree
 
 # float32 observations and actions: a player told to stay may drift this much
 STILL = 1e-6
@@ -66,7 +66,7 @@ def test_rash_evader_does_not_move_while_hidden_and_flees_when_seen():
     log = play(env, make_player("pursuer", "rls", env.base_env.bank, config, seed=0),
                make_player("evader", "rash", env.base_env.bank, config), config.max_steps)
     fled = 0
-    for obs, nxt, done in zip(log["obs"], log["next"], log["done"]):
+    for obs, nxt in zip(log["obs"], log["next"]):
         moved = np.hypot(*(nxt["evader"][:, 0:2] - obs["evader"][:, 0:2]).T)
         hidden = obs["evader"][:, 2] < 0.5
         assert np.all(moved[hidden] <= STILL), moved[hidden].max()
@@ -124,7 +124,7 @@ def test_greedy_evader_step_is_best_against_the_pursuers_best_reply():
             paths = paths_of.setdefault(index, PolygonPaths(bank.polygon_vertices(index)))
             own, pursuer = obs["evader"][b, 0:2], obs["evader"][b, 3:5]
 
-            def after_reply(points):
+            def after_reply(points, paths=paths, pursuer=pursuer):
                 return np.maximum(0.0, paths.geodesic_distances(pursuer, points) - V)
 
             chosen = after_reply(nxt["evader"][b, 0:2][None])[0]

@@ -12,21 +12,20 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from player_helpers import COMB, V, env_move, hand_bank, instantiate_player, observe
 import shapely
 import torch
+from player_helpers import COMB, V, env_move, hand_bank, instantiate_player, observe
 from scipy.stats import chisquare
 from tensordict.nn import TensorDictSequential
 
 from pebs.baselines.pursuers import GreedyPursuer, RandomPursuer, RLSPursuer
 from pebs.baselines.scripted import EVADERS, PURSUERS, make_player
-from pebs.world.navigation import CORNER_OFFSET, PolygonCache, RootedTree
 from pebs.cli.common import CONFIG_PATH
 from pebs.config import EnvConfig
-from pebs.world.motion import move_point
+from pebs.envs.pursuit_evasion import make_env
 from pebs.world.geodesic import PolygonPaths
 from pebs.world.geometry import point_in_polygon
-from pebs.envs.pursuit_evasion import make_env
+from pebs.world.navigation import CORNER_OFFSET, PolygonCache, RootedTree
 
 U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])
 
@@ -105,7 +104,7 @@ def test_target_leaf_is_uniform_over_the_other_leaves():
         tree = RootedTree.build(paths, root)
         naive = {}
 
-        def descend(node, p):
+        def descend(node, p, tree=tree, naive=naive):
             kids = tree.children[node]
             if not kids:
                 naive[node] = naive.get(node, 0.0) + p
@@ -208,7 +207,7 @@ def test_lost_sight_walks_to_the_last_seen_position_then_searches():
     paths = PolygonPaths(U_SHAPE)
     pursuer, last_seen = np.array([0.2, 0.8]), np.array([0.2, 0.2])
     player(observe("pursuer", pursuer, True, last_seen, index, True))
-    for t in range(40):
+    for t in range(40):  # noqa: B007 (t is read after the loop)
         td = player(observe("pursuer", pursuer, False, None, index, False))
         mode = player._memory[0].mode
         if mode == "search":
@@ -228,7 +227,7 @@ def test_lost_sight_starts_a_search_round_rooted_at_the_own_triangle():
     paths = PolygonPaths(COMB)
     start, evader = np.array([0.5, 0.15]), np.array([0.4, 0.6])
     targets = set()
-    for trial in range(40):
+    for _ in range(40):
         td = player(observe("pursuer", start, True, evader, index, True))  # a new episode each trial
         assert player._memory[0].mode == "chase"
         pursuer = env_move(paths.vertices, start, td["pursuer", "action"][0].numpy())

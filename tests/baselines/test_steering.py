@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 import torch
+from player_helpers import COMB, V, env_move, hand_bank, observe
 
-from pebs.world.navigation import PolygonCache, geodesic_step
 from pebs.baselines.steering import GeodesicSteering, check_steering
 from pebs.config import EnvConfig
-from player_helpers import COMB, V, env_move, hand_bank, observe
+from pebs.world.navigation import PolygonCache, geodesic_step
 
 
 def steer(steering, own, waypoint, index, first):

@@ -100,8 +100,8 @@ def _job(directory, overrides, seed, train_seed, setup, captured):
 def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path):
     from omegaconf import OmegaConf
 
-    from pebs.runs import training_setup
     from pebs.cli.eval import MultirunSummary
+    from pebs.runs import training_setup
     runs = {}
     for name, seed, weight in (("a_seed0", 0, 1.0), ("a_seed1", 1, 1.0), ("b_seed0", 0, 0.5)):
         (tmp_path / name / ".hydra").mkdir(parents=True)

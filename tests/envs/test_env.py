@@ -7,8 +7,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from torchrl.envs.utils import check_env_specs
 
-from pebs.world import geometry
 from pebs.envs.pursuit_evasion import AGENTS, make_env, polygon_seed
+from pebs.world import geometry
 from pebs.world.raster import unpack_bits
 
 
@@ -283,6 +283,7 @@ def test_action_repeat_is_k_moves_with_the_same_target():
         random_actions(td_r, generator)
         total = torch.zeros(b, 1)
         live = torch.ones(b, dtype=torch.bool)
+        saved = {}  # the plain env's state before its last step (read once a sub-env has finished)
         for _ in range(k):
             for agent in AGENTS:
                 td_p[agent, "action"] = td_r[agent, "action"]

@@ -7,11 +7,11 @@ import shapely
 import torch
 
 from pebs.envs import make_env
-from pebs.world.geometry import polygon_vertices
 from pebs.envs.observations import LidarRanges, RegionPoints, lidar_ranges, sample_region_points
+from pebs.envs.transforms import unpack_bits_torch
+from pebs.world.geometry import polygon_vertices
 from pebs.world.polygons import random_polygon
 from pebs.world.raster import unpack_bits
-from pebs.envs.transforms import unpack_bits_torch
 
 
 def lidar_reference(vertices: np.ndarray, point: np.ndarray, n_rays: int) -> np.ndarray:

@@ -5,8 +5,8 @@ import torch
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 
 from pebs.envs.pursuit_evasion import AGENTS, make_env
-from pebs.world.raster import unpack_bits
 from pebs.envs.transforms import BeliefImages, render_images_torch
+from pebs.world.raster import unpack_bits
 
 
 def rollout(env, steps=12, seed=0):

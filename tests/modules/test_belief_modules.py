@@ -2,7 +2,6 @@
 
 import pytest
 import torch
-import torch.nn.functional as F
 from tensordict import TensorDict
 
 from pebs.modules.belief import (

@@ -8,16 +8,16 @@ from pathlib import Path
 
 import pytest
 import torch
+from training_helpers import assert_same_training_state
 
-from pebs.cli.common import CONFIG_PATH
 from pebs.baselines.learned import LearnedPlayer, learner_from_checkpoint
 from pebs.baselines.scripted import make_player
+from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.losses import ALGORITHMS
 from pebs.players import add_player_transforms
 from pebs.trainer import Trainer, run_training
-from training_helpers import assert_same_training_state
 
 
 @pytest.fixture(scope="module")

@@ -5,15 +5,14 @@ import json
 import numpy as np
 import pytest
 import torch
-from omegaconf import open_dict
+from training_helpers import assert_same_training_state
 
 from pebs.baselines.learned import LearnedPlayer, load_learner_state
 from pebs.baselines.steering import GeodesicSteering
+from pebs.envs.pursuit_evasion import make_env
 from pebs.losses.base import EnvInfo, make_learner
 from pebs.players import side_algorithm_config
-from pebs.envs.pursuit_evasion import make_env
 from pebs.trainer import Trainer, run_training, stage_reflex
-from training_helpers import assert_same_training_state
 
 
 @pytest.fixture(scope="module")

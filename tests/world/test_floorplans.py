@@ -338,7 +338,7 @@ def test_map_set_round_trip(map_set):
     assert index["settings"]["max_vertices"] == 100
     maps = load_map_set(map_set)
     assert [name for name, _ in maps] == ["house", "irregular"]
-    for (name, polygon), entry in zip(maps, index["maps"]):
+    for (_, polygon), entry in zip(maps, index["maps"]):
         assert isinstance(polygon, shapely.Polygon) and polygon.is_valid
         assert len(polygon.exterior.coords) - 1 == entry["vertices"]
     assert not [p for p in os.listdir(map_set) if p.endswith(".tmp")]  # atomic writes left nothing behind
