@@ -5,6 +5,7 @@ by pebs-export), played by :class:`pebs.envs.pettingzoo.ParallelPlayer`, which a
 env's own tensordict (the player's observation, images and the map); the evader samples its
 action space. Run ``python examples/pettingzoo_loop.py`` (any working directory).
 """
+
 from pathlib import Path
 
 from pebs.envs.pettingzoo import ParallelPlayer, parallel_env

@@ -25,6 +25,7 @@ its sha256 is refused when read (:func:`read_weights`), and a player file builds
 registered algorithm classes (its ``_target_`` must be the registered one). A path to a
 player is accepted wherever a run dir is (:func:`resolve_checkpoint`).
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -44,9 +45,21 @@ FORMAT = "pebs-player"  # player.json's "format"
 VERSION = 1  # player.json's "version"
 PLAYER_FILE = "player.json"
 
-__all__ = ["CHECKPOINT_PREFIX", "FORMAT", "VERSION", "PLAYER_FILE", "checkpoint_rotation", "resolve_checkpoint",
-           "run_of", "checkpoint_metadata", "read_modules", "is_export", "read_player", "read_weights",
-           "write_player"]
+__all__ = [
+    "CHECKPOINT_PREFIX",
+    "FORMAT",
+    "VERSION",
+    "PLAYER_FILE",
+    "checkpoint_rotation",
+    "resolve_checkpoint",
+    "run_of",
+    "checkpoint_metadata",
+    "read_modules",
+    "is_export",
+    "read_player",
+    "read_weights",
+    "write_player",
+]
 
 
 # --------------------------------------------------------------------------------------
@@ -63,8 +76,10 @@ def resolve_checkpoint(path: str | Path) -> Path:
     """A checkpoint directory from a checkpoint path or a run dir; clear errors otherwise."""
     path = Path(path)
     if not path.exists():
-        raise FileNotFoundError(f"checkpoint '{path}' does not exist; give a checkpoint dir, a pebs-train run dir "
-                                f"or an exported player (pebs-export).")
+        raise FileNotFoundError(
+            f"checkpoint '{path}' does not exist; give a checkpoint dir, a pebs-train run dir "
+            f"or an exported player (pebs-export)."
+        )
     if (path / "manifest.json").exists() or is_export(path):
         return path
     for candidate in (path / "checkpoints", path):
@@ -72,8 +87,10 @@ def resolve_checkpoint(path: str | Path) -> Path:
             latest = CheckpointRotation(candidate, keep_last=1_000_000, prefix=CHECKPOINT_PREFIX).latest()
             if latest is not None:
                 return latest
-    raise FileNotFoundError(f"'{path}' holds no pebs-train checkpoint (no checkpoints/epoch_* with a manifest.json) "
-                            f"and is no exported player (no {PLAYER_FILE}).")
+    raise FileNotFoundError(
+        f"'{path}' holds no pebs-train checkpoint (no checkpoints/epoch_* with a manifest.json) "
+        f"and is no exported player (no {PLAYER_FILE})."
+    )
 
 
 def run_of(checkpoint: Path) -> Path:
@@ -99,10 +116,14 @@ def checkpoint_metadata(path: Path) -> dict:
     except (OSError, ValueError, KeyError) as error:
         raise ValueError(f"checkpoint '{path}' has no readable manifest.json metadata ({error}).") from None
     if "players" not in meta:  # the first format: SAC-PEBS for every trained side
-        meta = {"players": {a: {"algo": meta["algo"], "learner": a, "frozen": False} for a in meta["agents"]},
-                "env": {"resolution": int(meta["resolution"]), "action_repeat": int(meta.get("action_repeat", 1))},
-                "agents": meta["agents"], "epoch": meta.get("epoch"), "env_steps": meta.get("env_steps"),
-                "commit": None}
+        meta = {
+            "players": {a: {"algo": meta["algo"], "learner": a, "frozen": False} for a in meta["agents"]},
+            "env": {"resolution": int(meta["resolution"]), "action_repeat": int(meta.get("action_repeat", 1))},
+            "agents": meta["agents"],
+            "epoch": meta.get("epoch"),
+            "env_steps": meta.get("env_steps"),
+            "commit": None,
+        }
     for player in meta["players"].values():
         # algo.compile became train.compile (a setting of the machine, not of the algorithm)
         player["algo"].pop("compile", None)
@@ -121,8 +142,7 @@ def read_modules(path: Path, component: str) -> dict[str, torch.Tensor]:
             holder["state"] = state
 
     try:
-        Checkpoint(**{component: _Capture()}).load(path, components=[component], map_location="cpu",
-                                                    strict="error")
+        Checkpoint(**{component: _Capture()}).load(path, components=[component], map_location="cpu", strict="error")
     except (KeyError, ValueError, RuntimeError, OSError) as error:
         raise ValueError(f"checkpoint '{path}' holds no readable {component} networks ({error}).") from None
     return holder["state"]["modules"]
@@ -166,29 +186,38 @@ def read_player(path: str | os.PathLike) -> dict:
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ValueError(f"'{file}' is not a pebs player file (its format is not {FORMAT!r}); {_again(path)}.")
     if meta.get("version") != VERSION:
-        raise ValueError(f"'{file}' has version {meta.get('version')!r}, this pebs reads version {VERSION}; "
-                         f"{_again(path)} with this pebs.")
+        raise ValueError(
+            f"'{file}' has version {meta.get('version')!r}, this pebs reads version {VERSION}; "
+            f"{_again(path)} with this pebs."
+        )
     try:
         players, weights = meta["players"], meta["weights"]
         for side, player in players.items():
             name = player["algo"]["name"]
             if name not in ALGORITHMS:
-                raise ValueError(f"'{file}' names algorithm {name!r} for the {side}, which is not registered "
-                                 f"(registered: {', '.join(sorted(ALGORITHMS))}); install the code that defines it "
-                                 f"or {_again(path)}.")
+                raise ValueError(
+                    f"'{file}' names algorithm {name!r} for the {side}, which is not registered "
+                    f"(registered: {', '.join(sorted(ALGORITHMS))}); install the code that defines it "
+                    f"or {_again(path)}."
+                )
             cls = ALGORITHMS[name]
             target = player["algo"].get("_target_")
             if target is not None and target != f"{cls.__module__}.{cls.__qualname__}":
                 # only registered classes are built from a player file: it imports nothing it names
-                raise ValueError(f"'{file}' gives the {side}'s {name} the class {target!r}, not the registered "
-                                 f"{cls.__module__}.{cls.__qualname__}; {_again(path)}.")
+                raise ValueError(
+                    f"'{file}' gives the {side}'s {name} the class {target!r}, not the registered "
+                    f"{cls.__module__}.{cls.__qualname__}; {_again(path)}."
+                )
             if player["learner"] not in weights:
-                raise ValueError(f"'{file}' names no weight file for the {side}'s learner {player['learner']!r}; "
-                                 f"{_again(path)}.")
+                raise ValueError(
+                    f"'{file}' names no weight file for the {side}'s learner {player['learner']!r}; {_again(path)}."
+                )
         for component, entry in weights.items():
             if Path(entry["file"]).name != entry["file"] or not isinstance(entry["sha256"], str):
-                raise ValueError(f"'{file}' names the {component} weights {entry['file']!r}, not a file beside it "
-                                 f"with its sha256; {_again(path)}.")
+                raise ValueError(
+                    f"'{file}' names the {component} weights {entry['file']!r}, not a file beside it "
+                    f"with its sha256; {_again(path)}."
+                )
         int(meta["env"]["resolution"])
     except (KeyError, TypeError, AttributeError) as error:
         raise ValueError(f"'{file}' lacks {error} of a pebs player file; {_again(path)}.") from None
@@ -209,13 +238,16 @@ def read_weights(path: str | os.PathLike, component: str) -> dict[str, torch.Ten
     if not file.is_file():
         raise ValueError(f"exported player '{path}': its weight file {entry['file']} is missing; {_again(path)}.")
     if _sha256(file) != entry["sha256"]:
-        raise ValueError(f"exported player '{path}': {entry['file']} does not match the sha256 in {PLAYER_FILE} "
-                         f"(altered or partly copied); {_again(path)}.")
+        raise ValueError(
+            f"exported player '{path}': {entry['file']} does not match the sha256 in {PLAYER_FILE} "
+            f"(altered or partly copied); {_again(path)}."
+        )
     try:
         return load_file(str(file))
     except (SafetensorError, OSError) as error:
-        raise ValueError(f"exported player '{path}': {entry['file']} is not a readable safetensors file "
-                         f"({error}); {_again(path)}.") from None
+        raise ValueError(
+            f"exported player '{path}': {entry['file']} is not a readable safetensors file ({error}); {_again(path)}."
+        ) from None
 
 
 def write_player(out: str | os.PathLike, weights: dict[str, dict[str, torch.Tensor]], meta: dict) -> Path:
@@ -227,8 +259,10 @@ def write_player(out: str | os.PathLike, weights: dict[str, dict[str, torch.Tens
 
     out = Path(out)
     if out.exists() and not is_export(out):
-        raise ValueError(f"--out {out} exists and is not an exported player; give a new folder (an export there "
-                         f"would replace what it holds).")
+        raise ValueError(
+            f"--out {out} exists and is not an exported player; give a new folder (an export there "
+            f"would replace what it holds)."
+        )
     out.parent.mkdir(parents=True, exist_ok=True)
     staging = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.", suffix=".tmp"))
     try:

@@ -4,6 +4,7 @@ Every YAML group file in ``conf/`` starts from one of these dataclasses, so a mi
 fails at start-up with Hydra's message naming the key. Units are in the field comments;
 docs/game.md and the other docs/ pages document the defaults and why they were chosen.
 """
+
 from __future__ import annotations
 
 import typing
@@ -43,7 +44,9 @@ class EnvConfig:
     capture_reward: float = 1.0  # pursuer reward on capture (the evader gets its negative)
     time_penalty: float = 0.006666666666666667  # pursuer reward per step without capture is -time_penalty (1/T)
     clearing_reward: float = 0.0  # pursuer reward per share of the free space its region shrank by this step
-    exploration_reward: float = 0.0  # pursuer reward per share of the free space out of its region for the first time this episode
+    exploration_reward: float = (
+        0.0  # pursuer reward per share of the free space out of its region for the first time this episode
+    )
     seed: int = 0  # seed of the polygon stream and of the start positions
     device: str = "cpu"  # device of the env's output tensors ("cpu" or "cuda")
 
@@ -71,7 +74,9 @@ class DemoConfig:
     """``pebs-demo``: the committed PEBS pursuer, RLS and the planner against an evader."""
 
     player: str = "results/quick/players/sac_pebs_seed0"  # the learned pursuer (exported player or run dir; relative: to the cwd, else the repository)
-    pursuers: list[str] = field(default_factory=lambda: ["learned", "rls", "planner"])  # "learned" is demo.player; others: conf/pursuer names
+    pursuers: list[str] = field(
+        default_factory=lambda: ["learned", "rls", "planner"]
+    )  # "learned" is demo.player; others: conf/pursuer names
     evader: str = "rash"  # conf/evader name
     games: int = 24  # games per pursuer on unseen polygons, and as many on Gibson maps
     seed: int = 7  # eval seed (the benchmark's)
@@ -105,13 +110,16 @@ class EvalConfig:
     wandb_project: str = "pebs"  # W&B project name
     wandb_mode: str = "offline"  # W&B mode: offline (no network) | online | disabled
     paper_table: str | None = None  # a multirun's pooled rows show this table's paper numbers beside ours (I-IV)
-    pool_ignore: list[str] = field(default_factory=list)  # a multirun also pools learned runs whose setups differ in these config keys (e.g. [train.demonstration_games]: added after some runs, no effect on theirs)
+    pool_ignore: list[str] = field(
+        default_factory=list
+    )  # a multirun also pools learned runs whose setups differ in these config keys (e.g. [train.demonstration_games]: added after some runs, no effect on theirs)
 
 
 def _eval_env() -> EnvConfig:
     # unseen 40-vertex test polygons, reflex count 15-20, played in a fixed order
-    return EnvConfig(batch_size=50, split="test", n_reflex=15, n_reflex_max=20, pool_size=100,
-                     polygon_order="sequential")
+    return EnvConfig(
+        batch_size=50, split="test", n_reflex=15, n_reflex_max=20, pool_size=100, polygon_order="sequential"
+    )
 
 
 @dataclass
@@ -140,10 +148,14 @@ class TrainConfig:
     eval_episodes: int = 50  # episodes per evaluation (learned vs learned, test polygons)
     checkpoint_every: int = 20  # epochs between checkpoints
     keep_checkpoints: int = 3  # newest checkpoints kept
-    expert_share: float = 0.0  # share of the sub-envs where each learner plays the scripted expert_* opponent (0: pure self-play)
+    expert_share: float = (
+        0.0  # share of the sub-envs where each learner plays the scripted expert_* opponent (0: pure self-play)
+    )
     demonstration_games: bool = True  # a cloning learner whose opponent does not learn: its own expert plays its side in expert_share of the sub-envs
     expert_labels: bool = False  # DAgger: in the games a cloning learner plays itself, its expert (expert_<side>) labels each state with its own action, cloned too
-    play_action_repeat: int | None = None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
+    play_action_repeat: int | None = (
+        None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
+    )
     play_steering: str = "straight"  # how the trained players' target points are played (saved in the checkpoints): straight (the env's action, as trained) | geodesic (a waypoint walked to along the shortest path)
     seed: int = 0  # seed of torch, numpy and the env
     compile: bool = False  # torch.compile the part of each learner's update that a learner declares (Learner.compile_updates; SAC-PEBS: its belief encoder); the others have none
@@ -155,7 +167,9 @@ class TrainConfig:
     progress: bool = True  # progress bar with ETA
     plots: bool = True  # learning curves and belief figure at the end
     schedule: str = "self_play"  # self_play | two_step (paper §VI-C: evader vs expert, pursuer vs it frozen, both)
-    stage_shares: list[float] = field(default_factory=lambda: [0.25, 0.25, 0.5])  # two_step: share of train.epochs per stage
+    stage_shares: list[float] = field(
+        default_factory=lambda: [0.25, 0.25, 0.5]
+    )  # two_step: share of train.epochs per stage
 
 
 @dataclass
@@ -172,9 +186,15 @@ class TablesAppConfig:
     map_set: str = "runs/maps/gibson"  # Table IV's imported maps (pebs-maps source=gibson out=...)
     launcher: str = "joblib"  # Hydra launcher of the jobs: joblib | basic | submitit_slurm | submitit_local
     parallel_jobs: int = 1  # joblib: jobs at once (1 on 2 cores: two trainings at once are ~5x slower each)
-    launcher_overrides: list[str] = field(default_factory=list)  # e.g. "launcher_overrides=['hydra.launcher.partition=gpu']" (quoted: each holds an =)
-    phases: list[str] = field(default_factory=lambda: ["train", "eval"])  # the phases to run; []: only write the tables (and publish) from what is finished
-    results: str | None = None  # a folder to publish into as jobs finish (players, curves, evaluations, tables, manifest, report); its players and evaluations count as finished
+    launcher_overrides: list[str] = field(
+        default_factory=list
+    )  # e.g. "launcher_overrides=['hydra.launcher.partition=gpu']" (quoted: each holds an =)
+    phases: list[str] = field(
+        default_factory=lambda: ["train", "eval"]
+    )  # the phases to run; []: only write the tables (and publish) from what is finished
+    results: str | None = (
+        None  # a folder to publish into as jobs finish (players, curves, evaluations, tables, manifest, report); its players and evaluations count as finished
+    )
 
 
 @dataclass
@@ -238,8 +258,9 @@ def params_schema(cls: type, name: str) -> type:
         ("name", str, field(default=name)),
     ]
     for f in fields(cls.Params):
-        default = (field(default_factory=f.default_factory) if f.default is DATACLASS_MISSING
-                   else field(default=f.default))
+        default = (
+            field(default_factory=f.default_factory) if f.default is DATACLASS_MISSING else field(default=f.default)
+        )
         spec.append((f.name, hints[f.name], default))
     return make_dataclass(f"{cls.__name__}Schema", spec)
 

@@ -11,6 +11,7 @@ from start positions drawn by the env's seeded generator; a round lasts until ev
 sub-env is done, and only the first N episodes *by index* count (not the first N to
 finish, which would favour short games). The same seed gives the same numbers.
 """
+
 from __future__ import annotations
 
 import math
@@ -96,8 +97,9 @@ def pooled_summary(results: list[dict]) -> dict:
     per_seed = [summarize([EpisodeRecord(**e) for e in r["episodes_detail"]]) for r in results]
     out = summarize(episodes)
     out["seeds"] = [r["seed"] for r in results]
-    train_seeds = [[p["train_seed"] for p in r.get("players", {}).values() if p.get("train_seed") is not None]
-                   for r in results]
+    train_seeds = [
+        [p["train_seed"] for p in r.get("players", {}).values() if p.get("train_seed") is not None] for r in results
+    ]
     if any(train_seeds):
         out["train_seeds"] = [seeds[0] if len(seeds) == 1 else seeds for seeds in train_seeds]
     for key in ("success_rate", "capture_time"):
@@ -107,8 +109,9 @@ def pooled_summary(results: list[dict]) -> dict:
     return out
 
 
-def play_episodes(env, pursuer, evader, episodes: int, seed: int, record: int = 0,
-                  progress: bool = True) -> tuple[list[EpisodeRecord], list[Recording]]:
+def play_episodes(
+    env, pursuer, evader, episodes: int, seed: int, record: int = 0, progress: bool = True
+) -> tuple[list[EpisodeRecord], list[Recording]]:
     """Play ``episodes`` games of ``pursuer`` against ``evader`` in ``env`` (see :func:`_play`).
 
     Torch's generator is seeded with ``seed`` for the games (learned players sample their
@@ -121,8 +124,9 @@ def play_episodes(env, pursuer, evader, episodes: int, seed: int, record: int = 
 
 
 @torch.no_grad()
-def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
-          progress: bool) -> tuple[list[EpisodeRecord], list[Recording]]:
+def _play(
+    env, pursuer, evader, episodes: int, seed: int, record: int, progress: bool
+) -> tuple[list[EpisodeRecord], list[Recording]]:
     """Play ``episodes`` games of ``pursuer`` against ``evader`` in ``env``.
 
     ``env`` is the transformed env of :func:`pebs.envs.pursuit_evasion.make_env` with
@@ -173,8 +177,11 @@ def _play(env, pursuer, evader, episodes: int, seed: int, record: int,
                 break
             td = nxt
         for k in range(n_here):
-            records.append(EpisodeRecord(first + k, names[k], bool(captured[k]), int(steps[k]),
-                                         steps[k] / max_steps if captured[k] else 1.0))
+            records.append(
+                EpisodeRecord(
+                    first + k, names[k], bool(captured[k]), int(steps[k]), steps[k] / max_steps if captured[k] else 1.0
+                )
+            )
         recordings.extend(watched)
     bar.close()
     return records, recordings
@@ -188,5 +195,12 @@ def recorded_belief(pursuer, recording: Recording) -> np.ndarray | None:
     return render(np.stack(recording.pursuer_pixels)) if render is not None else None
 
 
-__all__ = ["EpisodeRecord", "Recording", "summarize", "pooled_summary", "wilson_interval", "play_episodes",
-           "recorded_belief"]
+__all__ = [
+    "EpisodeRecord",
+    "Recording",
+    "summarize",
+    "pooled_summary",
+    "wilson_interval",
+    "play_episodes",
+    "recorded_belief",
+]

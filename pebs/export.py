@@ -4,6 +4,7 @@ Reads the latest checkpoint of a ``pebs-train`` run, rebuilds each learner actin
 writes it as an exported player (:func:`pebs.checkpoints.write_player`, where the format is
 described); it plays the same actions as its run dir, bit for bit (a test pins that).
 """
+
 from __future__ import annotations
 
 import os
@@ -27,8 +28,10 @@ def export_run(run: str | os.PathLike, out: str | os.PathLike) -> Path:
     train_seed, setup = training_setup(run_root)
     out = Path(out)
     if out.exists() and not is_export(out):
-        raise ValueError(f"--out {out} exists and is not an exported player; give a new folder (an export there "
-                         f"would replace what it holds).")
+        raise ValueError(
+            f"--out {out} exists and is not an exported player; give a new folder (an export there "
+            f"would replace what it holds)."
+        )
     weights = {}
     for side, player in sorted(meta["players"].items()):
         component = player.get("learner", side)
@@ -36,5 +39,14 @@ def export_run(run: str | os.PathLike, out: str | os.PathLike) -> Path:
             continue  # one learner for both sides (MADDPG): one file
         learner, _ = learner_from_checkpoint(checkpoint, side, acting_only=True)
         weights[component] = learner.acting_state_dict()
-    return write_player(out, weights, {**meta, "train_seed": train_seed, "training_setup": setup,
-                                       "source_run": run_root.name, "exported_commit": code_commit()})
+    return write_player(
+        out,
+        weights,
+        {
+            **meta,
+            "train_seed": train_seed,
+            "training_setup": setup,
+            "source_run": run_root.name,
+            "exported_commit": code_commit(),
+        },
+    )

@@ -4,6 +4,7 @@ Each entry is one row of one table: the pursuer against the evader, on the paper
 40-vertex polygons (Tables I-III) or its real maps (Table IV), with capture time CT and
 success rate SR as the paper gives them (std where it gives one, else ``None``).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -8,6 +8,7 @@ group's choice, so ``algo=X`` sets both sides) and may override its hyper-parame
 Outside Hydra (the PettingZoo and Gymnasium views, :mod:`pebs.envs.pettingzoo`), a player
 is named by a string: :func:`player_from_name`.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,8 +20,14 @@ import pebs.baselines  # noqa: F401  (registers the scripted players)
 import pebs.losses  # noqa: F401  (registers the algorithms)
 from pebs.losses.base import algorithm_config
 
-__all__ = ["build_player", "player_from_name", "needs_full_visibility", "side_algorithm_config", "is_learned",
-           "add_player_transforms"]
+__all__ = [
+    "build_player",
+    "player_from_name",
+    "needs_full_visibility",
+    "side_algorithm_config",
+    "is_learned",
+    "add_player_transforms",
+]
 
 
 def is_learned(player_cfg) -> bool:
@@ -56,9 +63,11 @@ def player_from_name(agent: str, player: str, env, seed: int = 0, **params):
         return make_player(agent, player, base.bank, base.config, seed=seed, **params)
     if Path(player).is_dir():
         return LearnedPlayer(agent, base.bank, base.config, seed=seed, checkpoint=str(player), **params)
-    raise ValueError(f"{agent} {player!r} is neither a scripted {agent} ({', '.join(sorted(scripted))}) nor a "
-                     f"directory; name one of those or give a learned player's directory (pebs-export's output or a "
-                     f"pebs-train run dir).")
+    raise ValueError(
+        f"{agent} {player!r} is neither a scripted {agent} ({', '.join(sorted(scripted))}) nor a "
+        f"directory; name one of those or give a learned player's directory (pebs-export's output or a "
+        f"pebs-train run dir)."
+    )
 
 
 def add_player_transforms(env, *players):
@@ -82,8 +91,10 @@ def side_algorithm_config(cfg: DictConfig, agent: str) -> dict:
     that plays another algorithm too), then the side's ``params``."""
     side = cfg[agent]
     if not is_learned(side):
-        raise ValueError(f"{agent}={side.name} is scripted; an algorithm belongs to a learned side "
-                         f"({agent}=learned {agent}.algo=...).")
+        raise ValueError(
+            f"{agent}={side.name} is scripted; an algorithm belongs to a learned side "
+            f"({agent}=learned {agent}.algo=...)."
+        )
     group = OmegaConf.to_container(cfg.algo, resolve=True) if cfg.get("algo") is not None else None
     name = side.get("algo") or (group or {}).get("name")
     if not name:

@@ -1,4 +1,5 @@
 """Figures a person would rather look at than read (matplotlib, Agg backend)."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -108,8 +109,8 @@ def episode_frames(recording, belief: np.ndarray | None = None, title: str = "",
     paths, heads = {}, {}
     for k, (agent, marker) in enumerate((("pursuer", "o"), ("evader", "x"))):
         colour = PLAYER_COLOURS[agent]
-        paths[k], = game.plot([], [], "-", color=colour, linewidth=0.8, alpha=0.6)
-        heads[k], = game.plot([], [], marker, color=colour, markersize=7, mew=2, label=agent)
+        (paths[k],) = game.plot([], [], "-", color=colour, linewidth=0.8, alpha=0.6)
+        (heads[k],) = game.plot([], [], marker, color=colour, markersize=7, mew=2, label=agent)
     game.legend(loc="lower right", fontsize=7)
     clock = game.set_title("", fontsize=9)
     truth = show_image(axes[1], recording.pursuer_pixels[0][2], cmap="gray", vmin=0, vmax=1)
@@ -216,8 +217,9 @@ def belief_figure(pixels: np.ndarray, rendered: np.ndarray, path: str | Path, ti
     for col in range(k):
         show_image(axes[0, col], pixels[col, 0] * 0.3 + pixels[col, 2] * 0.7, cmap="gray", vmin=0, vmax=1)
         show_image(axes[1, col], rendered[col], cmap="magma", vmin=0, vmax=1)
-        show_image(axes[2, col], (rendered[col] > 0.5).astype(float) - pixels[col, 2] * 0.5, cmap="coolwarm",
-                   vmin=-0.5, vmax=1)
+        show_image(
+            axes[2, col], (rendered[col] > 0.5).astype(float) - pixels[col, 2] * 0.5, cmap="coolwarm", vmin=-0.5, vmax=1
+        )
     axes[0, 0].set_ylabel("true region I(C)")
     axes[1, 0].set_ylabel("rendered belief")
     axes[2, 0].set_ylabel("belief > 0.5 vs true")

@@ -16,6 +16,7 @@ folder:
 A small inline script marks ``<body data-images-loaded="N/M">`` once the page has loaded,
 so a headless browser can check that every image decoded.
 """
+
 from __future__ import annotations
 
 import base64
@@ -43,8 +44,10 @@ def _data_uri(path: Path) -> str:
 def figure_html(path: Path, caption: str, width: int | None = None) -> str:
     """A captioned image, inline (a ``data:`` URI), at most ``width`` pixels wide."""
     style = f' style="max-width:{width}px"' if width else ""
-    return (f'<figure><img src="{_data_uri(path)}" alt="{html.escape(caption)}"{style}>'
-            f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    return (
+        f'<figure><img src="{_data_uri(path)}" alt="{html.escape(caption)}"{style}>'
+        f"<figcaption>{html.escape(caption)}</figcaption></figure>"
+    )
 
 
 def markdown_table_html(text: str) -> str:
@@ -54,9 +57,12 @@ def markdown_table_html(text: str) -> str:
     def flush():
         if rows:
             head, *body = rows
-            out.append("<table><thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr></thead>"
-                       "<tbody>" + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>"
-                                           for r in body) + "</tbody></table>")
+            out.append(
+                "<table><thead><tr>" + "".join(f"<th>{html.escape(c)}</th>" for c in head) + "</tr></thead>"
+                "<tbody>"
+                + "".join("<tr>" + "".join(f"<td>{html.escape(c)}</td>" for c in r) + "</tr>" for r in body)
+                + "</tbody></table>"
+            )
             rows.clear()
 
     for line in text.splitlines():
@@ -191,9 +197,11 @@ def provenance_html(root: Path) -> str:
             continue
         players = result.get("players", {})
         labels = {a: players.get(a, {}).get("label", result.get(a)) for a in ("pursuer", "evader")}
-        commits = {a: _checkpoint_commit(players.get(a, {}).get("checkpoint"))
-                   or _checkpoint_commit(_published_player(root, players.get(a, {}).get("checkpoint")))
-                   for a in ("pursuer", "evader")}
+        commits = {
+            a: _checkpoint_commit(players.get(a, {}).get("checkpoint"))
+            or _checkpoint_commit(_published_player(root, players.get(a, {}).get("checkpoint")))
+            for a in ("pursuer", "evader")
+        }
         trained = ", ".join(f"{a} trained at {c}" for a, c in commits.items() if c) or "scripted players"
         config = html.escape(json.dumps(result.get("config", {}), indent=1))
         items.append(
@@ -202,7 +210,8 @@ def provenance_html(root: Path) -> str:
             f"SR {result.get('success_rate', float('nan')):.3f}, CT {result.get('capture_time', float('nan')):.3f}, "
             f"{result.get('episodes')} episodes, eval seed {result.get('seed')}, evaluated at commit "
             f"<code>{html.escape(str(result.get('commit')))}</code>; {html.escape(trained)}"
-            f"<details><summary>config</summary><pre>{config}</pre></details></li>")
+            f"<details><summary>config</summary><pre>{config}</pre></details></li>"
+        )
     return "<ul class=provenance>" + "\n".join(items) + "</ul>" if items else "<p>No evaluations found.</p>"
 
 
@@ -234,14 +243,18 @@ def build_report(root: Path, out: Path | None = None) -> Path:
         parts = []
         for table in tables:
             name = table.stem.replace("table_", "Table ")
-            parts.append(f"<h3>{html.escape(name)} <small>({html.escape(str(table.relative_to(root)))})</small></h3>"
-                         + markdown_table_html(table.read_text()))
+            parts.append(
+                f"<h3>{html.escape(name)} <small>({html.escape(str(table.relative_to(root)))})</small></h3>"
+                + markdown_table_html(table.read_text())
+            )
         sections.append("<h2>Tables</h2>" + "\n".join(parts))
     crossplay = find_files(root, "crossplay.md")
     if crossplay:
         parts = [markdown_table_html(c.read_text()) for c in crossplay]
-        parts += [figure_html(p, f"cross-play success rates ({p.relative_to(root)})", 900)
-                  for p in find_files(root, "crossplay.png")]
+        parts += [
+            figure_html(p, f"cross-play success rates ({p.relative_to(root)})", 900)
+            for p in find_files(root, "crossplay.png")
+        ]
         sections.append("<h2>Cross-play</h2>" + "\n".join(parts))
     groups = training_runs(root)
     if groups:
@@ -249,10 +262,15 @@ def build_report(root: Path, out: Path | None = None) -> Path:
 
         with tempfile.TemporaryDirectory() as tmp:
             figure = curves_over_seeds(groups, Path(tmp) / "curves.png")
-            curves = figure_html(figure, "learning curves: mean over training seeds, band ± std (the paper's Fig. 4)") \
-                if figure else "<p>No logged scalars yet.</p>"
-        listing = "".join(f"<li>{html.escape(m)}: {', '.join(html.escape(str(r.relative_to(root))) for r in runs)}</li>"
-                          for m, runs in sorted(groups.items()))
+            curves = (
+                figure_html(figure, "learning curves: mean over training seeds, band ± std (the paper's Fig. 4)")
+                if figure
+                else "<p>No logged scalars yet.</p>"
+            )
+        listing = "".join(
+            f"<li>{html.escape(m)}: {', '.join(html.escape(str(r.relative_to(root))) for r in runs)}</li>"
+            for m, runs in sorted(groups.items())
+        )
         sections.append(f"<h2>Training</h2>{curves}<ul>{listing}</ul>")
     strips = find_files(root, "episode_*_strip.png")
     gifs = find_files(root, "episode_*.gif")[:MAX_GIFS]
@@ -262,16 +280,29 @@ def build_report(root: Path, out: Path | None = None) -> Path:
         sections.append("<h2>Recorded games (the paper's Fig. 5)</h2>" + "\n".join(figures))
     beliefs = [p for p in find_files(root, "belief_*.png") if "stages" not in p.relative_to(root).parts]
     if beliefs:
-        sections.append("<h2>Belief figures</h2>" + "\n".join(
-            figure_html(p, f"{p.stem} ({p.parent.relative_to(root)})", 600) for p in beliefs))
+        sections.append(
+            "<h2>Belief figures</h2>"
+            + "\n".join(figure_html(p, f"{p.stem} ({p.parent.relative_to(root)})", 600) for p in beliefs)
+        )
     sections.append("<h2>Where every number comes from</h2>" + provenance_html(root))
     stamp = datetime.now(timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    page = (f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>pebs report: {html.escape(root.name)}"
-            f"</title><style>{STYLE}</style></head><body><h1>pebs report: {html.escape(root.name)}</h1>"
-            f"<p>From <code>{html.escape(str(root))}</code>, written {stamp}.</p>"
-            + "\n".join(sections) + LOADED_SCRIPT + "</body></html>")
+    page = (
+        f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>pebs report: {html.escape(root.name)}"
+        f"</title><style>{STYLE}</style></head><body><h1>pebs report: {html.escape(root.name)}</h1>"
+        f"<p>From <code>{html.escape(str(root))}</code>, written {stamp}.</p>"
+        + "\n".join(sections)
+        + LOADED_SCRIPT
+        + "</body></html>"
+    )
     atomic_write_text(out, page)
     return out
 
 
-__all__ = ["build_report", "figure_html", "markdown_table_html", "training_runs", "curves_over_seeds", "read_scalar_csv"]
+__all__ = [
+    "build_report",
+    "figure_html",
+    "markdown_table_html",
+    "training_runs",
+    "curves_over_seeds",
+    "read_scalar_csv",
+]

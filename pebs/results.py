@@ -18,6 +18,7 @@ A published player counts as a finished training and a published evaluation as a
 one: on a fresh clone the runner copies them back into its run dir (:func:`adopt`) instead
 of training or evaluating again.
 """
+
 from __future__ import annotations
 
 import json
@@ -28,8 +29,17 @@ from pathlib import Path
 from pebs.checkpoints import is_export, read_player
 from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
 
-__all__ = ["JOB_FILE", "record_job", "read_job", "player_dir", "publish_training", "publish_evaluation", "adopt",
-           "write_manifest", "copy_atomically"]
+__all__ = [
+    "JOB_FILE",
+    "record_job",
+    "read_job",
+    "player_dir",
+    "publish_training",
+    "publish_evaluation",
+    "adopt",
+    "write_manifest",
+    "copy_atomically",
+]
 
 JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a resumed training has several)
 # the rows whose recorded game keeps its GIF in the results (a GIF is ~0.6 MB; every row keeps its strip)
@@ -44,8 +54,14 @@ def player_dir(run: Path, name: str) -> Path:
 def record_job(directory: Path, started: float, wall_s: float, **fields) -> None:
     """Append one segment (start time, wall seconds, commit, ``fields``) to ``directory/job.json``."""
     record = read_job(directory)
-    record["segments"].append({"started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
-                               "wall_s": round(wall_s, 1), "commit": code_commit(), **fields})
+    record["segments"].append(
+        {
+            "started": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime(started)),
+            "wall_s": round(wall_s, 1),
+            "commit": code_commit(),
+            **fields,
+        }
+    )
     record["wall_s"] = round(sum(s["wall_s"] for s in record["segments"]), 1)
     atomic_write_json(Path(directory) / JOB_FILE, record)
 
@@ -103,8 +119,10 @@ def publish_training(run: Path, results: Path, name: str) -> None:
     run, results = Path(run), Path(results)
     player = player_dir(run, name)
     if not is_export(player):
-        raise ValueError(f"training {name} of {run} has no exported player at {player}; run the same pebs-tables "
-                         f"command again to export it.")
+        raise ValueError(
+            f"training {name} of {run} has no exported player at {player}; run the same pebs-tables "
+            f"command again to export it."
+        )
     copy_atomically(player, results / "players" / name)
     train_dir = run / "train" / name
     target = results / "train" / name
@@ -126,9 +144,12 @@ def publish_evaluation(run: Path, results: Path, name: str, row: tuple[str, str]
     source, target = Path(run) / "eval" / name, Path(results) / "eval" / name
     staging = _staging(target)
     for file in source.iterdir():
-        keep = file.name in ("eval.json", JOB_FILE, "row.md", "exploit.json", "exploit.md", "exploit_plan.json") \
-            or (file.name.startswith("eval_") and file.suffix == ".json") or file.name.endswith("_strip.png") \
+        keep = (
+            file.name in ("eval.json", JOB_FILE, "row.md", "exploit.json", "exploit.md", "exploit_plan.json")
+            or (file.name.startswith("eval_") and file.suffix == ".json")
+            or file.name.endswith("_strip.png")
             or (file.suffix == ".gif" and tuple(row) in GIF_ROWS)
+        )
         if keep and file.is_file():
             shutil.copy2(file, staging / file.name)
     replace_dir(staging, target)
@@ -175,9 +196,13 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
         record = _read_json(results / "train" / job["name"] / JOB_FILE)
         trainings[job["name"]] = {
             "command": portable("pebs-train " + " ".join(job["overrides"])),
-            "train_commit": meta.get("commit"), "exported_commit": meta.get("exported_commit"),
-            "train_seed": meta.get("train_seed"), "epochs": meta.get("epoch"), "env_steps": meta.get("env_steps"),
-            "wall_s": record.get("wall_s"), **({"wall_s_from": record["wall_s_from"]} if "wall_s_from" in record else {}),
+            "train_commit": meta.get("commit"),
+            "exported_commit": meta.get("exported_commit"),
+            "train_seed": meta.get("train_seed"),
+            "epochs": meta.get("epoch"),
+            "env_steps": meta.get("env_steps"),
+            "wall_s": record.get("wall_s"),
+            **({"wall_s_from": record["wall_s_from"]} if "wall_s_from" in record else {}),
         }
     evaluations = {}
     for job in planned["eval"]:
@@ -188,11 +213,14 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
                 continue
             summary = json.loads(exploit_file.read_text())
             evaluations[job["name"]] = {
-                "command": portable("pebs-exploit " + " ".join(job["overrides"])), "eval_commit": summary.get("commit"),
+                "command": portable("pebs-exploit " + " ".join(job["overrides"])),
+                "eval_commit": summary.get("commit"),
                 "lowest": summary.get("lowest"),
                 "success_rate": {k: v["success_rate"] for k, v in summary["results"].items()},
-                "episodes": summary.get("episodes"), "seed": summary.get("eval_seed"),
-                "wall_s": read_job(results / "eval" / job["name"]).get("wall_s") or None}
+                "episodes": summary.get("episodes"),
+                "seed": summary.get("eval_seed"),
+                "wall_s": read_job(results / "eval" / job["name"]).get("wall_s") or None,
+            }
             continue
         result_file = results / "eval" / job["name"] / "eval.json"
         if not result_file.exists():
@@ -203,18 +231,38 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
         evaluations[job["name"]] = {
             "command": portable("pebs-eval " + " ".join(job["overrides"])),
             "eval_commit": result.get("commit"),
-            "train_commits": {a: _trained_commit(results, players[a].get("checkpoint")) for a in ("pursuer", "evader")
-                              if players.get(a, {}).get("checkpoint")},
-            "success_rate": result.get("success_rate"), "capture_time": result.get("capture_time"),
-            "episodes": result.get("episodes"), "seed": result.get("seed"),
+            "train_commits": {
+                a: _trained_commit(results, players[a].get("checkpoint"))
+                for a in ("pursuer", "evader")
+                if players.get(a, {}).get("checkpoint")
+            },
+            "success_rate": result.get("success_rate"),
+            "capture_time": result.get("capture_time"),
+            "episodes": result.get("episodes"),
+            "seed": result.get("seed"),
             "wall_s": read_job(results / "eval" / job["name"]).get("wall_s") or None,
         }
-    rows = [{"table": r.get("table") or planned["meta"]["table"], "pursuer": r["pursuer"], "evader": r["evader"],
-             "visibility": "full" if r["full_visibility"] else "partial", "evaluations": r["jobs"]}
-            for r in planned["rows"]]
-    walls = [t["wall_s"] for t in trainings.values() if t.get("wall_s")] + \
-            [e["wall_s"] for e in evaluations.values() if e.get("wall_s")]
-    manifest = {"command": command, "scale": planned["meta"].get("scale"), "seeds": planned["meta"].get("seeds"),
-                "written_at_commit": code_commit(), "wall_s_all_jobs": round(sum(walls), 1),
-                "trainings": trainings, "evaluations": evaluations, "rows": rows}
+    rows = [
+        {
+            "table": r.get("table") or planned["meta"]["table"],
+            "pursuer": r["pursuer"],
+            "evader": r["evader"],
+            "visibility": "full" if r["full_visibility"] else "partial",
+            "evaluations": r["jobs"],
+        }
+        for r in planned["rows"]
+    ]
+    walls = [t["wall_s"] for t in trainings.values() if t.get("wall_s")] + [
+        e["wall_s"] for e in evaluations.values() if e.get("wall_s")
+    ]
+    manifest = {
+        "command": command,
+        "scale": planned["meta"].get("scale"),
+        "seeds": planned["meta"].get("seeds"),
+        "written_at_commit": code_commit(),
+        "wall_s_all_jobs": round(sum(walls), 1),
+        "trainings": trainings,
+        "evaluations": evaluations,
+        "rows": rows,
+    }
     return atomic_write_json(results / "manifest.json", manifest)

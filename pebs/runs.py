@@ -3,6 +3,7 @@
 ``pebs-eval``'s multirun summary and the benchmark's tables pool runs whose setups are equal
 (they differ only in their training seed) into one row with the spread between those seeds.
 """
+
 from __future__ import annotations
 
 import json
@@ -17,8 +18,19 @@ __all__ = ["training_setup", "tables_job_config", "player_training_setup"]
 _RUN_ONLY_KEYS = ("resume", "start_fresh_if_missing")
 # train.play_action_repeat and play_steering too: they set how the trained players play, not what they learn;
 # train.compile how fast the updates run
-_RUN_ONLY_TRAIN_KEYS = ("seed", "progress", "plots", "csv", "wandb", "wandb_mode", "wandb_project", "tensorboard",
-                        "play_action_repeat", "play_steering", "compile")
+_RUN_ONLY_TRAIN_KEYS = (
+    "seed",
+    "progress",
+    "plots",
+    "csv",
+    "wandb",
+    "wandb_mode",
+    "wandb_project",
+    "tensorboard",
+    "play_action_repeat",
+    "play_steering",
+    "compile",
+)
 
 
 def training_setup(run: Path) -> tuple[int | None, str | None]:

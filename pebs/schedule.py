@@ -13,6 +13,7 @@ plots. With ``resume=true`` a finished stage is skipped and a killed one resumes
 last checkpoint. Any per-side algorithm works (``algo=sac_cnn`` gives a two-step CNN) except
 one that trains both sides in one learner (``maddpg``).
 """
+
 from __future__ import annotations
 
 import json
@@ -48,18 +49,24 @@ def stage_configs(cfg: DictConfig, run_dir: Path) -> list[DictConfig]:
     t = cfg.train
     shares = [float(s) for s in t.stage_shares]
     if len(shares) != 3 or min(shares) <= 0:
-        raise ValueError(f"train.stage_shares={shares} must be three positive shares of train.epochs "
-                         f"(evader vs expert, pursuer vs frozen evader, together), e.g. [0.25,0.25,0.5].")
+        raise ValueError(
+            f"train.stage_shares={shares} must be three positive shares of train.epochs "
+            f"(evader vs expert, pursuer vs frozen evader, together), e.g. [0.25,0.25,0.5]."
+        )
     if not (is_learned(cfg.pursuer) and is_learned(cfg.evader)):
         raise ValueError("train.schedule=two_step trains both players in turn; set pursuer=learned evader=learned.")
     for agent in ("pursuer", "evader"):
         config = side_algorithm_config(cfg, agent)
         if algorithm_class(config["name"], config.get("_target_")).owns_both_sides:
-            raise ValueError(f"train.schedule=two_step trains one player at a time, but {config['name']} trains both "
-                             f"together; use train.schedule=self_play or a per-player algorithm.")
+            raise ValueError(
+                f"train.schedule=two_step trains one player at a time, but {config['name']} trains both "
+                f"together; use train.schedule=self_play or a per-player algorithm."
+            )
     if cfg.get("expert_pursuer") is None:
-        raise ValueError("train.schedule=two_step needs an expert_pursuer for its first stage "
-                         "(pursuer@expert_pursuer=rls in the defaults).")
+        raise ValueError(
+            "train.schedule=two_step needs an expert_pursuer for its first stage "
+            "(pursuer@expert_pursuer=rls in the defaults)."
+        )
     dirs = stage_dirs(run_dir)
     base = OmegaConf.to_container(cfg, resolve=True)
     stages = []

@@ -11,6 +11,7 @@ A scripted player's row is one run (its numbers do not depend on a training seed
 
 Every bootstrap draws from a generator seeded with ``seed``, so a table repeats exactly.
 """
+
 from __future__ import annotations
 
 import warnings
@@ -36,11 +37,16 @@ def seed_intervals(values, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[st
 
     with warnings.catch_warnings():  # arch deprecates random_state, which rliable passes on
         warnings.simplefilter("ignore", FutureWarning)
-        point, interval = library.get_interval_estimates({"row": _scores(values)}, aggregates, reps=reps,
-                                                         random_state=np.random.RandomState(seed))
+        point, interval = library.get_interval_estimates(
+            {"row": _scores(values)}, aggregates, reps=reps, random_state=np.random.RandomState(seed)
+        )
     (mean, iqm), ci = point["row"], interval["row"]
-    return {"mean": float(mean), "mean_ci": [float(ci[0, 0]), float(ci[1, 0])],
-            "iqm": float(iqm), "iqm_ci": [float(ci[0, 1]), float(ci[1, 1])]}
+    return {
+        "mean": float(mean),
+        "mean_ci": [float(ci[0, 0]), float(ci[1, 0])],
+        "iqm": float(iqm),
+        "iqm_ci": [float(ci[0, 1]), float(ci[1, 1])],
+    }
 
 
 def improvement(better, worse, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> tuple[float, list[float]]:
@@ -49,9 +55,12 @@ def improvement(better, worse, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> tup
 
     with warnings.catch_warnings():  # as in seed_intervals
         warnings.simplefilter("ignore", FutureWarning)
-        point, interval = library.get_interval_estimates({"pair": (_scores(better), _scores(worse))},
-                                                         metrics.probability_of_improvement, reps=reps,
-                                                         random_state=np.random.RandomState(seed))
+        point, interval = library.get_interval_estimates(
+            {"pair": (_scores(better), _scores(worse))},
+            metrics.probability_of_improvement,
+            reps=reps,
+            random_state=np.random.RandomState(seed),
+        )
     ci = np.asarray(interval["pair"]).reshape(-1)
     return float(point["pair"]), [float(ci[0]), float(ci[1])]
 

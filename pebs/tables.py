@@ -20,6 +20,7 @@ Rows (SPEC §6):
 - **crossplay**: every pursuer (RLS, the planner, random, each method's) against every evader (static,
   rash, random, each method's), as an SR / CT matrix and a heatmap.
 """
+
 from __future__ import annotations
 
 import csv
@@ -34,8 +35,12 @@ from pebs.paper import paper_cell, paper_row
 TABLES = ("I", "II", "III", "IV", "crossplay")
 ALL = "all"  # every table of TABLES in one run, the trainings shared between them
 SCALES = {  # training preset, evaluation episodes, the resolution scripted-only rows are played at
-    "smoke": {"train": ["experiment=smoke", "train.epochs=1", "train.eval_every=0"], "episodes": 4, "resolution": 64,
-              "eval": ["env.pool_size=4", "env.batch_size=4"]},
+    "smoke": {
+        "train": ["experiment=smoke", "train.epochs=1", "train.eval_every=0"],
+        "episodes": 4,
+        "resolution": 64,
+        "eval": ["env.pool_size=4", "env.batch_size=4"],
+    },
     "quick": {"train": ["experiment=pebs_quick"], "episodes": 200, "resolution": 64, "eval": []},
     "paper": {"train": ["experiment=pebs_paper"], "episodes": 200, "resolution": 128, "eval": []},
 }
@@ -54,8 +59,16 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
 }
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
-    "III": ["sac_mlp", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "maddpg", "sac_pebs",
-            "sac_pebs_two_step"],
+    "III": [
+        "sac_mlp",
+        "sac_mlp_lidar",
+        "sac_mlp_sampling",
+        "sac_cnn",
+        "sac_cnn_rnn",
+        "maddpg",
+        "sac_pebs",
+        "sac_pebs_two_step",
+    ],
     "IV": ["maddpg", "sac_cnn", "sac_pebs"],
     "crossplay": ["sac_mlp", "sac_cnn", "sac_pebs"],
 }
@@ -89,18 +102,36 @@ def base_method(name: str) -> str:
 def method_overrides(method: str) -> list[str]:
     base = base_method(method)
     if base not in METHODS:
-        raise ValueError(f"unknown method {method!r}; known methods: {', '.join(METHODS)} "
-                         f"(a {FULL} suffix trains with full visibility).")
+        raise ValueError(
+            f"unknown method {method!r}; known methods: {', '.join(METHODS)} "
+            f"(a {FULL} suffix trains with full visibility)."
+        )
     return [*METHODS[base], *(["env.full_visibility=true"] if method.endswith(FULL) else [])]
 
 
-def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | None = None,
-         sac_method: str = "sac_mlp", eval_seed: int = 7, episodes: int | None = None,
-         map_set: str = "runs/maps/gibson") -> tuple[list[Job], list[Job], list[Row]]:
+def plan(
+    table: str,
+    scale: str,
+    seeds: int,
+    run: Path,
+    methods: list[str] | None = None,
+    sac_method: str = "sac_mlp",
+    eval_seed: int = 7,
+    episodes: int | None = None,
+    map_set: str = "runs/maps/gibson",
+) -> tuple[list[Job], list[Job], list[Row]]:
     """The training jobs, evaluation jobs and rows of ``table`` at ``scale``."""
     if table == ALL:
-        return plan_all(scale, seeds, run, methods=methods, sac_method=sac_method, eval_seed=eval_seed,
-                        episodes=episodes, map_set=map_set)
+        return plan_all(
+            scale,
+            seeds,
+            run,
+            methods=methods,
+            sac_method=sac_method,
+            eval_seed=eval_seed,
+            episodes=episodes,
+            map_set=map_set,
+        )
     if table not in TABLES:
         raise ValueError(f"unknown table {table!r}; known tables: {', '.join(TABLES)}, or {ALL} for every one.")
     if scale not in SCALES:
@@ -115,8 +146,10 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
     common = [f"eval.seed={eval_seed}", "eval.progress=false", f"env.resolution={s['resolution']}", *s["eval"]]
     if table == "IV":
         if not (Path(map_set) / "index.json").exists():
-            raise ValueError(f"Table IV plays on the imported Gibson maps, but {map_set} holds no map set; "
-                             f"run `{GIBSON_IMPORT.format(map_set=map_set)}` first (or set map_set=DIR).")
+            raise ValueError(
+                f"Table IV plays on the imported Gibson maps, but {map_set} holds no map set; "
+                f"run `{GIBSON_IMPORT.format(map_set=map_set)}` first (or set map_set=DIR)."
+            )
         common += [f"env.map_set={Path(map_set).resolve()}", "env.polygon_order=sequential", "env.batch_size=62"]
         n_episodes = int(episodes or 186)  # one episode per imported map
     common.append(f"eval.episodes={n_episodes}")
@@ -155,14 +188,25 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
         for method in chosen:
             dirs = train_dirs(method)
             evader = "learned" if table == "II" else "rash"
-            add_row(method, evader, False,
-                    [side("pursuer", None, d) + (side("evader", None, d) if table == "II" else side("evader", "rash"))
-                     for d in dirs])
+            add_row(
+                method,
+                evader,
+                False,
+                [
+                    side("pursuer", None, d) + (side("evader", None, d) if table == "II" else side("evader", "rash"))
+                    for d in dirs
+                ],
+            )
     elif table == "I":
         # the full-visibility rows (2 and 4) play the SAC players trained with full visibility
         partial, full = train_dirs(sac_method), train_dirs(sac_method + FULL)
-        matchups = [("static", False, partial), ("greedy", True, full), ("rash", False, partial),
-                    ("learned", True, full), ("learned", False, partial)]
+        matchups = [
+            ("static", False, partial),
+            ("greedy", True, full),
+            ("rash", False, partial),
+            ("learned", True, full),
+            ("learned", False, partial),
+        ]
         for evader, vis, dirs in matchups:
             if evader == "learned":
                 add_row("rls", evader, vis, [side("pursuer", "rls") + side("evader", None, d) for d in dirs], "rls")
@@ -177,8 +221,11 @@ def plan(table: str, scale: str, seeds: int, run: Path, methods: list[str] | Non
         for p_name, p_dir in pursuers:
             for e_name, e_dir in evaders:
                 add_row(p_name, e_name, False, [side("pursuer", p_name, p_dir) + side("evader", e_name, e_dir)])
-    trains = [Job(Path(d).name, "train", [*s["train"], *method_overrides(m), f"train.seed={k}"])
-              for m, dirs in trained.items() for k, d in enumerate(dirs)]
+    trains = [
+        Job(Path(d).name, "train", [*s["train"], *method_overrides(m), f"train.seed={k}"])
+        for m, dirs in trained.items()
+        for k, d in enumerate(dirs)
+    ]
     return trains, evals, rows
 
 
@@ -215,9 +262,16 @@ def tables_a_subset_fills(methods: list[str] | None, sac_method: str) -> tuple[l
     return filled, missing
 
 
-def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None, sac_method: str = "sac_mlp",
-             eval_seed: int = 7, episodes: int | None = None,
-             map_set: str = "runs/maps/gibson") -> tuple[list[Job], list[Job], list[Row]]:
+def plan_all(
+    scale: str,
+    seeds: int,
+    run: Path,
+    methods: list[str] | None = None,
+    sac_method: str = "sac_mlp",
+    eval_seed: int = 7,
+    episodes: int | None = None,
+    map_set: str = "runs/maps/gibson",
+) -> tuple[list[Job], list[Job], list[Row]]:
     """Every table's jobs in one run: each training once (a method x seed is the same job in
     every table that has it), the evaluations and rows of each table (``Row.table``).
     ``methods``: a subset (each table gets those of its own); a table none of them fills is
@@ -226,15 +280,26 @@ def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None
         method_overrides(method)  # an unknown name lists the known ones
     tables, _ = tables_a_subset_fills(methods, sac_method)
     if not tables:
-        raise ValueError(f"table={ALL} with methods={methods} fills no table; give at least one method of "
-                         f"Table III ({', '.join(TABLE_METHODS['III'])}).")
+        raise ValueError(
+            f"table={ALL} with methods={methods} fills no table; give at least one method of "
+            f"Table III ({', '.join(TABLE_METHODS['III'])})."
+        )
     trains: dict[str, Job] = {}
     evals: list[Job] = []
     rows: list[Row] = []
     for table in tables:
         chosen = None if not methods else [m for m in methods if m in TABLE_METHODS.get(table, [])]
-        t, e, r = plan(table, scale, seeds, run, methods=chosen, sac_method=sac_method, eval_seed=eval_seed,
-                       episodes=episodes, map_set=map_set)
+        t, e, r = plan(
+            table,
+            scale,
+            seeds,
+            run,
+            methods=chosen,
+            sac_method=sac_method,
+            eval_seed=eval_seed,
+            episodes=episodes,
+            map_set=map_set,
+        )
         for job in t:
             trains.setdefault(job.name, job)
         evals += e
@@ -247,8 +312,13 @@ def plan_all(scale: str, seeds: int, run: Path, methods: list[str] | None = None
             side = ["pursuer=learned", f"pursuer.checkpoint={Path(run).resolve() / 'players' / f'{pursuer}_seed0'}"]
         else:
             side = [f"pursuer={pursuer}"]
-        evals.append(Job(f"exploit__{pursuer}", "exploit", [*side, f"scale={scale}", f"eval_seed={eval_seed}",
-                                                            *([f"episodes={episodes}"] if episodes else [])]))
+        evals.append(
+            Job(
+                f"exploit__{pursuer}",
+                "exploit",
+                [*side, f"scale={scale}", f"eval_seed={eval_seed}", *([f"episodes={episodes}"] if episodes else [])],
+            )
+        )
     return training_order(list(trains.values())), evals, rows
 
 
@@ -278,19 +348,54 @@ def row_summary(row: Row, results: list[dict | None]) -> dict | None:
 
 
 def paper_numbers(table: str, row: Row) -> tuple[str, str]:
-    paper = paper_row(table, row.paper_pursuer or row.pursuer, row.evader, row.full_visibility) \
-        if table in ("I", "II", "III", "IV") else None
+    paper = (
+        paper_row(table, row.paper_pursuer or row.pursuer, row.evader, row.full_visibility)
+        if table in ("I", "II", "III", "IV")
+        else None
+    )
     if paper is None:
         return "—", "—"
-    return paper_cell(paper.capture_time, paper.capture_time_std), paper_cell(paper.success_rate, paper.success_rate_std)
+    return paper_cell(paper.capture_time, paper.capture_time_std), paper_cell(
+        paper.success_rate, paper.success_rate_std
+    )
 
 
-COLUMNS = ["pursuer", "evader", "visibility", "CT mean", "CT std", "CT CI low", "CT CI high", "SR mean", "SR std",
-           "SR CI low", "SR CI high", "CT over seeds", "CT seeds std", "SR over seeds", "SR seeds std", "episodes",
-           "seeds", "seeds planned", "SR per seed", "SR seeds mean CI low", "SR seeds mean CI high", "SR IQM", "SR IQM CI low",
-           "SR IQM CI high", "CT seeds mean CI low", "CT seeds mean CI high", "CT IQM", "CT IQM CI low",
-           "CT IQM CI high", "P(PEBS better SR)", "P(PEBS better SR) CI low", "P(PEBS better SR) CI high",
-           "paper CT", "paper SR"]
+COLUMNS = [
+    "pursuer",
+    "evader",
+    "visibility",
+    "CT mean",
+    "CT std",
+    "CT CI low",
+    "CT CI high",
+    "SR mean",
+    "SR std",
+    "SR CI low",
+    "SR CI high",
+    "CT over seeds",
+    "CT seeds std",
+    "SR over seeds",
+    "SR seeds std",
+    "episodes",
+    "seeds",
+    "seeds planned",
+    "SR per seed",
+    "SR seeds mean CI low",
+    "SR seeds mean CI high",
+    "SR IQM",
+    "SR IQM CI low",
+    "SR IQM CI high",
+    "CT seeds mean CI low",
+    "CT seeds mean CI high",
+    "CT IQM",
+    "CT IQM CI low",
+    "CT IQM CI high",
+    "P(PEBS better SR)",
+    "P(PEBS better SR) CI low",
+    "P(PEBS better SR) CI high",
+    "paper CT",
+    "paper SR",
+]
 MIN_IMPROVEMENT_SEEDS = 2  # PEBS's training seeds evaluated before its probability of improvement is shown
 REFERENCE_METHOD = "sac_pebs"  # Table III's probability of improvement: of this method's pursuer over each row's
 
@@ -315,9 +420,15 @@ def _seed_columns(row: Row, summary: dict) -> dict:
     columns = {"SR per seed": " ".join(f"{v:.3f}" for v in summary["success_rate_per_seed"])}
     for key, name in (("success_rate", "SR"), ("capture_time", "CT")):
         stats = seed_intervals(summary[f"{key}_per_seed"])
-        columns.update({f"{name} seeds mean CI low": stats["mean_ci"][0], f"{name} seeds mean CI high": stats["mean_ci"][1],
-                        f"{name} IQM": stats["iqm"], f"{name} IQM CI low": stats["iqm_ci"][0],
-                        f"{name} IQM CI high": stats["iqm_ci"][1]})
+        columns.update(
+            {
+                f"{name} seeds mean CI low": stats["mean_ci"][0],
+                f"{name} seeds mean CI high": stats["mean_ci"][1],
+                f"{name} IQM": stats["iqm"],
+                f"{name} IQM CI low": stats["iqm_ci"][0],
+                f"{name} IQM CI high": stats["iqm_ci"][1],
+            }
+        )
     return columns
 
 
@@ -326,20 +437,34 @@ def table_records(table: str, rows: list[Row], summaries: list[dict | None]) -> 
     records = []
     for row, summary in zip(rows, summaries):
         paper_ct, paper_sr = paper_numbers(table, row)
-        record = {"pursuer": row.pursuer, "evader": row.evader,
-                  "visibility": "full" if row.full_visibility else "partial", "paper CT": paper_ct, "paper SR": paper_sr}
+        record = {
+            "pursuer": row.pursuer,
+            "evader": row.evader,
+            "visibility": "full" if row.full_visibility else "partial",
+            "paper CT": paper_ct,
+            "paper SR": paper_sr,
+        }
         if summary is not None:
-            record.update({
-                "CT mean": summary["capture_time"], "CT std": summary["capture_time_std"],
-                "CT CI low": summary["capture_time_ci95"][0], "CT CI high": summary["capture_time_ci95"][1],
-                "SR mean": summary["success_rate"], "SR std": summary["success_rate_std"],
-                "SR CI low": summary["success_rate_ci95"][0], "SR CI high": summary["success_rate_ci95"][1],
-                "CT over seeds": summary["capture_time_over_seeds"][0],
-                "CT seeds std": summary["capture_time_over_seeds"][1],
-                "SR over seeds": summary["success_rate_over_seeds"][0],
-                "SR seeds std": summary["success_rate_over_seeds"][1],
-                "episodes": summary["episodes"], "seeds": len(summary["seeds"]),
-                "seeds planned": summary.get("planned_seeds", len(summary["seeds"])), **_seed_columns(row, summary)})
+            record.update(
+                {
+                    "CT mean": summary["capture_time"],
+                    "CT std": summary["capture_time_std"],
+                    "CT CI low": summary["capture_time_ci95"][0],
+                    "CT CI high": summary["capture_time_ci95"][1],
+                    "SR mean": summary["success_rate"],
+                    "SR std": summary["success_rate_std"],
+                    "SR CI low": summary["success_rate_ci95"][0],
+                    "SR CI high": summary["success_rate_ci95"][1],
+                    "CT over seeds": summary["capture_time_over_seeds"][0],
+                    "CT seeds std": summary["capture_time_over_seeds"][1],
+                    "SR over seeds": summary["success_rate_over_seeds"][0],
+                    "SR seeds std": summary["success_rate_over_seeds"][1],
+                    "episodes": summary["episodes"],
+                    "seeds": len(summary["seeds"]),
+                    "seeds planned": summary.get("planned_seeds", len(summary["seeds"])),
+                    **_seed_columns(row, summary),
+                }
+            )
         records.append({c: record.get(c) for c in COLUMNS})
     if table == "III":
         _add_improvement(rows, summaries, records)
@@ -372,32 +497,44 @@ def rank_agreement_note(table: str, rows: list[Row], records: list[dict]) -> str
         reported = paper_row(table, row.paper_pursuer or row.pursuer, row.evader, row.full_visibility)
         if reported is not None and record["SR mean"] is not None:
             # a row is its match-up: Table I has five rows of each pursuer
-            name = row.pursuer if table in ("III", "IV") else f"{row.pursuer} vs {row.evader}" + \
-                (" (full)" if row.full_visibility else "")
+            name = (
+                row.pursuer
+                if table in ("III", "IV")
+                else f"{row.pursuer} vs {row.evader}" + (" (full)" if row.full_visibility else "")
+            )
             ours[name], paper[name] = record["SR mean"], reported.success_rate
     agreement = rank_agreement(ours, paper)
     if agreement is None:
         return ""
-    return (f"Rank agreement with the paper's SR ordering over the {len(agreement['methods'])} rows both report "
-            f"({', '.join(agreement['methods'])}): Kendall's tau = {agreement['tau']:.2f} "
-            f"(p = {agreement['p_value']:.2f}).\n")
+    return (
+        f"Rank agreement with the paper's SR ordering over the {len(agreement['methods'])} rows both report "
+        f"({', '.join(agreement['methods'])}): Kendall's tau = {agreement['tau']:.2f} "
+        f"(p = {agreement['p_value']:.2f}).\n"
+    )
 
 
 def _cells(r: dict) -> list[str]:
     if r["CT mean"] is None:
         return ["not evaluated"] * 4
-    return [f"{r['CT mean']:.3f} ({r['CT std']:.2f}) [{r['CT CI low']:.3f}, {r['CT CI high']:.3f}]",
-            f"{r['SR mean']:.3f} ({r['SR std']:.2f}) [{r['SR CI low']:.3f}, {r['SR CI high']:.3f}]",
-            (f"{r['CT over seeds']:.3f} ± {r['CT seeds std']:.3f} / {r['SR over seeds']:.3f} ± {r['SR seeds std']:.3f}"
-             if r["seeds"] > 1 else "— (one seed)"),
-            f"{r['episodes']} / {r['seeds']}" + (f" of {r['seeds planned']}" if r["seeds"] < r["seeds planned"] else "")]
+    return [
+        f"{r['CT mean']:.3f} ({r['CT std']:.2f}) [{r['CT CI low']:.3f}, {r['CT CI high']:.3f}]",
+        f"{r['SR mean']:.3f} ({r['SR std']:.2f}) [{r['SR CI low']:.3f}, {r['SR CI high']:.3f}]",
+        (
+            f"{r['CT over seeds']:.3f} ± {r['CT seeds std']:.3f} / {r['SR over seeds']:.3f} ± {r['SR seeds std']:.3f}"
+            if r["seeds"] > 1
+            else "— (one seed)"
+        ),
+        f"{r['episodes']} / {r['seeds']}" + (f" of {r['seeds planned']}" if r["seeds"] < r["seeds planned"] else ""),
+    ]
 
 
 def _rliable_cell(r: dict) -> str:
     if r["SR IQM"] is None:
         return "—"
-    return (f"{r['SR over seeds']:.3f} [{r['SR seeds mean CI low']:.3f}, {r['SR seeds mean CI high']:.3f}] / "
-            f"{r['SR IQM']:.3f} [{r['SR IQM CI low']:.3f}, {r['SR IQM CI high']:.3f}]")
+    return (
+        f"{r['SR over seeds']:.3f} [{r['SR seeds mean CI low']:.3f}, {r['SR seeds mean CI high']:.3f}] / "
+        f"{r['SR IQM']:.3f} [{r['SR IQM CI low']:.3f}, {r['SR IQM CI high']:.3f}]"
+    )
 
 
 def _improvement_cell(r: dict) -> str:
@@ -410,10 +547,13 @@ def markdown(table: str, records: list[dict], note: str = "") -> str:
     """The table as markdown; Table III also has PEBS's probability of improvement; ``note``
     (e.g. :func:`rank_agreement_note`) follows it."""
     improvement = table == "III"
-    lines = ["| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] "
-             "| CT / SR over seeds (mean ± std) | episodes / seeds | SR over seeds: mean / IQM [95% CI] (rliable) "
-             + ("| P(PEBS SR > it) [95% CI] " if improvement else "") + "| paper CT | paper SR |",
-             "|---|---|---|---|---|---|---|---|" + ("---|" if improvement else "") + "---|---|"]
+    lines = [
+        "| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] "
+        "| CT / SR over seeds (mean ± std) | episodes / seeds | SR over seeds: mean / IQM [95% CI] (rliable) "
+        + ("| P(PEBS SR > it) [95% CI] " if improvement else "")
+        + "| paper CT | paper SR |",
+        "|---|---|---|---|---|---|---|---|" + ("---|" if improvement else "") + "---|---|",
+    ]
     for r in records:
         cells = [r["pursuer"], r["evader"], r["visibility"], *_cells(r), _rliable_cell(r)]
         cells += [_improvement_cell(r)] if improvement else []
@@ -433,13 +573,20 @@ def latex(table: str, records: list[dict]) -> str:
     def esc(text):
         return str(text).replace("_", r"\_").replace("±", r"$\pm$").replace("—", "--")
 
-    lines = [r"\begin{tabular}{lllllll}", r"\toprule",
-             r"pursuer & evader & vis. & CT mean (std) [95\% CI] & SR mean (std) [95\% CI] & paper CT & paper SR \\",
-             r"\midrule"]
+    lines = [
+        r"\begin{tabular}{lllllll}",
+        r"\toprule",
+        r"pursuer & evader & vis. & CT mean (std) [95\% CI] & SR mean (std) [95\% CI] & paper CT & paper SR \\",
+        r"\midrule",
+    ]
     for r in records:
         ct, sr = _cells(r)[:2]
-        lines.append(" & ".join(esc(x) for x in (r["pursuer"], r["evader"], r["visibility"], ct, sr, r["paper CT"],
-                                                 r["paper SR"])) + r" \\")
+        lines.append(
+            " & ".join(
+                esc(x) for x in (r["pursuer"], r["evader"], r["visibility"], ct, sr, r["paper CT"], r["paper SR"])
+            )
+            + r" \\"
+        )
     lines += [r"\bottomrule", r"\end{tabular}"]
     return f"% Table {table}: written by pebs-tables\n" + "\n".join(lines) + "\n"
 
@@ -458,8 +605,12 @@ def crossplay_matrices(rows: list[Row], summaries: list[dict | None]):
 
 
 def crossplay_markdown(pursuers, evaders, sr, ct) -> str:
-    lines = ["SR / CT of each pursuer (rows) against each evader (columns):", "",
-             "| pursuer \\ evader | " + " | ".join(evaders) + " |", "|---|" + "---|" * len(evaders)]
+    lines = [
+        "SR / CT of each pursuer (rows) against each evader (columns):",
+        "",
+        "| pursuer \\ evader | " + " | ".join(evaders) + " |",
+        "|---|" + "---|" * len(evaders),
+    ]
     for i, p in enumerate(pursuers):
         cells = [("—" if sr[i][j] is None else f"{sr[i][j]:.2f} / {ct[i][j]:.2f}") for j in range(len(evaders))]
         lines.append(f"| {p} | " + " | ".join(cells) + " |")
@@ -481,8 +632,15 @@ def crossplay_heatmap(pursuers, evaders, sr, path: Path) -> Path:
     for i in range(len(pursuers)):
         for j in range(len(evaders)):
             if not np.isnan(values[i, j]):
-                ax.text(j, i, f"{values[i, j]:.2f}", ha="center", va="center",
-                        color="white" if values[i, j] < 0.5 else "black", fontsize=8)
+                ax.text(
+                    j,
+                    i,
+                    f"{values[i, j]:.2f}",
+                    ha="center",
+                    va="center",
+                    color="white" if values[i, j] < 0.5 else "black",
+                    fontsize=8,
+                )
     ax.set_xlabel("evader")
     ax.set_ylabel("pursuer")
     ax.set_title("success rate (pursuer captures the evader)")
@@ -497,8 +655,15 @@ def save_plan(run: Path, trains: list[Job], evals: list[Job], rows: list[Row], m
     from pebs.io import atomic_write_json
 
     path = Path(run) / "jobs.json"
-    atomic_write_json(path, {"meta": meta, "train": [asdict(j) for j in trains], "eval": [asdict(j) for j in evals],
-                             "rows": [asdict(r) for r in rows]})
+    atomic_write_json(
+        path,
+        {
+            "meta": meta,
+            "train": [asdict(j) for j in trains],
+            "eval": [asdict(j) for j in evals],
+            "rows": [asdict(r) for r in rows],
+        },
+    )
     return path
 
 
@@ -510,7 +675,32 @@ def load_plan(run: Path) -> dict:
         raise ValueError(f"'{path}' is not a pebs-tables job list ({error}); run pebs-tables first.") from None
 
 
-__all__ = ["TABLES", "ALL", "EXPLOITED", "SCALES", "METHODS", "TABLE_METHODS", "Job", "Row", "plan", "plan_all",
-           "training_order", "tables_a_subset_fills", "base_method", "is_method", "learned_row", "read_result",
-           "row_summary", "table_records", "rank_agreement_note", "markdown", "csv_text", "latex", "crossplay_matrices",
-           "crossplay_markdown", "crossplay_heatmap", "save_plan", "load_plan"]
+__all__ = [
+    "TABLES",
+    "ALL",
+    "EXPLOITED",
+    "SCALES",
+    "METHODS",
+    "TABLE_METHODS",
+    "Job",
+    "Row",
+    "plan",
+    "plan_all",
+    "training_order",
+    "tables_a_subset_fills",
+    "base_method",
+    "is_method",
+    "learned_row",
+    "read_result",
+    "row_summary",
+    "table_records",
+    "rank_agreement_note",
+    "markdown",
+    "csv_text",
+    "latex",
+    "crossplay_matrices",
+    "crossplay_markdown",
+    "crossplay_heatmap",
+    "save_plan",
+    "load_plan",
+]

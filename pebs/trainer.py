@@ -29,6 +29,7 @@ from the latest checkpoint: models, optimisers, counters, curriculum stage, RNG 
 The replay buffers are not checkpointed (hundreds of MB); a resumed run refills them
 (``train.min_buffer``) before updating again.
 """
+
 from __future__ import annotations
 
 import json
@@ -89,8 +90,10 @@ class Trainer:
             raise ValueError("device=cuda but no CUDA device is available; use device=cpu")
         play_every = cfg.train.get("play_action_repeat")
         if play_every is not None and int(play_every) < 1:
-            raise ValueError(f"train.play_action_repeat={play_every} must be at least 1 (moves per decision), "
-                             "or null for env.action_repeat.")
+            raise ValueError(
+                f"train.play_action_repeat={play_every} must be at least 1 (moves per decision), "
+                "or null for env.action_repeat."
+            )
         # the interval the players decide at when they play (pebs-eval and the evaluations here),
         # which may be shorter than the one they train at: docs/algorithms.md, what pebs_quick adds
         self.play_action_repeat = int(play_every or cfg.env.action_repeat)
@@ -112,8 +115,9 @@ class Trainer:
             if agent in self.sides:
                 learner = self.sides[agent]
                 learning = learner_key(learner) in self.learners
-                policies[agent] = (learner.exploration_policy(agent, self.bank) if learning
-                                   else learner.policy(agent, self.bank))
+                policies[agent] = (
+                    learner.exploration_policy(agent, self.bank) if learning else learner.policy(agent, self.bank)
+                )
                 for transform in learner.env_transforms(agent):
                     self.env.append_transform(transform)
             else:
@@ -128,14 +132,14 @@ class Trainer:
             if side not in plays and side not in self.label_rows:
                 continue
             if cfg.get(f"expert_{side}") is None:
-                asked = (f"train.expert_share={cfg.train.expert_share}" if side in plays
-                         else "train.expert_labels=true")
-                raise ValueError(f"{asked} needs an expert_{side} config; "
-                                 f"add '{side}@expert_{side}: <player>' to the config's defaults.")
+                asked = f"train.expert_share={cfg.train.expert_share}" if side in plays else "train.expert_labels=true"
+                raise ValueError(
+                    f"{asked} needs an expert_{side} config; "
+                    f"add '{side}@expert_{side}: <player>' to the config's defaults."
+                )
             expert = build_player(cfg[f"expert_{side}"], side, self.env, cfg.train.seed + 10)
             none = np.zeros(cfg.env.batch_size, dtype=bool)
-            collecting[side] = ExpertMix(side, policies[side], expert, plays.get(side, none),
-                                         self.label_rows.get(side))
+            collecting[side] = ExpertMix(side, policies[side], expert, plays.get(side, none), self.label_rows.get(side))
         self.policy = TensorDictSequential(collecting["pursuer"], collecting["evader"])
         self.buffers = {
             key: TensorDictReplayBuffer(
@@ -168,17 +172,23 @@ class Trainer:
             if algorithm_class(configs[agent]["name"], configs[agent].get("_target_")).owns_both_sides:
                 agents = tuple(learned)  # make_learner says so when the other side is not learned
                 if len(agents) == 2 and configs["pursuer"] != configs["evader"]:
-                    raise ValueError(f"{configs[agent]['name']} trains both players with one algorithm config; "
-                                     f"give both sides the same algo and params.")
+                    raise ValueError(
+                        f"{configs[agent]['name']} trains both players with one algorithm config; "
+                        f"give both sides the same algo and params."
+                    )
                 if len({bool(cfg[a].get("frozen", False)) for a in agents}) > 1:
-                    raise ValueError(f"{configs[agent]['name']} trains both players together; freeze both or "
-                                     f"neither.")
-            learner = make_learner(configs[agent], agents, self.env_info,
-                                   seed=cfg.train.seed + 100 * (k + 1)).to(self.device)
+                    raise ValueError(f"{configs[agent]['name']} trains both players together; freeze both or neither.")
+            learner = make_learner(configs[agent], agents, self.env_info, seed=cfg.train.seed + 100 * (k + 1)).to(
+                self.device
+            )
             checkpoints = [cfg[a].checkpoint for a in agents if cfg[a].get("checkpoint")]
             if checkpoints:
-                load_learner_state(learner, checkpoints[0], learner_key(learner),
-                                   frozen=all(cfg[a].get("frozen", False) for a in agents))
+                load_learner_state(
+                    learner,
+                    checkpoints[0],
+                    learner_key(learner),
+                    frozen=all(cfg[a].get("frozen", False) for a in agents),
+                )
             for a in agents:
                 self.sides[a] = learner
             if not cfg[agent].get("frozen", False):
@@ -195,17 +205,23 @@ class Trainer:
 
     # ------------------------------------------------------------------ state
     def _checkpoint(self) -> Checkpoint:
-        components = {learner_key(learner): _StateDict(learner.training_state, learner.load_training_state)
-                      for learner in self.sides.values()}
+        components = {
+            learner_key(learner): _StateDict(learner.training_state, learner.load_training_state)
+            for learner in self.sides.values()
+        }
         components["counters"] = _StateDict(self._counters, self._load_counters)
         components["rng"] = GlobalRNGState()
         return Checkpoint(**components)
 
     def _counters(self) -> dict:
-        return {"epoch": self.epoch, "env_steps": self.env_steps, "updates": dict(self.updates),
-                "n_reflex": stage_reflex(self.cfg, self.epoch),
-                "env_rng": json.dumps(self.env.base_env.rng_state()),
-                "history": json.dumps(self.history)}
+        return {
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "updates": dict(self.updates),
+            "n_reflex": stage_reflex(self.cfg, self.epoch),
+            "env_rng": json.dumps(self.env.base_env.rng_state()),
+            "history": json.dumps(self.history),
+        }
 
     def _load_counters(self, state: dict) -> None:
         self.epoch = int(state["epoch"])
@@ -216,13 +232,25 @@ class Trainer:
 
     def metadata(self) -> dict:
         """What a loader needs to rebuild the players without the run's config."""
-        players = {agent: {"algo": learner.describe(), "learner": learner_key(learner),
-                           "learner_agents": list(learner.agents), "frozen": agent not in self.learning_agents}
-                   for agent, learner in self.sides.items()}
-        return {"players": players, "env": vars(self.env_info), "play_action_repeat": self.play_action_repeat,
-                "play_steering": self.play_steering,
-                "agents": sorted(self.learning_agents),
-                "epoch": self.epoch, "env_steps": self.env_steps, "commit": code_commit()}
+        players = {
+            agent: {
+                "algo": learner.describe(),
+                "learner": learner_key(learner),
+                "learner_agents": list(learner.agents),
+                "frozen": agent not in self.learning_agents,
+            }
+            for agent, learner in self.sides.items()
+        }
+        return {
+            "players": players,
+            "env": vars(self.env_info),
+            "play_action_repeat": self.play_action_repeat,
+            "play_steering": self.play_steering,
+            "agents": sorted(self.learning_agents),
+            "epoch": self.epoch,
+            "env_steps": self.env_steps,
+            "commit": code_commit(),
+        }
 
     def save(self) -> Path:
         return self.rotation.save(self._checkpoint(), step=self.epoch, metadata=self.metadata())
@@ -250,9 +278,15 @@ class Trainer:
         if t.tensorboard:
             loggers.append(TensorboardLogger(exp_name=name, log_dir=str(self.run_dir / "logs" / "tensorboard")))
         if t.wandb and t.wandb_mode != "disabled":
-            loggers.append(WandbLogger(exp_name=name, offline=t.wandb_mode == "offline", project=t.wandb_project,
-                                       save_dir=str(self.run_dir / "logs"),
-                                       config=OmegaConf.to_container(self.cfg, resolve=True)))
+            loggers.append(
+                WandbLogger(
+                    exp_name=name,
+                    offline=t.wandb_mode == "offline",
+                    project=t.wandb_project,
+                    save_dir=str(self.run_dir / "logs"),
+                    config=OmegaConf.to_container(self.cfg, resolve=True),
+                )
+            )
         return loggers
 
     def log(self, scalars: dict, step: int) -> None:
@@ -297,10 +331,18 @@ class Trainer:
         cfg = self.cfg
         if self._eval_env is None:
             # the SPEC §4 test set: unseen 40-vertex polygons with 15-20 reflex vertices
-            self._eval_env = make_env(cfg.env, batch_size=min(cfg.train.eval_episodes, 50), split="test",
-                                      n_vertices=40, n_reflex=15, n_reflex_max=20,
-                                      action_repeat=self.play_action_repeat,
-                                      pool_size=cfg.train.eval_episodes, polygon_order="sequential", seed=0)
+            self._eval_env = make_env(
+                cfg.env,
+                batch_size=min(cfg.train.eval_episodes, 50),
+                split="test",
+                n_vertices=40,
+                n_reflex=15,
+                n_reflex_max=20,
+                action_repeat=self.play_action_repeat,
+                pool_size=cfg.train.eval_episodes,
+                polygon_order="sequential",
+                seed=0,
+            )
             # players that read the map read the eval env's bank, not the training env's
             for k, agent in enumerate(AGENTS):
                 if agent in self.sides:
@@ -314,8 +356,14 @@ class Trainer:
                 else:
                     self._eval_players[agent] = build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k)
         with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():
-            episodes, _ = play_episodes(self._eval_env, self._eval_players["pursuer"], self._eval_players["evader"],
-                                        cfg.train.eval_episodes, seed=1234, progress=False)
+            episodes, _ = play_episodes(
+                self._eval_env,
+                self._eval_players["pursuer"],
+                self._eval_players["evader"],
+                cfg.train.eval_episodes,
+                seed=1234,
+                progress=False,
+            )
         summary = summarize(episodes)
         return {"eval/success_rate": summary["success_rate"], "eval/capture_time": summary["capture_time"]}
 
@@ -339,17 +387,21 @@ class Trainer:
         if self.cfg.train.demonstration_games:
             sides += [other_agent(a) for a in learning if other_agent(a) not in learning and self._clones(a)]
         if share < 0 or n < 1 or n * len(sides) > b:
-            raise ValueError(f"train.expert_share={share} must give 1 to {b // len(sides)} of the "
-                             f"{b} sub-envs per expert block ({', '.join(sides)}); pick a share in "
-                             f"(0, {1 / len(sides):g}].")
+            raise ValueError(
+                f"train.expert_share={share} must give 1 to {b // len(sides)} of the "
+                f"{b} sub-envs per expert block ({', '.join(sides)}); pick a share in "
+                f"(0, {1 / len(sides):g}]."
+            )
         if n * len(sides) == b:  # allowed (a run may want only expert games), but easy to miss
-            print(f"note: train.expert_share={share:g} gives all {b} sub-envs to the expert blocks "
-                  f"({', '.join(sides)}): no sub-env plays the learners' own match-up (self-play, or "
-                  f"the configured opponent); a share of at most {(b - 1) // len(sides) / b:g} keeps some.")
+            print(
+                f"note: train.expert_share={share:g} gives all {b} sub-envs to the expert blocks "
+                f"({', '.join(sides)}): no sub-env plays the learners' own match-up (self-play, or "
+                f"the configured opponent); a share of at most {(b - 1) // len(sides) / b:g} keeps some."
+            )
         games = {}
         for k, agent in enumerate(sides):
             rows = np.zeros(b, dtype=bool)
-            rows[k * n:(k + 1) * n] = True
+            rows[k * n : (k + 1) * n] = True
             games[agent] = rows
         return games
 
@@ -360,8 +412,10 @@ class Trainer:
             return {}
         labelled = {agent: self._own_rows(agent) for agent in self.learning_agents if self._clones(agent)}
         if not labelled:
-            raise ValueError("train.expert_labels=true labels the states of a cloning learner, and no learner "
-                             "clones; set algo.imitation_weight above 0 (or train.expert_labels=false).")
+            raise ValueError(
+                "train.expert_labels=true labels the states of a cloning learner, and no learner "
+                "clones; set algo.imitation_weight above 0 (or train.expert_labels=false)."
+            )
         return labelled
 
     def _clones(self, agent: str) -> bool:
@@ -378,8 +432,15 @@ class Trainer:
 
     def make_collector(self) -> Collector:
         t = self.cfg.train
-        return Collector(self.env, self.policy, frames_per_batch=t.frames_per_epoch, total_frames=-1,
-                         policy_device=self.device, env_device="cpu", storing_device="cpu")
+        return Collector(
+            self.env,
+            self.policy,
+            frames_per_batch=t.frames_per_epoch,
+            total_frames=-1,
+            policy_device=self.device,
+            env_device="cpu",
+            storing_device="cpu",
+        )
 
     def store(self, data: TensorDictBase) -> None:
         """Count a collected batch ``[B, T]``, track returns, extend the learners' buffers."""
@@ -461,13 +522,24 @@ class Trainer:
                     self.save()
                     if t.plots:
                         self.plot()
-                atomic_write_json(self.run_dir / "progress.json",
-                                  {"epoch": self.epoch, "epochs": t.epochs, "env_steps": self.env_steps,
-                                   "updates": dict(self.updates), "n_reflex": reflex})
+                atomic_write_json(
+                    self.run_dir / "progress.json",
+                    {
+                        "epoch": self.epoch,
+                        "epochs": t.epochs,
+                        "env_steps": self.env_steps,
+                        "updates": dict(self.updates),
+                        "n_reflex": reflex,
+                    },
+                )
                 bar.update(1)
-                bar.set_postfix({k.replace("average_return", "return").replace("success_rate", "SR"): f"{v:.3g}"
-                                 for k, v in scalars.items()
-                                 if k.endswith(("average_return", "belief_iou", "success_rate"))})
+                bar.set_postfix(
+                    {
+                        k.replace("average_return", "return").replace("success_rate", "SR"): f"{v:.3g}"
+                        for k, v in scalars.items()
+                        if k.endswith(("average_return", "belief_iou", "success_rate"))
+                    }
+                )
         finally:
             bar.close()
             collector.shutdown()

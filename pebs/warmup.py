@@ -10,6 +10,7 @@ reach every kernel a game calls: the env's step, the images, and the geodesics t
 players and the learned players' steering walk with. The kernels are compiled per argument
 type, not per value, so any resolution, polygon or map set reuses them.
 """
+
 from __future__ import annotations
 
 import time
@@ -23,12 +24,15 @@ def warm_up(resolution: int = 64) -> float:
     from pebs.evaluation import play_episodes
 
     start = time.perf_counter()
-    config = EnvConfig(batch_size=2, pool_size=2, resolution=resolution, split="test", polygon_order="sequential",
-                       max_steps=12)
+    config = EnvConfig(
+        batch_size=2, pool_size=2, resolution=resolution, split="test", polygon_order="sequential", max_steps=12
+    )
     env = make_env(config)
     for pursuer in ("rls", "planner"):
-        players = [make_player(agent, name, env.base_env.bank, env.base_env.config)
-                   for agent, name in (("pursuer", pursuer), ("evader", "rash"))]
+        players = [
+            make_player(agent, name, env.base_env.bank, env.base_env.config)
+            for agent, name in (("pursuer", pursuer), ("evader", "rash"))
+        ]
         play_episodes(env, *players, episodes=2, seed=0, progress=False)
     return time.perf_counter() - start
 

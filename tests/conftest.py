@@ -1,6 +1,7 @@
 """What the tests share: composing a config of ``conf/`` as an app does, and running an app
 as a user types it. Tests marked ``slow`` (trainings, apps run in a subprocess, long rollouts)
 are left out of the fast tier, ``pytest -m "not slow"``; plain ``pytest`` runs everything."""
+
 import os
 import subprocess
 import sys
@@ -51,7 +52,8 @@ def run_cli():
     def run_cli(app, *arguments, cwd=None, timeout=300):
         env = dict(os.environ, HYDRA_FULL_ERROR="0")
         env.pop("PEBS_DEBUG", None)
-        return subprocess.run([str(BIN / app), *arguments], cwd=cwd, env=env, capture_output=True, text=True,
-                              timeout=timeout)
+        return subprocess.run(
+            [str(BIN / app), *arguments], cwd=cwd, env=env, capture_output=True, text=True, timeout=timeout
+        )
 
     return run_cli

@@ -1,5 +1,6 @@
 """The committed benchmark (results/quick) is reproducible from a fresh clone: a committed
 player replays its committed games exactly, with no training."""
+
 import json
 from pathlib import Path
 
@@ -24,16 +25,18 @@ def test_a_committed_player_replays_its_committed_games(tmp_path, run_cli):
         if key in ("eval.episodes", "eval.record"):
             continue
         overrides.append(f"{key}={value}")
-    out = run_cli("pebs-eval", *overrides, f"eval.episodes={round_size}", f"hydra.run.dir={tmp_path}", cwd=tmp_path,
-                  timeout=600)
+    out = run_cli(
+        "pebs-eval", *overrides, f"eval.episodes={round_size}", f"hydra.run.dir={tmp_path}", cwd=tmp_path, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     replayed = json.loads((tmp_path / "eval.json").read_text())
     assert replayed["episodes_detail"] == committed["episodes_detail"][:round_size]
     assert replayed["players"]["pursuer"]["train_seed"] == 0
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in (RESULTS / "players").iterdir()) if (RESULTS / "players").is_dir()
-                         else [])
+@pytest.mark.parametrize(
+    "name", sorted(p.name for p in (RESULTS / "players").iterdir()) if (RESULTS / "players").is_dir() else []
+)
 def test_every_committed_player_is_whole(name):
     from pebs.checkpoints import read_player, read_weights
 

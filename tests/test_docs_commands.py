@@ -10,6 +10,7 @@ with its overrides, as ``--cfg job`` would, but without a subprocess per line; a
 are not Hydra apps (``pebs-export RUN``, ``pebs-report DIR``: argparse) are skipped; a
 ``pebs-*`` name that is no console script fails.
 """
+
 from __future__ import annotations
 
 import re

@@ -1,4 +1,5 @@
 """Metrics of SPEC §6 on hand-made episodes, and the evaluator's determinism."""
+
 import math
 
 import numpy as np
@@ -39,8 +40,10 @@ def test_wilson_interval_known_values():
 def test_pooled_summary_pools_episodes_and_reports_the_spread_between_seeds():
     seed_a = [episode(0, True, 30), episode(1, False, 150)]
     seed_b = [episode(0, True, 15), episode(1, True, 60), episode(2, True, 45)]
-    results = [{"seed": 0, "episodes_detail": [vars(e) for e in seed_a]},
-               {"seed": 1, "episodes_detail": [vars(e) for e in seed_b]}]
+    results = [
+        {"seed": 0, "episodes_detail": [vars(e) for e in seed_a]},
+        {"seed": 1, "episodes_detail": [vars(e) for e in seed_b]},
+    ]
     pooled = pooled_summary(results)
     whole = summarize(seed_a + seed_b)
     for key in ("episodes", "success_rate", "capture_time", "capture_time_std", "success_rate_ci95"):
@@ -68,6 +71,7 @@ def test_play_episodes_seeds_sampling_and_leaves_the_callers_stream_alone():
         def act(td):
             td[agent, "action"] = torch.rand(2, 2) * 2 - 1
             return td
+
         return act
 
     torch.manual_seed(123)

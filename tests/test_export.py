@@ -1,5 +1,6 @@
 """Exported players (pebs.export): every registered algorithm plays the same actions from its
 export as from its run dir, bit for bit; what a player file holds; broken files refused."""
+
 import json
 from pathlib import Path
 
@@ -24,8 +25,10 @@ def saved_run(smoke_config):
     has trained there one epoch and checkpointed (small networks)."""
 
     def saved_run(run_dir: Path, *overrides) -> Path:
-        run_training(smoke_config("train.epochs=1", "train.min_buffer=64", "train.updates_per_epoch=2", *overrides,
-                                  quiet=True), run_dir)
+        run_training(
+            smoke_config("train.epochs=1", "train.min_buffer=64", "train.updates_per_epoch=2", *overrides, quiet=True),
+            run_dir,
+        )
         return run_dir
 
     return saved_run
@@ -45,10 +48,15 @@ class Recorded:
 
 def actions_of(checkpoint: Path, episodes: int = 4) -> list[list[torch.Tensor]]:
     """Both sides' actions, every move, of ``checkpoint``'s players against each other."""
-    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5, max_steps=20, split="test",
-                   polygon_order="sequential")
-    players = [Recorded(LearnedPlayer(agent, env.base_env.bank, env.base_env.config, seed=3,
-                                      checkpoint=str(checkpoint)), agent) for agent in ("pursuer", "evader")]
+    env = make_env(
+        batch_size=2, pool_size=2, resolution=64, n_reflex=5, max_steps=20, split="test", polygon_order="sequential"
+    )
+    players = [
+        Recorded(
+            LearnedPlayer(agent, env.base_env.bank, env.base_env.config, seed=3, checkpoint=str(checkpoint)), agent
+        )
+        for agent in ("pursuer", "evader")
+    ]
     add_player_transforms(env, *(p.player for p in players))
     play_episodes(env, *players, episodes=episodes, seed=7, progress=False)
     return [p.actions for p in players]
@@ -113,13 +121,20 @@ def damaged(pebs_export: Path, tmp_path: Path, damage: str) -> Path:
     return player
 
 
-@pytest.mark.parametrize("damage, resolution, message", [
-    ("missing", 64, "its weight file pursuer.safetensors is missing; export it again (pebs-export RUN --out {p})."),
-    ("altered", 64, "pursuer.safetensors does not match the sha256 in player.json (altered or partly copied); "
-                    "export it again (pebs-export RUN --out {p})."),
-    ("algorithm", 64, "names algorithm 'sac_nope' for the pursuer, which is not registered"),
-    (None, 128, "checkpoint '{p}' was trained at resolution 64 but env.resolution=128; set env.resolution=64."),
-])
+@pytest.mark.parametrize(
+    "damage, resolution, message",
+    [
+        ("missing", 64, "its weight file pursuer.safetensors is missing; export it again (pebs-export RUN --out {p})."),
+        (
+            "altered",
+            64,
+            "pursuer.safetensors does not match the sha256 in player.json (altered or partly copied); "
+            "export it again (pebs-export RUN --out {p}).",
+        ),
+        ("algorithm", 64, "names algorithm 'sac_nope' for the pursuer, which is not registered"),
+        (None, 128, "checkpoint '{p}' was trained at resolution 64 but env.resolution=128; set env.resolution=64."),
+    ],
+)
 def test_a_broken_export_is_one_sentence(pebs_export, tmp_path, damage, resolution, message):
     player = damaged(pebs_export, tmp_path, damage)
     env = make_env(batch_size=2, pool_size=2, resolution=resolution, n_reflex=5)
@@ -130,13 +145,24 @@ def test_a_broken_export_is_one_sentence(pebs_export, tmp_path, damage, resoluti
 
 def test_a_broken_export_on_the_command_line_exits_with_one_line(pebs_export, tmp_path, run_cli):
     player = damaged(pebs_export, tmp_path, "altered")
-    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={player}", "evader=rash", "eval.episodes=2",
-                  "env.batch_size=2", "env.max_steps=10", "eval.progress=false", f"hydra.run.dir={tmp_path}",
-                  cwd=tmp_path)
+    out = run_cli(
+        "pebs-eval",
+        "pursuer=learned",
+        f"pursuer.checkpoint={player}",
+        "evader=rash",
+        "eval.episodes=2",
+        "env.batch_size=2",
+        "env.max_steps=10",
+        "eval.progress=false",
+        f"hydra.run.dir={tmp_path}",
+        cwd=tmp_path,
+    )
     assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr[-2000:]
-    assert out.stderr.strip() == (f"error: exported player '{player}': pursuer.safetensors does not match the "
-                                  f"sha256 in player.json (altered or partly copied); export it again (pebs-export "
-                                  f"RUN --out {player}).")
+    assert out.stderr.strip() == (
+        f"error: exported player '{player}': pursuer.safetensors does not match the "
+        f"sha256 in player.json (altered or partly copied); export it again (pebs-export "
+        f"RUN --out {player})."
+    )
 
 
 def test_a_half_written_export_is_never_a_player(pebs_export, tmp_path):

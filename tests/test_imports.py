@@ -1,6 +1,7 @@
 """The package's import structure: no import cycle, no module importing another's private
 names, and :mod:`pebs.world` standing alone. Read from the source with :mod:`ast` (imports
 inside functions count too); nothing is imported."""
+
 from __future__ import annotations
 
 import ast
@@ -42,7 +43,9 @@ def imports(module: str) -> list[tuple[str, str | None]]:
         elif isinstance(node, ast.ImportFrom):
             base = node.module or ""
             if node.level:
-                base = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else []))
+                base = ".".join(
+                    package.split(".")[: len(package.split(".")) - node.level + 1] + ([base] if base else [])
+                )
             if base.split(".")[0] != "pebs":
                 continue
             for alias in node.names:
@@ -64,7 +67,7 @@ def test_no_import_cycle():
         stack.append(m)
         for n in sorted(GRAPH[m]):
             if state.get(n) == 1:
-                cycle = stack[stack.index(n):] + [n]
+                cycle = stack[stack.index(n) :] + [n]
                 pytest.fail("import cycle: " + " -> ".join(cycle))
             if n not in state:
                 visit(n)
@@ -77,10 +80,18 @@ def test_no_import_cycle():
 
 
 def test_no_private_name_imported_from_another_module():
-    found = [f"{m} imports {target}.{name}" for m in MODULES for target, name in imports(m)
-             if name is not None and name.startswith("_") and not name.startswith("__") and target != m]
-    found += [f"{m} imports {target}" for m in MODULES for target, _ in imports(m)
-              if any(part.startswith("_") and not part.startswith("__") for part in target.split("."))]
+    found = [
+        f"{m} imports {target}.{name}"
+        for m in MODULES
+        for target, name in imports(m)
+        if name is not None and name.startswith("_") and not name.startswith("__") and target != m
+    ]
+    found += [
+        f"{m} imports {target}"
+        for m in MODULES
+        for target, _ in imports(m)
+        if any(part.startswith("_") and not part.startswith("__") for part in target.split("."))
+    ]
     assert not found, "\n".join(found)
 
 
@@ -95,6 +106,10 @@ def test_leaves_import_nothing_of_pebs():
 def test_world_imports_nothing_else_of_pebs():
     world = [m for m in MODULES if m == "pebs.world" or m.startswith("pebs.world.")]
     assert len(world) > 5, "pebs.world is missing"
-    outside = [f"{m} imports {n}" for m in world for n in GRAPH[m]
-               if not (n == "pebs.world" or n.startswith("pebs.world.") or n in LEAVES)]
+    outside = [
+        f"{m} imports {n}"
+        for m in world
+        for n in GRAPH[m]
+        if not (n == "pebs.world" or n.startswith("pebs.world.") or n in LEAVES)
+    ]
     assert not outside, "\n".join(outside)

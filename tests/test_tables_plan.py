@@ -1,4 +1,5 @@
 """pebs-tables' planning of table=all and the statistics over training seeds (no training)."""
+
 from collections import Counter
 
 import pytest
@@ -27,10 +28,12 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
 def test_a_subset_of_methods_says_which_tables_it_cannot_fill():
     filled, missing = tables_a_subset_fills(["sac_pebs_two_step"], "sac_mlp")
     assert filled == ["III"]
-    assert missing == {"I": "sac_method=sac_mlp among the methods",
-                       "II": "one of " + ", ".join(TABLE_METHODS["II"]),
-                       "IV": "one of " + ", ".join(TABLE_METHODS["IV"]),
-                       "crossplay": "one of " + ", ".join(TABLE_METHODS["crossplay"])}
+    assert missing == {
+        "I": "sac_method=sac_mlp among the methods",
+        "II": "one of " + ", ".join(TABLE_METHODS["II"]),
+        "IV": "one of " + ", ".join(TABLE_METHODS["IV"]),
+        "crossplay": "one of " + ", ".join(TABLE_METHODS["crossplay"]),
+    }
     with pytest.raises(ValueError, match="fills no table"):
         plan("all", "quick", 1, "/tmp", methods=["sac_mlp_full"], sac_method="sac_cnn")
 
@@ -59,11 +62,20 @@ def test_pebs_probability_of_improvement_waits_for_two_of_its_seeds():
 
     def summary(per_seed):
         mean = sum(per_seed) / len(per_seed)
-        return {"capture_time": 0.5, "capture_time_std": 0.1, "capture_time_ci95": [0.4, 0.6],
-                "success_rate": mean, "success_rate_std": 0.4, "success_rate_ci95": [mean - 0.05, mean + 0.05],
-                "capture_time_over_seeds": [0.5, 0.0], "success_rate_over_seeds": [mean, 0.0], "episodes": 200,
-                "seeds": [7] * len(per_seed), "success_rate_per_seed": per_seed,
-                "capture_time_per_seed": [0.5] * len(per_seed)}
+        return {
+            "capture_time": 0.5,
+            "capture_time_std": 0.1,
+            "capture_time_ci95": [0.4, 0.6],
+            "success_rate": mean,
+            "success_rate_std": 0.4,
+            "success_rate_ci95": [mean - 0.05, mean + 0.05],
+            "capture_time_over_seeds": [0.5, 0.0],
+            "success_rate_over_seeds": [mean, 0.0],
+            "episodes": 200,
+            "seeds": [7] * len(per_seed),
+            "success_rate_per_seed": per_seed,
+            "capture_time_per_seed": [0.5] * len(per_seed),
+        }
 
     rows = [Row("rls", "rash", False), Row("sac_pebs", "rash", False)]
     one = table_records("III", rows, [summary([0.78]), summary([0.70])])

@@ -2,4 +2,5 @@
 
 Importing the package registers the scripted players and stores their Hydra schemas.
 """
+
 from pebs.baselines import evaders, planner, pursuers  # noqa: F401  (register the scripted players)

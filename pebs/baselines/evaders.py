@@ -7,6 +7,7 @@ Staying put is the action "target = own position". Actions are float32, so that 
 is the observed position rounded to float32 and a "still" player may drift by up to
 ~1e-7 (once) towards it; nothing larger.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -32,8 +33,9 @@ class StaticEvader(ScriptedPlayer):
         return observation[0:2].copy()
 
 
-def greedy_scores(polygon: CachedPolygon, own: np.ndarray, pursuer: np.ndarray, targets: np.ndarray,
-                  step_length: float):
+def greedy_scores(
+    polygon: CachedPolygon, own: np.ndarray, pursuer: np.ndarray, targets: np.ndarray, step_length: float
+):
     """Score the candidate ``targets`` ``(K, 2)`` of an evader at ``own`` against a pursuer at
     ``pursuer``: ``(ends (K, 2), score (K,), seen (K,))``.
 
@@ -71,8 +73,7 @@ class GreedyEvader(ScriptedPlayer):
 
     def candidates(self, own: np.ndarray) -> np.ndarray:
         """``(1 + n_headings * len(step_fractions), 2)`` target points, staying first."""
-        rings = [heading_targets(own, self.params.n_headings, f * self.step_length)
-                 for f in self.params.step_fractions]
+        rings = [heading_targets(own, self.params.n_headings, f * self.step_length) for f in self.params.step_fractions]
         return np.concatenate([own[None], *rings])
 
     def act(self, observation: np.ndarray, memory: EpisodeMemory) -> np.ndarray:

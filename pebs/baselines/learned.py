@@ -31,6 +31,7 @@ checkpoint; straight for older ones).
 before it stay the same) skips the learner's acting metrics (PEBS: its belief IoU, a decoder
 and renderer pass every move), e.g. for the demo.
 """
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -48,8 +49,13 @@ from pebs.envs.polygon_bank import PolygonBank
 from pebs.losses.base import EnvInfo, Learner, make_learner
 from pebs.runs import player_training_setup
 
-__all__ = ["LearnedPlayer", "learner_from_checkpoint", "load_learner_state", "shape_mismatch",
-           "recurrent_interval_note"]
+__all__ = [
+    "LearnedPlayer",
+    "learner_from_checkpoint",
+    "load_learner_state",
+    "shape_mismatch",
+    "recurrent_interval_note",
+]
 
 
 def shape_mismatch(expected: dict, saved: dict) -> str:
@@ -76,12 +82,16 @@ def load_learner_state(learner: Learner, checkpoint: str | Path, component: str,
     if is_export(path):
         saved = read_weights(path, component)
         if not (learner.acting_only or frozen):
-            raise ValueError(f"'{path}' is an exported player: it holds only what acts, so it can play or "
-                             f"be a frozen opponent but not train further; warm-start from its run dir.")
+            raise ValueError(
+                f"'{path}' is an exported player: it holds only what acts, so it can play or "
+                f"be a frozen opponent but not train further; warm-start from its run dir."
+            )
         mismatch = shape_mismatch(learner.acting_state_dict(), saved)
         if mismatch:
-            raise ValueError(f"exported player '{path}' does not fit the {learner.name} networks of the "
-                             f"{component}: {mismatch}; use the algo settings it was trained with.")
+            raise ValueError(
+                f"exported player '{path}' does not fit the {learner.name} networks of the "
+                f"{component}: {mismatch}; use the algo settings it was trained with."
+            )
         learner.load_state_dict(saved, strict=False)  # what acting reads; the rest is never used
         return
     saved = read_modules(path, component)
@@ -90,13 +100,20 @@ def load_learner_state(learner: Learner, checkpoint: str | Path, component: str,
         saved = {k: v for k, v in saved.items() if k in expected}
     mismatch = shape_mismatch(expected, saved)
     if mismatch:
-        raise ValueError(f"checkpoint '{path}' does not fit the {learner.name} networks of the {component}: "
-                         f"{mismatch}; use the algo settings it was trained with.")
+        raise ValueError(
+            f"checkpoint '{path}' does not fit the {learner.name} networks of the {component}: "
+            f"{mismatch}; use the algo settings it was trained with."
+        )
     learner.load_state_dict(saved)
 
 
-def learner_from_checkpoint(checkpoint: str | Path, agent: str, env_info: EnvInfo | None = None,
-                            algo: str | None = None, acting_only: bool = False) -> tuple[Learner, dict]:
+def learner_from_checkpoint(
+    checkpoint: str | Path,
+    agent: str,
+    env_info: EnvInfo | None = None,
+    algo: str | None = None,
+    acting_only: bool = False,
+) -> tuple[Learner, dict]:
     """The learner that played ``agent`` in a checkpoint, rebuilt from its own metadata and
     loaded; returns it and the metadata. ``algo``: the algorithm the caller expects (an
     error when the checkpoint's differs); ``env_info``: defaults to the checkpoint's;
@@ -105,12 +122,16 @@ def learner_from_checkpoint(checkpoint: str | Path, agent: str, env_info: EnvInf
     meta = checkpoint_metadata(path)
     player = meta["players"].get(agent)
     if player is None:
-        raise ValueError(f"checkpoint '{path}' holds no {agent} (it has {sorted(meta['players'])}); "
-                         f"pick a run that trained the {agent}.")
+        raise ValueError(
+            f"checkpoint '{path}' holds no {agent} (it has {sorted(meta['players'])}); "
+            f"pick a run that trained the {agent}."
+        )
     name = player["algo"]["name"]
     if algo is not None and algo != name:
-        raise ValueError(f"checkpoint '{path}' holds a {name} {agent} but {agent}.algo={algo}; "
-                         f"drop {agent}.algo (the checkpoint says which algorithm it is) or pick a {algo} run.")
+        raise ValueError(
+            f"checkpoint '{path}' holds a {name} {agent} but {agent}.algo={algo}; "
+            f"drop {agent}.algo (the checkpoint says which algorithm it is) or pick a {algo} run."
+        )
     if env_info is None:
         env_info = EnvInfo.from_saved(meta["env"])
     component = player.get("learner", agent)
@@ -127,9 +148,11 @@ def _moves(k: int) -> str:
 def recurrent_interval_note(agent: str, name: str, path: Path, plays: int, trained: int) -> str:
     """The sentence a recurrent player says when it decides at another interval than it was
     trained at: its memory then steps at a cadence it never learned."""
-    return (f"the {name} {agent} of '{path}' was trained deciding {_moves(trained)} and plays deciding "
-            f"{_moves(plays)}; its GRU memory steps once a decision, so it now steps at a cadence it never "
-            f"learned ({agent}.action_repeat={trained} plays it as trained).")
+    return (
+        f"the {name} {agent} of '{path}' was trained deciding {_moves(trained)} and plays deciding "
+        f"{_moves(plays)}; its GRU memory steps once a decision, so it now steps at a cadence it never "
+        f"learned ({agent}.action_repeat={trained} plays it as trained)."
+    )
 
 
 class LearnedPlayer(TensorDictModuleBase):
@@ -141,22 +164,39 @@ class LearnedPlayer(TensorDictModuleBase):
 
     needs_full_visibility = False
 
-    def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
-                 checkpoint: str | None = None, frozen: bool = True, deterministic: bool = False,
-                 action_repeat: int | None = None, algo: str | None = None, params: dict | None = None,
-                 steering: str | None = None, metrics: bool = True):
+    def __init__(
+        self,
+        agent: str,
+        bank: PolygonBank,
+        env_config: EnvConfig,
+        seed: int = 0,
+        checkpoint: str | None = None,
+        frozen: bool = True,
+        deterministic: bool = False,
+        action_repeat: int | None = None,
+        algo: str | None = None,
+        params: dict | None = None,
+        steering: str | None = None,
+        metrics: bool = True,
+    ):
         super().__init__()
         if not checkpoint:
-            raise ValueError(f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir).")
+            raise ValueError(
+                f"{agent}=learned needs {agent}.checkpoint=PATH (a checkpoint dir or a pebs-train run dir)."
+            )
         path = resolve_checkpoint(checkpoint)
         meta = checkpoint_metadata(path)
         resolution = int(meta["env"]["resolution"])
         if resolution != env_config.resolution:
-            raise ValueError(f"checkpoint '{path}' was trained at resolution {resolution} but "
-                             f"env.resolution={env_config.resolution}; set env.resolution={resolution}.")
+            raise ValueError(
+                f"checkpoint '{path}' was trained at resolution {resolution} but "
+                f"env.resolution={env_config.resolution}; set env.resolution={resolution}."
+            )
         if params:
-            raise ValueError(f"{agent}.params applies to training; a {agent} loaded from '{path}' keeps the "
-                             f"parameters it was trained with.")
+            raise ValueError(
+                f"{agent}.params applies to training; a {agent} loaded from '{path}' keeps the "
+                f"parameters it was trained with."
+            )
         self.agent = agent
         self.exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
         self.learner, _ = learner_from_checkpoint(path, agent, algo=algo, acting_only=True)
@@ -179,8 +219,9 @@ class LearnedPlayer(TensorDictModuleBase):
         if self.action_repeat < 1:
             raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
         if self.learner.recurrent and self.action_repeat != self.trained_action_repeat:
-            note = recurrent_interval_note(agent, self.learner.name, path, self.action_repeat,
-                                           self.trained_action_repeat)
+            note = recurrent_interval_note(
+                agent, self.learner.name, path, self.action_repeat, self.trained_action_repeat
+            )
             print(f"note: {note}")
         self._held_action: torch.Tensor | None = None
         self._moves_since_decision: torch.Tensor | None = None
@@ -194,8 +235,11 @@ class LearnedPlayer(TensorDictModuleBase):
                 decide = self._decisions(td)
                 # state the policy carries to the next step (a recurrent state) moves only on a
                 # decision, as in training, where one env-step was one decision
-                carried = {key: td.get(key[1:]).clone() for key in self.policy.out_keys
-                           if isinstance(key, tuple) and key[0] == "next" and key[1:] in self.policy.in_keys}
+                carried = {
+                    key: td.get(key[1:]).clone()
+                    for key in self.policy.out_keys
+                    if isinstance(key, tuple) and key[0] == "next" and key[1:] in self.policy.in_keys
+                }
                 td = self.policy(td)
                 self._hold(td, decide)
                 for key, before in carried.items():

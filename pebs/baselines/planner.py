@@ -35,6 +35,7 @@ Costs: a plan is ``O(beam ** (1 + lookahead))`` region growths and ``beam`` time
 mask intersections, all compiled (numba) on the bit-packed rows; between plans a move costs
 one intersection and one geodesic step, as RLS's search does.
 """
+
 from __future__ import annotations
 
 import math
@@ -132,8 +133,23 @@ def _visit(region, explored, mask, t, passable, free, n_grow, work, weight):
 
 
 @numba.njit(cache=True)
-def _best_rate(region, explored, at, gained, moves, masks, distances, move_length, depth, beam, passable, free,
-               n_grow, work, weight):
+def _best_rate(
+    region,
+    explored,
+    at,
+    gained,
+    moves,
+    masks,
+    distances,
+    move_length,
+    depth,
+    beam,
+    passable,
+    free,
+    n_grow,
+    work,
+    weight,
+):
     """Best value per move of a plan that has reached viewpoint ``at`` with ``region`` and
     ``explored`` (after its view), ``gained`` value in ``moves`` moves, and may visit
     ``depth`` more viewpoints. The last one's value is counted in the region as it is (not
@@ -158,16 +174,44 @@ def _best_rate(region, explored, at, gained, moves, masks, distances, move_lengt
             break
         t = _moves(distances[at, j], move_length)
         g, nxt, seen = _visit(region, explored, masks[j], t, passable, free, n_grow, work, weight)
-        rate = _best_rate(nxt, seen, j, gained + g, moves + t, masks, distances, move_length, depth - 1, beam,
-                          passable, free, n_grow, work, weight)
+        rate = _best_rate(
+            nxt,
+            seen,
+            j,
+            gained + g,
+            moves + t,
+            masks,
+            distances,
+            move_length,
+            depth - 1,
+            beam,
+            passable,
+            free,
+            n_grow,
+            work,
+            weight,
+        )
         if rate > best:
             best = rate
     return best
 
 
 @numba.njit(cache=True)
-def plan_scores(region, explored, masks, own_distances, distances, move_length, lookahead, beam, passable, free,
-                n_grow, weight, require_fresh):
+def plan_scores(
+    region,
+    explored,
+    masks,
+    own_distances,
+    distances,
+    move_length,
+    lookahead,
+    beam,
+    passable,
+    free,
+    n_grow,
+    weight,
+    require_fresh,
+):
     """Score every viewpoint as the first of a plan (see the module docstring).
 
     Args:
@@ -206,8 +250,9 @@ def plan_scores(region, explored, masks, own_distances, distances, move_length, 
         g, nxt, seen = _visit(region, explored, masks[k], t, passable, free, n_grow, work, weight)
         if g <= 0:
             continue
-        scores[k] = _best_rate(nxt, seen, k, g, t, masks, distances, move_length, lookahead, beam, passable, free,
-                               n_grow, work, weight)
+        scores[k] = _best_rate(
+            nxt, seen, k, g, t, masks, distances, move_length, lookahead, beam, passable, free, n_grow, work, weight
+        )
     return scores
 
 
@@ -326,9 +371,15 @@ class PlannerPursuer(RLSPursuer):
 
     def _masks(self, index: int, points: np.ndarray) -> np.ndarray:
         bank, n = self.bank, self.bank.n_vertices[index]
-        return viewpoint_masks(bank.vertices[index, :n], bank.beyond_y[index, :n], bank.free[index],
-                               bank.y_range[index, 0], bank.y_range[index, 1], float(self.env_config.window_halo_px),
-                               np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2))
+        return viewpoint_masks(
+            bank.vertices[index, :n],
+            bank.beyond_y[index, :n],
+            bank.free[index],
+            bank.y_range[index, 0],
+            bank.y_range[index, 1],
+            float(self.env_config.window_halo_px),
+            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
+        )
 
     # ------------------------------------------------------------------ acting
     def act(self, observation: np.ndarray, memory: _PlannerMemory) -> np.ndarray:
@@ -397,11 +448,15 @@ class PlannerPursuer(RLSPursuer):
         this round (then also from such pixels themselves, when no fixed viewpoint sees one:
         they hide in window halos); only when none is left, by the weighted value."""
         fresh = region & ~memory.explored
-        attempts = ((fresh, self.params.region_samples, True), (fresh, FALLBACK_SAMPLES, True),
-                    (region, FALLBACK_SAMPLES, False))
+        attempts = (
+            (fresh, self.params.region_samples, True),
+            (fresh, FALLBACK_SAMPLES, True),
+            (region, FALLBACK_SAMPLES, False),
+        )
         for sample_from, samples, require_fresh in attempts:
-            points, masks, own_field, scores = self._scores(polygon, memory, own, region, sample_from, samples,
-                                                            require_fresh)
+            points, masks, own_field, scores = self._scores(
+                polygon, memory, own, region, sample_from, samples, require_fresh
+            )
             if scores.max() > 0.0:
                 break
         memory.planned_at, memory.stuck_steps = memory.step, 0
@@ -414,8 +469,16 @@ class PlannerPursuer(RLSPursuer):
         memory.target, memory.target_mask, memory.fresh_plan = points[k].copy(), masks[k], require_fresh
         memory.path = polygon.inset_path(own_field.path_to(memory.target))
 
-    def _scores(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray, region: np.ndarray,
-                sample_from: np.ndarray, samples: int, require_fresh: bool):
+    def _scores(
+        self,
+        polygon: CachedPolygon,
+        memory: _PlannerMemory,
+        own: np.ndarray,
+        region: np.ndarray,
+        sample_from: np.ndarray,
+        samples: int,
+        require_fresh: bool,
+    ):
         """The candidates (the fixed viewpoints, ``samples`` pixels of ``sample_from``, the last
         seen position while it sees any of C) and their :func:`plan_scores`."""
         fixed = self.viewpoints(memory.polygon_index, polygon)
@@ -442,10 +505,21 @@ class PlannerPursuer(RLSPursuer):
             own_distances = np.concatenate([own_distances, own_field(extra)])
         if memory.stuck_steps >= self.params.stuck_steps and memory.target is not None:
             own_distances[np.all(points == memory.target, axis=1)] = np.inf  # try another one
-        scores = plan_scores(region, memory.explored, masks, own_distances, distances, self.move_length,
-                             self.params.lookahead, self.params.beam, self.bank.passable[memory.polygon_index],
-                             self.bank.free[memory.polygon_index], self.n_grow, self.params.recontaminated_weight,
-                             require_fresh)
+        scores = plan_scores(
+            region,
+            memory.explored,
+            masks,
+            own_distances,
+            distances,
+            self.move_length,
+            self.params.lookahead,
+            self.params.beam,
+            self.bank.passable[memory.polygon_index],
+            self.bank.free[memory.polygon_index],
+            self.n_grow,
+            self.params.recontaminated_weight,
+            require_fresh,
+        )
         return points, masks, own_field, scores
 
     def _sampled_points(self, region: np.ndarray, count: int) -> np.ndarray:

@@ -3,6 +3,7 @@
 All positions are unit-square coordinates; ``v`` is the env's ``step_length``. See
 :mod:`pebs.baselines.scripted` for the calling convention.
 """
+
 from __future__ import annotations
 
 import math
@@ -95,11 +96,15 @@ class RLSPursuer(ScriptedPlayer):
                     "rls pursuer: n_headings must be >= 4, lost_patience >= 0, stuck_steps >= 1, path_samples >= 2"
                 )
             if self.on_lost not in ON_LOST:
-                raise ValueError(f"rls pursuer: on_lost={self.on_lost!r} is not one of {', '.join(ON_LOST)}; "
-                                 f"set pursuer.on_lost to one of them")
+                raise ValueError(
+                    f"rls pursuer: on_lost={self.on_lost!r} is not one of {', '.join(ON_LOST)}; "
+                    f"set pursuer.on_lost to one of them"
+                )
             if self.sight not in SIGHT:
-                raise ValueError(f"rls pursuer: sight={self.sight!r} is not one of {', '.join(SIGHT)}; "
-                                 f"set pursuer.sight to one of them")
+                raise ValueError(
+                    f"rls pursuer: sight={self.sight!r} is not one of {', '.join(SIGHT)}; "
+                    f"set pursuer.sight to one of them"
+                )
 
     Memory = RLSMemory
 
@@ -133,8 +138,9 @@ class RLSPursuer(ScriptedPlayer):
         if memory.mode == "lost":
             arrived = np.hypot(*(own - memory.last_seen)) <= 1e-6
             if not arrived and memory.step < memory.deadline:
-                return geodesic_step(polygon, own, memory.last_seen, self.step_length,
-                                     self.params.n_headings, stuck=memory.stuck)
+                return geodesic_step(
+                    polygon, own, memory.last_seen, self.step_length, self.params.n_headings, stuck=memory.stuck
+                )
             memory.mode = "search"
             memory.root_leaf = memory.target_leaf = -1
         return self._search(polygon, memory, own)
@@ -170,8 +176,7 @@ class RLSPursuer(ScriptedPlayer):
         memory.target_leaf = choose_target_leaf(polygon.rooted(root), self.rng)
         memory.stuck_steps = 0
 
-    def _chase(self, polygon: CachedPolygon, memory: RLSMemory, own: np.ndarray,
-               evader: np.ndarray) -> np.ndarray:
+    def _chase(self, polygon: CachedPolygon, memory: RLSMemory, own: np.ndarray, evader: np.ndarray) -> np.ndarray:
         v = self.step_length
         if np.hypot(*(evader - own)) <= v and _sees(polygon, own, evader):
             return evader.copy()
@@ -183,8 +188,9 @@ class RLSPursuer(ScriptedPlayer):
             return geodesic_step(polygon, own, evader, v, self.params.n_headings)
         return target
 
-    def lion_target(self, polygon: CachedPolygon, root: np.ndarray, own: np.ndarray,
-                    evader: np.ndarray) -> np.ndarray | None:
+    def lion_target(
+        self, polygon: CachedPolygon, root: np.ndarray, own: np.ndarray, evader: np.ndarray
+    ) -> np.ndarray | None:
         """The lion's step: the target on the shortest path ``root -> evader`` (inset at its
         corners, :meth:`~pebs.world.navigation.CachedPolygon.inset_path`) farthest from
         ``root`` along it that lies within one step of ``own`` and that a straight step

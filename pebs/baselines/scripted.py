@@ -21,6 +21,7 @@ has a ``Params`` dataclass (its parameters, defaults and units) from which a Hyd
 ``<name>_schema`` is stored in group ``pursuer`` / ``evader``; ``conf/<group>/<name>.yaml``
 lists it first in its defaults, so a misspelt parameter fails at start-up.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, fields
@@ -117,9 +118,7 @@ class ScriptedPlayer(TensorDictModuleBase):
             )
         self.params = self.Params(**params)
         if self.needs_full_visibility and not self.env_config.full_visibility:
-            raise ValueError(
-                f"the {label} needs to see its opponent on every step; set env.full_visibility=true."
-            )
+            raise ValueError(f"the {label} needs to see its opponent on every step; set env.full_visibility=true.")
         self.rng = np.random.default_rng(self.seed)
         self.cache = PolygonCache.for_bank(bank)
         self.in_keys = [(agent, "observation"), "polygon_index", "is_init"]
@@ -169,8 +168,10 @@ class ScriptedPlayer(TensorDictModuleBase):
         if self.reads_contaminated:
             bits = tensordict.get((self.agent, "contaminated"), None)
             if bits is None:
-                raise ValueError(f"the {self.role} {self.name!r} plans on its contaminated region, but the tensordict "
-                                 f"has no ({self.agent!r}, 'contaminated'); play it in a PursuitEvasionEnv.")
+                raise ValueError(
+                    f"the {self.role} {self.name!r} plans on its contaminated region, but the tensordict "
+                    f"has no ({self.agent!r}, 'contaminated'); play it in a PursuitEvasionEnv."
+                )
             regions = bits.detach().cpu().numpy().view(np.uint64).reshape(n, *bits.shape[-2:])
         targets = obs[:, 0:2].copy()  # rows not played stay put
         rows = range(n) if self.active_rows is None else np.flatnonzero(self.active_rows)
@@ -225,8 +226,9 @@ def register_player(role: str, name: str):
     return decorate
 
 
-def make_player(agent: str, name: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0,
-                **params) -> ScriptedPlayer:
+def make_player(
+    agent: str, name: str, bank: PolygonBank, env_config: EnvConfig, seed: int = 0, **params
+) -> ScriptedPlayer:
     """The registered player ``name`` for side ``agent`` (``"pursuer"`` / ``"evader"``)."""
     if agent not in _REGISTRY:
         raise ValueError(f"agent={agent!r} is not a player; use 'pursuer' or 'evader'.")

@@ -15,6 +15,7 @@ Steering is a way of playing, not of learning: it changes nothing in training
 (``train.play_steering`` says how the trained players play;
 docs/notes/2026-12-16-what-makes-the-pursuer-learn.md measured it).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -74,8 +75,9 @@ class GeodesicSteering(TensorDictModuleBase):
         steps = targets.copy()
         for b in range(n):
             if np.hypot(*(targets[b] - own[b])) > 1e-6:
-                steps[b] = geodesic_step(self.cache.get(int(index[b])), own[b], targets[b], self.step_length,
-                                         stuck=bool(stuck[b]))
+                steps[b] = geodesic_step(
+                    self.cache.get(int(index[b])), own[b], targets[b], self.step_length, stuck=bool(stuck[b])
+                )
         self._last_position = own
         # the waypoint, not the step: a step that goes nowhere (a corner the path starts on) is
         # stuck too, and the next move aims back into W

@@ -8,6 +8,7 @@ One env-step = both players moved, sight, capture, both contaminated regions and
 each a repeat), ``bench.repeats`` times; ``speedup_vs_naive`` is the median of the
 per-repeat ratios. The last stdout line is one JSON object.
 """
+
 from __future__ import annotations
 
 import json
@@ -55,8 +56,9 @@ def bench_env(cfg: DictConfig) -> dict:
     if cfg.bench.naive_env_steps > 0:
         base = env.base_env
         n_naive = min(b, 16)
-        naive = NaiveLoop([base.polygon(i) for i in range(n_naive)], cfg.env.resolution,
-                          cfg.env.step_length, cfg.env.capture_radius)
+        naive = NaiveLoop(
+            [base.polygon(i) for i in range(n_naive)], cfg.env.resolution, cfg.env.step_length, cfg.env.capture_radius
+        )
         naive_steps = max(1, cfg.bench.naive_env_steps // n_naive)
         naive_rng = np.random.default_rng(0)
         naive.step(naive_rng.uniform(-1, 1, size=(n_naive, 2, 2)))  # warm-up, like the env's
@@ -78,8 +80,9 @@ def bench_env(cfg: DictConfig) -> dict:
     rates, naive_rates = [], []
     for r in range(cfg.bench.repeats):
         env_s = naive_s = 0.0
-        for env_n, naive_n in tqdm(list(zip(env_slices, naive_slices)), leave=False,
-                                   desc=f"timing {r + 1}/{cfg.bench.repeats}"):
+        for env_n, naive_n in tqdm(
+            list(zip(env_slices, naive_slices)), leave=False, desc=f"timing {r + 1}/{cfg.bench.repeats}"
+        ):
             env_s += run(env_n)
             if naive_n:  # always 0 when the naive loop is skipped
                 naive_s += run_naive(naive_n)
@@ -93,8 +96,13 @@ def bench_env(cfg: DictConfig) -> dict:
         ratios = [rate / naive_rate for rate, naive_rate in zip(rates, naive_rates)]
         result["speedup_vs_naive"] = statistics.median(ratios)
         result["speedup_vs_naive_repeats"] = ratios
-    result.update(batch_size=b, n_vertices=cfg.env.n_vertices, resolution=cfg.env.resolution,
-                  torch_threads=torch.get_num_threads(), turns=turns)
+    result.update(
+        batch_size=b,
+        n_vertices=cfg.env.n_vertices,
+        resolution=cfg.env.resolution,
+        torch_threads=torch.get_num_threads(),
+        turns=turns,
+    )
     return result
 
 
@@ -130,10 +138,15 @@ def bench_train(cfg: DictConfig) -> dict:
                 frames, updates = frames + data.numel(), updates + done
         collector.shutdown()
         trainer.close()
-    return {"updates_per_s": updates / update_s, "env_steps_per_s": frames / collect_s,
-            "learners": {agent: learner.name for agent, learner in sorted(trainer.learners.items())},
-            "batch_size": cfg.train.batch_size,
-            "resolution": cfg.env.resolution, "device": cfg.device, "torch_threads": torch.get_num_threads()}
+    return {
+        "updates_per_s": updates / update_s,
+        "env_steps_per_s": frames / collect_s,
+        "learners": {agent: learner.name for agent, learner in sorted(trainer.learners.items())},
+        "batch_size": cfg.train.batch_size,
+        "resolution": cfg.env.resolution,
+        "device": cfg.device,
+        "torch_threads": torch.get_num_threads(),
+    }
 
 
 def bench_player(cfg: DictConfig) -> dict:
@@ -143,8 +156,10 @@ def bench_player(cfg: DictConfig) -> dict:
     from pebs.baselines.scripted import PURSUERS, make_player
 
     if cfg.player not in PURSUERS:
-        raise ValueError(f"bench.target=player times a scripted pursuer; player={cfg.player!r} is not one of "
-                         f"{', '.join(sorted(PURSUERS))}.")
+        raise ValueError(
+            f"bench.target=player times a scripted pursuer; player={cfg.player!r} is not one of "
+            f"{', '.join(sorted(PURSUERS))}."
+        )
     with open_dict(cfg):
         cfg.env.batch_size = cfg.bench.player_batch
     params = OmegaConf.to_container(cfg.player_params, resolve=True)
@@ -153,8 +168,9 @@ def bench_player(cfg: DictConfig) -> dict:
     for name in names:
         env = make_env(cfg.env)
         bank, env_config = env.base_env.bank, env.base_env.config
-        pursuer = make_player("pursuer", name, bank, env_config, seed=cfg.env.seed,
-                              **(params if name == cfg.player else {}))
+        pursuer = make_player(
+            "pursuer", name, bank, env_config, seed=cfg.env.seed, **(params if name == cfg.player else {})
+        )
         evader = make_player("evader", cfg.bench.opponent, bank, env_config, seed=cfg.env.seed)
         games[name] = [env, pursuer, evader, env.reset()]
     b = cfg.env.batch_size
@@ -183,16 +199,25 @@ def bench_player(cfg: DictConfig) -> dict:
                 seconds[name] += run(name, n)
         for name in names:
             timed[name].append(cfg.bench.steps * b / seconds[name])
-    result = {"player": cfg.player, "decisions_per_s": statistics.median(timed[cfg.player]),
-              "decisions_per_s_repeats": timed[cfg.player]}
+    result = {
+        "player": cfg.player,
+        "decisions_per_s": statistics.median(timed[cfg.player]),
+        "decisions_per_s_repeats": timed[cfg.player],
+    }
     baseline = cfg.bench.baseline
     if baseline in timed and baseline != cfg.player:
         ratios = [a / c for a, c in zip(timed[cfg.player], timed[baseline])]
-        result.update({"baseline": baseline, "baseline_decisions_per_s": statistics.median(timed[baseline]),
-                       "baseline_decisions_per_s_repeats": timed[baseline],
-                       "ratio_to_baseline": statistics.median(ratios)})
-    result.update(batch_size=b, opponent=cfg.bench.opponent, n_vertices=cfg.env.n_vertices,
-                  resolution=cfg.env.resolution)
+        result.update(
+            {
+                "baseline": baseline,
+                "baseline_decisions_per_s": statistics.median(timed[baseline]),
+                "baseline_decisions_per_s_repeats": timed[baseline],
+                "ratio_to_baseline": statistics.median(ratios),
+            }
+        )
+    result.update(
+        batch_size=b, opponent=cfg.bench.opponent, n_vertices=cfg.env.n_vertices, resolution=cfg.env.resolution
+    )
     return result
 
 
@@ -201,8 +226,9 @@ def bench_player(cfg: DictConfig) -> dict:
 def main(cfg: DictConfig) -> None:
     reuse_freed_image_buffers()
     if cfg.bench.turns < 1:
-        raise ValueError(f"bench.turns={cfg.bench.turns} must be at least 1 (slices a repeat, in which the "
-                         "timed parts take turns).")
+        raise ValueError(
+            f"bench.turns={cfg.bench.turns} must be at least 1 (slices a repeat, in which the timed parts take turns)."
+        )
     if cfg.bench.target == "env":
         result = bench_env(cfg)
     elif cfg.bench.target == "train":

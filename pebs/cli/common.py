@@ -1,4 +1,5 @@
 """Shared pieces of the Hydra command-line apps."""
+
 from __future__ import annotations
 
 import functools
@@ -65,4 +66,5 @@ def reuse_freed_image_buffers() -> bool:
     except (OSError, AttributeError, TypeError):
         return False
     return bool(mallopt(_M_MMAP_THRESHOLD, _MMAP_THRESHOLD_BYTES)) and bool(
-        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES))
+        mallopt(_M_TRIM_THRESHOLD, _TRIM_THRESHOLD_BYTES)
+    )

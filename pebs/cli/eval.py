@@ -8,6 +8,7 @@
 Prints a table row and writes JSON with the metrics, per-episode records and the
 resolved config; ``eval.record=K`` also writes K GIFs and Fig. 5-style strips.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -33,17 +34,23 @@ from pebs.players import add_player_transforms, build_player, is_learned, needs_
 def metric_cells(summary: dict) -> str:
     """The CT and SR cells of a table row: mean (std) [95 % CI] each."""
     ct, sr = summary["capture_time_ci95"], summary["success_rate_ci95"]
-    return (f"| {summary['capture_time']:.3f} ({summary['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
-            f"| {summary['success_rate']:.3f} ({summary['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] ")
+    return (
+        f"| {summary['capture_time']:.3f} ({summary['capture_time_std']:.2f}) [{ct[0]:.3f}, {ct[1]:.3f}] "
+        f"| {summary['success_rate']:.3f} ({summary['success_rate_std']:.2f}) [{sr[0]:.3f}, {sr[1]:.3f}] "
+    )
 
 
 def table_row(pursuer: str, evader: str, full_visibility: bool, summary: dict) -> str:
-    return (f"| {pursuer} | {evader} | {'full' if full_visibility else 'partial'} "
-            f"{metric_cells(summary)}| {summary['episodes']} |")
+    return (
+        f"| {pursuer} | {evader} | {'full' if full_visibility else 'partial'} "
+        f"{metric_cells(summary)}| {summary['episodes']} |"
+    )
 
 
-TABLE_HEADER = ("| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] | episodes |\n"
-                "|---|---|---|---|---|---|")
+TABLE_HEADER = (
+    "| pursuer | evader | visibility | CT mean (std) [95% CI] | SR mean (std) [95% CI] | episodes |\n"
+    "|---|---|---|---|---|---|"
+)
 
 
 @contextlib.contextmanager
@@ -54,8 +61,14 @@ def wandb_run(cfg: DictConfig, directory: Path, name: str):
         return
     import wandb
 
-    run = wandb.init(project=cfg.eval.wandb_project, mode=cfg.eval.wandb_mode, dir=str(directory),
-                     name=name, config=OmegaConf.to_container(cfg, resolve=True), reinit="create_new")
+    run = wandb.init(
+        project=cfg.eval.wandb_project,
+        mode=cfg.eval.wandb_mode,
+        dir=str(directory),
+        name=name,
+        config=OmegaConf.to_container(cfg, resolve=True),
+        reinit="create_new",
+    )
     try:
         yield run
     finally:
@@ -79,8 +92,10 @@ def resolution_from_checkpoints(cfg: DictConfig) -> None:
         if trained == cfg.env.resolution:
             continue
         if user_set:
-            raise ValueError(f"env.resolution={cfg.env.resolution} but the {agent} checkpoint '{path}' was "
-                             f"trained at resolution {trained}; drop env.resolution or set it to {trained}.")
+            raise ValueError(
+                f"env.resolution={cfg.env.resolution} but the {agent} checkpoint '{path}' was "
+                f"trained at resolution {trained}; drop env.resolution or set it to {trained}."
+            )
         print(f"note: env.resolution={trained}, from the {agent} checkpoint '{path}'")
         with open_dict(cfg):
             cfg.env.resolution = trained
@@ -106,8 +121,10 @@ def play_match(cfg: DictConfig) -> Match:
     if cfg.eval.episodes <= 0:
         raise ValueError(f"eval.episodes={cfg.eval.episodes} must be a positive number of episodes")
     if cfg.eval.paper_table is not None and cfg.eval.paper_table not in PAPER_TABLES:
-        raise ValueError(f"eval.paper_table={cfg.eval.paper_table!r} is not a table of the paper; "
-                         f"use one of {', '.join(PAPER_TABLES)} or null.")
+        raise ValueError(
+            f"eval.paper_table={cfg.eval.paper_table!r} is not a table of the paper; "
+            f"use one of {', '.join(PAPER_TABLES)} or null."
+        )
     if not cfg.env.full_visibility and (needs_full_visibility(cfg.pursuer) or needs_full_visibility(cfg.evader)):
         print(f"note: {cfg.pursuer.name} vs {cfg.evader.name} needs full visibility; setting env.full_visibility=true")
         with open_dict(cfg):
@@ -118,8 +135,9 @@ def play_match(cfg: DictConfig) -> Match:
     pursuer = build_player(cfg.pursuer, "pursuer", env, cfg.eval.seed)
     evader = build_player(cfg.evader, "evader", env, cfg.eval.seed + 1)
     add_player_transforms(env, pursuer, evader)
-    episodes, recordings = play_episodes(env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed,
-                                         record=cfg.eval.record, progress=cfg.eval.progress)
+    episodes, recordings = play_episodes(
+        env, pursuer, evader, cfg.eval.episodes, cfg.eval.seed, record=cfg.eval.record, progress=cfg.eval.progress
+    )
     summary = summarize(episodes)
     players = {}
     for agent, player, player_cfg in (("pursuer", pursuer, cfg.pursuer), ("evader", evader, cfg.evader)):
@@ -127,11 +145,16 @@ def play_match(cfg: DictConfig) -> Match:
             summary[f"{agent}_{key}"] = value
         players[agent] = {"name": player_cfg.name, "label": player.label}
         if is_learned(player_cfg):
-            players[agent].update(algo=player.learner.name, checkpoint=player.checkpoint, step=player.step,
-                                  train_seed=player.train_seed, training=player.training,
-                                  action_repeat=player.action_repeat,
-                                  trained_action_repeat=player.trained_action_repeat,
-                                  steering=player.steering)
+            players[agent].update(
+                algo=player.learner.name,
+                checkpoint=player.checkpoint,
+                step=player.step,
+                train_seed=player.train_seed,
+                training=player.training,
+                action_repeat=player.action_repeat,
+                trained_action_repeat=player.trained_action_repeat,
+                steering=player.steering,
+            )
     return Match(pursuer, evader, summary, players, episodes, recordings)
 
 
@@ -141,9 +164,14 @@ def evaluate(cfg: DictConfig) -> dict:
     summary, players, episodes, recordings = match.summary, match.players, match.episodes, match.recordings
     directory = run_dir()
     result: dict[str, Any] = {
-        "pursuer": cfg.pursuer.name, "evader": cfg.evader.name, "players": players,
-        "full_visibility": bool(cfg.env.full_visibility), **summary,
-        "seed": cfg.eval.seed, "env_seed": cfg.env.seed, "commit": code_commit(),
+        "pursuer": cfg.pursuer.name,
+        "evader": cfg.evader.name,
+        "players": players,
+        "full_visibility": bool(cfg.env.full_visibility),
+        **summary,
+        "seed": cfg.eval.seed,
+        "env_seed": cfg.env.seed,
+        "commit": code_commit(),
         "episodes_detail": [vars(e) for e in episodes],
         "config": OmegaConf.to_container(cfg, resolve=True),
     }
@@ -168,16 +196,20 @@ def evaluate(cfg: DictConfig) -> dict:
     return result
 
 
-POOLED_HEADER = ("| pursuer | evader | visibility | variant | CT pooled mean (std) [95% CI] "
-                 "| SR pooled mean (std) [95% CI] | CT / SR over seeds (mean ± std) | episodes | seeds "
-                 "| paper CT | paper SR |\n|---|---|---|---|---|---|---|---|---|---|---|")
+POOLED_HEADER = (
+    "| pursuer | evader | visibility | variant | CT pooled mean (std) [95% CI] "
+    "| SR pooled mean (std) [95% CI] | CT / SR over seeds (mean ± std) | episodes | seeds "
+    "| paper CT | paper SR |\n|---|---|---|---|---|---|---|---|---|---|---|"
+)
 
 
 def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> str:
     """A markdown row of a match-up pooled over eval seeds, with the paper's numbers of ``table``."""
     (ct_mean, ct_std), (sr_mean, sr_std) = pooled["capture_time_over_seeds"], pooled["success_rate_over_seeds"]
-    names = {agent: (result.get("players", {}).get(agent, {}).get("algo") or result[agent])
-             for agent in ("pursuer", "evader")}  # a learned player is its algorithm in the paper's tables
+    names = {
+        agent: (result.get("players", {}).get(agent, {}).get("algo") or result[agent])
+        for agent in ("pursuer", "evader")
+    }  # a learned player is its algorithm in the paper's tables
     paper = paper_row(table, names["pursuer"], result["evader"], result["full_visibility"]) if table else None
     paper_ct = paper_cell(paper.capture_time, paper.capture_time_std) if paper else "—"
     paper_sr = paper_cell(paper.success_rate, paper.success_rate_std) if paper else "—"
@@ -187,10 +219,12 @@ def pooled_row(result: dict, pooled: dict, variant: str, table: str | None) -> s
         for agent in names:
             if result.get("players", {}).get(agent, {}).get("train_seed") is not None:
                 labels[agent] = f"{names[agent]} ({len(train_seeds)} training seeds)"
-    return (f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
-            f"| {variant or '—'} {metric_cells(pooled)}"
-            f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "
-            f"| {pooled['episodes']} | {seeds_cell(pooled)} | {paper_ct} | {paper_sr} |")
+    return (
+        f"| {labels['pursuer']} | {labels['evader']} | {'full' if result['full_visibility'] else 'partial'} "
+        f"| {variant or '—'} {metric_cells(pooled)}"
+        f"| {ct_mean:.3f} ± {ct_std:.3f} / {sr_mean:.3f} ± {sr_std:.3f} "
+        f"| {pooled['episodes']} | {seeds_cell(pooled)} | {paper_ct} | {paper_sr} |"
+    )
 
 
 def _distinct_train_seeds(pooled: dict) -> list[str]:
@@ -276,8 +310,15 @@ class MultirunSummary(Callback):
             variant = " ".join(o for o in shown[key] if o not in shared)  # what the sweep varied
             pooled = pooled_summary(results)
             pooled_rows.append(pooled_row(results[0], pooled, variant, paper_table))
-            pooled_json.append({"variant": variant, "pursuer": results[0]["pursuer"], "evader": results[0]["evader"],
-                                "full_visibility": results[0]["full_visibility"], **pooled})
+            pooled_json.append(
+                {
+                    "variant": variant,
+                    "pursuer": results[0]["pursuer"],
+                    "evader": results[0]["evader"],
+                    "full_visibility": results[0]["full_visibility"],
+                    **pooled,
+                }
+            )
         table = POOLED_HEADER + "\n" + "\n".join(pooled_rows) + "\n"
         atomic_write_text(sweep / "pooled.md", table)
         atomic_write_json(sweep / "pooled.json", pooled_json)

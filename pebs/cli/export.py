@@ -2,6 +2,7 @@
 (:mod:`pebs.checkpoints`: safetensors weights and a ``player.json``), from its latest checkpoint;
 ``DIR`` defaults to ``RUN/player``. ``pursuer.checkpoint=DIR`` then plays it anywhere a run
 dir is accepted (``pebs-eval``, ``pebs-tables``, ``pebs-exploit``, ``pebs-demo``)."""
+
 from __future__ import annotations
 
 import argparse
@@ -24,8 +25,10 @@ def main(argv: list[str] | None = None) -> None:
     meta = read_player(out)
     sides = ", ".join(f"{side} {player['algo']['name']}" for side, player in sorted(meta["players"].items()))
     size = sum(f.stat().st_size for f in out.iterdir()) / 1e6
-    print(f"wrote {out} ({sides}; epoch {meta.get('epoch')}, train seed {meta.get('train_seed')}, "
-          f"commit {meta.get('commit')}; {size:.2f} MB)")
+    print(
+        f"wrote {out} ({sides}; epoch {meta.get('epoch')}, train seed {meta.get('train_seed')}, "
+        f"commit {meta.get('commit')}; {size:.2f} MB)"
+    )
 
 
 if __name__ == "__main__":

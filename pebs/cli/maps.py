@@ -10,6 +10,7 @@ cannot be imported, a bad config value or a missing package is reported as one s
 stderr (``error: ...``) with a non-zero exit status; a bulk import lists its discarded plans
 in the index and fails only when no plan survives.
 """
+
 from __future__ import annotations
 
 import sys

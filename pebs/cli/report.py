@@ -1,5 +1,6 @@
 """``pebs-report DIR``: one self-contained HTML page of a pebs-tables run or any runs/ folder
 (:mod:`pebs.report`); ``--out FILE`` writes it elsewhere than ``DIR/report.html``."""
+
 from __future__ import annotations
 
 import argparse

@@ -14,6 +14,7 @@ again with the same arguments, picks up where it stopped. Finally it writes
 ``table_<T>.md``, ``.csv`` and ``.tex`` (and, for cross-play, ``crossplay.md`` and
 ``crossplay.png``) into RUN and prints the markdown.
 """
+
 from __future__ import annotations
 
 import json
@@ -122,9 +123,15 @@ def export_finished(run: Path, planned: dict) -> None:
 
 def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
     """One Hydra multirun of ``pebs-tables-job`` over ``jobs`` through ``cfg.launcher``."""
-    command = [str(Path(sys.executable).parent / "pebs-tables-job"), "--multirun", f"run={run}",
-               "job=" + ",".join(j["name"] for j in jobs), f"hydra.sweep.dir={run / phase}",
-               "hydra.sweep.subdir=${job}", f"hydra/launcher={cfg.launcher}"]
+    command = [
+        str(Path(sys.executable).parent / "pebs-tables-job"),
+        "--multirun",
+        f"run={run}",
+        "job=" + ",".join(j["name"] for j in jobs),
+        f"hydra.sweep.dir={run / phase}",
+        "hydra.sweep.subdir=${job}",
+        f"hydra/launcher={cfg.launcher}",
+    ]
     if cfg.launcher == "joblib":
         command.append(f"hydra.launcher.n_jobs={cfg.parallel_jobs}")
     command += list(cfg.launcher_overrides)
@@ -132,13 +139,17 @@ def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
     done = subprocess.run(command)
     failed = [j["name"] for j in jobs if (run / phase / j["name"] / FAILED_FILE).exists()]
     if failed:
-        raise ValueError(f"{len(failed)} {phase} job(s) of {run} failed ({', '.join(failed)}); the others ran. "
-                         f"Each error is printed above and in {run / phase}/<job>/{FAILED_FILE}; fix it and run the "
-                         f"same pebs-tables command again (finished jobs are kept).")
+        raise ValueError(
+            f"{len(failed)} {phase} job(s) of {run} failed ({', '.join(failed)}); the others ran. "
+            f"Each error is printed above and in {run / phase}/<job>/{FAILED_FILE}; fix it and run the "
+            f"same pebs-tables command again (finished jobs are kept)."
+        )
     if done.returncode != 0:
-        raise ValueError(f"a {phase} job of {run} failed (exit {done.returncode}); its error is printed above and "
-                         f"in {run / phase}/<job>/; fix it and run the same pebs-tables command again "
-                         f"(finished jobs are kept).")
+        raise ValueError(
+            f"a {phase} job of {run} failed (exit {done.returncode}); its error is printed above and "
+            f"in {run / phase}/<job>/; fix it and run the same pebs-tables command again "
+            f"(finished jobs are kept)."
+        )
 
 
 def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
@@ -180,8 +191,12 @@ def read_exploit_line(directory: Path) -> str | None:
 def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
     """One table's files from its rows' evaluations; returns its markdown."""
     jobs = {j["name"]: j for j in planned["eval"]}
-    summaries = [row_summary(row, [read_result(run / "eval" / name / "eval.json", eval_episodes(jobs[name]))
-                                   for name in row.jobs]) for row in rows]
+    summaries = [
+        row_summary(
+            row, [read_result(run / "eval" / name / "eval.json", eval_episodes(jobs[name])) for name in row.jobs]
+        )
+        for row in rows
+    ]
     if table == "crossplay":
         pursuers, evaders, sr, ct = crossplay_matrices(rows, summaries)
         text = crossplay_markdown(pursuers, evaders, sr, ct)
@@ -204,27 +219,47 @@ def main(cfg: DictConfig) -> None:
     methods = list(cfg.methods) if cfg.methods else None
     unknown = sorted(set(cfg.phases) - set(PHASES))
     if unknown:
-        raise ValueError(f"phases={list(cfg.phases)}: {', '.join(unknown)} is not a phase; use a subset of "
-                         f"{list(PHASES)} ([] writes the tables from what is finished).")
+        raise ValueError(
+            f"phases={list(cfg.phases)}: {', '.join(unknown)} is not a phase; use a subset of "
+            f"{list(PHASES)} ([] writes the tables from what is finished)."
+        )
     if cfg.results:
         check_results_folder(Path(cfg.results).resolve(), run, cfg)
     if cfg.table == ALL:
         filled, missing = tables_a_subset_fills(methods, cfg.sac_method)
         for table, need in missing.items():
-            print(f"note: table={ALL} with methods={methods} cannot fill Table {table} (it needs {need}); "
-                  f"left out", flush=True)
+            print(
+                f"note: table={ALL} with methods={methods} cannot fill Table {table} (it needs {need}); left out",
+                flush=True,
+            )
         if "IV" in filled and not (Path(cfg.map_set) / "index.json").exists():
             import_gibson_maps(cfg.map_set)
-    trains, evals, rows = plan(cfg.table, cfg.scale, cfg.seeds, run, methods=methods, sac_method=cfg.sac_method,
-                               eval_seed=cfg.eval_seed, episodes=cfg.episodes, map_set=cfg.map_set)
-    meta = {"table": cfg.table, "scale": cfg.scale, "seeds": cfg.seeds,
-            "config": OmegaConf.to_container(cfg, resolve=True)}
+    trains, evals, rows = plan(
+        cfg.table,
+        cfg.scale,
+        cfg.seeds,
+        run,
+        methods=methods,
+        sac_method=cfg.sac_method,
+        eval_seed=cfg.eval_seed,
+        episodes=cfg.episodes,
+        map_set=cfg.map_set,
+    )
+    meta = {
+        "table": cfg.table,
+        "scale": cfg.scale,
+        "seeds": cfg.seeds,
+        "config": OmegaConf.to_container(cfg, resolve=True),
+    }
     if cfg.results:  # the jobs run elsewhere (submitit): the folder as the runner sees it
         meta["config"]["results"] = str(Path(cfg.results).resolve())
     save_plan(run, trains, evals, rows, meta)
     planned = load_plan(run)
-    print(f"pebs-tables: table {cfg.table} at scale {cfg.scale}: {len(trains)} trainings, {len(evals)} evaluations "
-          f"in {run}", flush=True)
+    print(
+        f"pebs-tables: table {cfg.table} at scale {cfg.scale}: {len(trains)} trainings, {len(evals)} evaluations "
+        f"in {run}",
+        flush=True,
+    )
     results = results_dir(planned)
     if results is not None:
         for name in adopt(run, results, planned, job_complete):
@@ -248,7 +283,10 @@ def main(cfg: DictConfig) -> None:
     if results is not None:
         publish_run(run, results, planned, "pebs-tables " + " ".join(sys.argv[1:]))
     print(f"\n{text}")
-    written = {"crossplay": "crossplay.md, crossplay.png, crossplay.csv", ALL: "table_<T>.md, .csv, .tex and crossplay.*"}
+    written = {
+        "crossplay": "crossplay.md, crossplay.png, crossplay.csv",
+        ALL: "table_<T>.md, .csv, .tex and crossplay.*",
+    }
     print(f"wrote {run}/" + written.get(cfg.table, f"table_{cfg.table}.md, .csv, .tex"))
 
 
@@ -256,16 +294,20 @@ def check_results_folder(results: Path, run: Path, cfg: DictConfig) -> None:
     """A results folder apart from the run dir, holding (if anything) a run of the same
     scale and evaluation seed: what it holds is taken as finished work of this run."""
     if results == run or run in results.parents or results in run.parents:
-        raise ValueError(f"results={cfg.results} and the run dir {run} overlap; publish into a folder of its own "
-                         f"(e.g. results=results/{cfg.scale}).")
+        raise ValueError(
+            f"results={cfg.results} and the run dir {run} overlap; publish into a folder of its own "
+            f"(e.g. results=results/{cfg.scale})."
+        )
     try:
         earlier = json.loads((results / "jobs.json").read_text())["meta"]["config"]
     except (OSError, ValueError, KeyError):
         return
     for key in ("scale", "eval_seed", "episodes"):
         if earlier.get(key) != cfg[key]:
-            raise ValueError(f"results={cfg.results} holds a run with {key}={earlier.get(key)}, not {cfg[key]}; its "
-                             f"players and evaluations are not this run's: give another results folder.")
+            raise ValueError(
+                f"results={cfg.results} holds a run with {key}={earlier.get(key)}, not {cfg[key]}; its "
+                f"players and evaluations are not this run's: give another results folder."
+            )
 
 
 def portable(text: str, run: Path, results: Path) -> str:
@@ -274,20 +316,23 @@ def portable(text: str, run: Path, results: Path) -> str:
     relative to where the runner was started."""
     root = next((p for p in [results, *results.parents] if (p / ".git").exists()), Path.cwd())
     players = results / "players"
-    text = text.replace(str(run / "players"), str(players.relative_to(root)) if root in players.parents
-                        else str(players))
+    text = text.replace(
+        str(run / "players"), str(players.relative_to(root)) if root in players.parents else str(players)
+    )
     return text.replace(f"{Path.cwd()}/", "")
 
 
 def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
     """Copy the finished evaluations, the tables and the plan into ``results``, then write
     its manifest and report."""
-    rows = {name: (r.get("table") or planned["meta"]["table"], r["pursuer"]) for r in planned["rows"]
-            for name in r["jobs"]}
+    rows = {
+        name: (r.get("table") or planned["meta"]["table"], r["pursuer"]) for r in planned["rows"] for name in r["jobs"]
+    }
     for job in planned["eval"]:
         source, published = (result_file(d / "eval" / job["name"], job) for d in (run, results))
-        if job_complete(source.parent, job) and (not published.exists()
-                                                 or published.read_bytes() != source.read_bytes()):
+        if job_complete(source.parent, job) and (
+            not published.exists() or published.read_bytes() != source.read_bytes()
+        ):
             publish_evaluation(run, results, job["name"], rows.get(job["name"], ("", "")))
     for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "exploit.md"):
         for file in run.glob(pattern):
@@ -306,8 +351,10 @@ def import_gibson_maps(map_set: str) -> None:
     print(f"importing Table IV's maps: {GIBSON_IMPORT.format(map_set=map_set)}", flush=True)
     done = subprocess.run(command)
     if done.returncode != 0:
-        raise ValueError(f"importing the Gibson maps into {map_set} failed (exit {done.returncode}, printed above); "
-                         f"run `{GIBSON_IMPORT.format(map_set=map_set)}` by hand to see why.")
+        raise ValueError(
+            f"importing the Gibson maps into {map_set} failed (exit {done.returncode}, printed above); "
+            f"run `{GIBSON_IMPORT.format(map_set=map_set)}` by hand to see why."
+        )
 
 
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="tables_job")
@@ -334,8 +381,10 @@ def job_main(cfg: DictConfig) -> None:
         if phase == "train":
             from pebs.trainer import run_training
 
-            train_cfg = compose(config_name="train", overrides=[*job["overrides"], "resume=true",
-                                                                "start_fresh_if_missing=true", "train.progress=false"])
+            train_cfg = compose(
+                config_name="train",
+                overrides=[*job["overrides"], "resume=true", "start_fresh_if_missing=true", "train.progress=false"],
+            )
             run_training(train_cfg, directory)
             record_job(directory, started, time.perf_counter() - start)
             export_run(directory, player_dir(run, job["name"]))
@@ -353,14 +402,18 @@ def job_main(cfg: DictConfig) -> None:
 
             result = evaluate(compose(config_name="eval", overrides=job["overrides"]))
             record_job(directory, started, time.perf_counter() - start)
-            summary = f": SR {result['success_rate']:.3f}, CT {result['capture_time']:.3f} ({result['episodes']} episodes)"
+            summary = (
+                f": SR {result['success_rate']:.3f}, CT {result['capture_time']:.3f} ({result['episodes']} episodes)"
+            )
     except Exception as error:
         # said at once and recorded, not raised: a launcher (joblib) would cancel the jobs after
         # this one, and a benchmark's later trainings do not depend on it; launch() reports it
-        print(f"[pebs-tables] {phase} {job['name']} FAILED: {type(error).__name__}: {error}", file=sys.stderr,
-              flush=True)
-        atomic_write_json(directory / FAILED_FILE, {"error": f"{type(error).__name__}: {error}",
-                                                    "traceback": traceback.format_exc()})
+        print(
+            f"[pebs-tables] {phase} {job['name']} FAILED: {type(error).__name__}: {error}", file=sys.stderr, flush=True
+        )
+        atomic_write_json(
+            directory / FAILED_FILE, {"error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc()}
+        )
         return
     minutes = (time.perf_counter() - start) / 60
     print(f"[pebs-tables] {phase} {job['name']}: done in {minutes:.1f} min{summary}", flush=True)

@@ -1,4 +1,5 @@
 """``pebs-train``: self-play training; see :mod:`pebs.trainer` and ``conf/train.yaml``."""
+
 from __future__ import annotations
 
 import hydra

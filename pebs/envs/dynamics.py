@@ -9,6 +9,7 @@ Arrays (B sub-envs, P polygons in the bank, players indexed 0 = pursuer, 1 = eva
   ``free (P, R, W)``, ``passable (P, 4, R, W)``, ``y_range (P, 2)``; ``polygon_index (B,)``
   selects one per env.
 """
+
 from __future__ import annotations
 
 import numba
@@ -30,8 +31,24 @@ from pebs.world.raster import (
 
 
 @numba.njit(cache=True)
-def _update_region(region, work, vertices, beyond_y, free, passable, y_lo, y_hi,
-                   own_x, own_y, opp_x, opp_y, sees_opponent, n_grow, reveal_radius_px, halo_px):
+def _update_region(
+    region,
+    work,
+    vertices,
+    beyond_y,
+    free,
+    passable,
+    y_lo,
+    y_hi,
+    own_x,
+    own_y,
+    opp_x,
+    opp_y,
+    sees_opponent,
+    n_grow,
+    reveal_radius_px,
+    halo_px,
+):
     """C <- disk(opponent) if seen, else grow(C) minus what the player surely sees."""
     resolution = region.shape[0]
     if sees_opponent:
@@ -42,10 +59,27 @@ def _update_region(region, work, vertices, beyond_y, free, passable, y_lo, y_hi,
 
 
 @numba.njit(cache=True, parallel=True)
-def step_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_passable, bank_y_range,
-                polygon_index, positions, actions, contaminated,
-                step_length, capture_radius, full_visibility, n_grow, reveal_radius_px, halo_px,
-                active, sight_out, captured_out):
+def step_kernel(
+    bank_vertices,
+    bank_n_vertices,
+    bank_beyond_y,
+    bank_free,
+    bank_passable,
+    bank_y_range,
+    polygon_index,
+    positions,
+    actions,
+    contaminated,
+    step_length,
+    capture_radius,
+    full_visibility,
+    n_grow,
+    reveal_radius_px,
+    halo_px,
+    active,
+    sight_out,
+    captured_out,
+):
     """Advance every sub-env with ``active[b]`` by one simultaneous step, in place.
 
     Writes ``positions``, ``contaminated``, ``sight_out (B,)`` (players see each other after
@@ -62,8 +96,7 @@ def step_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_p
         for k in range(2):
             tx = (actions[b, k, 0] + 1.0) * 0.5
             ty = (actions[b, k, 1] + 1.0) * 0.5
-            nx, ny = move_point(vertices, positions[b, k, 0], positions[b, k, 1], tx, ty,
-                                step_length)
+            nx, ny = move_point(vertices, positions[b, k, 0], positions[b, k, 1], tx, ty, step_length)
             positions[b, k, 0] = nx
             positions[b, k, 1] = ny
         px, py = positions[b, 0, 0], positions[b, 0, 1]
@@ -76,16 +109,45 @@ def step_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_p
         for k in range(2):
             own = positions[b, k]
             opp = positions[b, 1 - k]
-            _update_region(contaminated[b, k], work, vertices, bank_beyond_y[p, : bank_n_vertices[p]],
-                           bank_free[p], bank_passable[p],
-                           bank_y_range[p, 0], bank_y_range[p, 1], own[0], own[1], opp[0], opp[1],
-                           sight or full_visibility, n_grow, reveal_radius_px, halo_px)
+            _update_region(
+                contaminated[b, k],
+                work,
+                vertices,
+                bank_beyond_y[p, : bank_n_vertices[p]],
+                bank_free[p],
+                bank_passable[p],
+                bank_y_range[p, 0],
+                bank_y_range[p, 1],
+                own[0],
+                own[1],
+                opp[0],
+                opp[1],
+                sight or full_visibility,
+                n_grow,
+                reveal_radius_px,
+                halo_px,
+            )
 
 
 @numba.njit(cache=True, parallel=True)
-def reset_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_y_range, polygon_index,
-                 reset_mask, candidates, hidden_start, min_distance, full_visibility,
-                 reveal_radius_px, halo_px, positions, contaminated, sight_out):
+def reset_kernel(
+    bank_vertices,
+    bank_n_vertices,
+    bank_beyond_y,
+    bank_free,
+    bank_y_range,
+    polygon_index,
+    reset_mask,
+    candidates,
+    hidden_start,
+    min_distance,
+    full_visibility,
+    reveal_radius_px,
+    halo_px,
+    positions,
+    contaminated,
+    sight_out,
+):
     """Place both players of every sub-env with ``reset_mask[b]`` and set their regions.
 
     ``candidates``: ``(B, K, 2)`` uniform points in the unit square, consumed in order: the
@@ -117,7 +179,7 @@ def reset_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_
                 ex, ey = candidates[b, c, 0], candidates[b, c, 1]
                 if not point_in_polygon(vertices, ex, ey):
                     continue
-                if relax < 2 and (px - ex) ** 2 + (py - ey) ** 2 < min_distance ** 2:
+                if relax < 2 and (px - ex) ** 2 + (py - ey) ** 2 < min_distance**2:
                     continue
                 if relax < 1 and hidden_start and line_of_sight(vertices, px, py, ex, ey):
                     continue
@@ -142,8 +204,17 @@ def reset_kernel(bank_vertices, bank_n_vertices, bank_beyond_y, bank_free, bank_
             if sight or full_visibility:
                 disk_bits(region, opp[0], opp[1], reveal_radius_px, bank_free[p])
             else:
-                hidden_bits(vertices, bank_beyond_y[p, : bank_n_vertices[p]], own[0], own[1],
-                            bank_free[p], bank_y_range[p, 0], bank_y_range[p, 1], halo_px, region)
+                hidden_bits(
+                    vertices,
+                    bank_beyond_y[p, : bank_n_vertices[p]],
+                    own[0],
+                    own[1],
+                    bank_free[p],
+                    bank_y_range[p, 0],
+                    bank_y_range[p, 1],
+                    halo_px,
+                    region,
+                )
 
 
 @numba.njit(cache=True, inline="always")
@@ -192,8 +263,7 @@ def render_kernel(bank_free, polygon_index, contaminated, own_positions, self_ra
 
 
 @numba.njit(cache=True)
-def observation_kernel(positions, sight, full_visibility, steps, max_steps, contaminated,
-                       observations, state, regions):
+def observation_kernel(positions, sight, full_visibility, steps, max_steps, contaminated, observations, state, regions):
     """The env's output arrays from its state, for the B sub-envs:
 
     - ``observations`` float32 ``(2, B, 5)``: per player [own x, y, seen, opponent x, y],

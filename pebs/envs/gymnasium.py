@@ -20,6 +20,7 @@ the box, the zero-sum reward as a Python float, terminated at capture and trunca
 ``pebs-eval``; ``reset(seed=s)`` seeds the game and, from the env's ``np_random``, the
 opponent, so a seeded episode repeats move for move.
 """
+
 from __future__ import annotations
 
 import gymnasium
@@ -56,11 +57,16 @@ class SingleAgentEnv(gymnasium.Env):
     (:func:`~pebs.envs.pettingzoo.render_modes`; the class lists every mode there is).
     """
 
-    metadata = {"render_modes": list(RENDER_MODES),
-                "render_fps": PursuitEvasionParallelEnv.metadata["render_fps"]}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": PursuitEvasionParallelEnv.metadata["render_fps"]}
 
-    def __init__(self, agent: str = "evader", opponent: str | None = None, opponent_params: dict | None = None,
-                 render_mode: str | None = None, **env_overrides):
+    def __init__(
+        self,
+        agent: str = "evader",
+        opponent: str | None = None,
+        opponent_params: dict | None = None,
+        render_mode: str | None = None,
+        **env_overrides,
+    ):
         if agent not in _OTHER:
             raise ValueError(f"agent={agent!r} is not a side; use 'pursuer' or 'evader'.")
         self.agent, self.opponent_agent = agent, _OTHER[agent]
@@ -86,8 +92,13 @@ class SingleAgentEnv(gymnasium.Env):
         info)``, reward a float, terminated (capture) and truncated (timeout) bools."""
         actions = {self.opponent_agent: self.opponent.act(), self.agent: action}
         observations, rewards, terminations, truncations, infos = self.game.step(actions)
-        return (observations[self.agent], rewards[self.agent], terminations[self.agent], truncations[self.agent],
-                infos[self.agent])
+        return (
+            observations[self.agent],
+            rewards[self.agent],
+            terminations[self.agent],
+            truncations[self.agent],
+            infos[self.agent],
+        )
 
     def render(self):
         """See :meth:`~pebs.envs.pettingzoo.PursuitEvasionParallelEnv.render`."""

@@ -6,6 +6,7 @@ the one-shot disk dilation that SPEC §8 warns leaks through thin walls. Only it
 visibility raster is pinned (approximately) to :func:`pebs.world.raster.visibility_mask`
 by a test, so the benchmark compares like with like.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -39,8 +40,7 @@ def rasterize(geometry: shapely.Geometry, resolution: int) -> np.ndarray:
         if part.geom_type != "Polygon" or part.is_empty:
             continue
         coords = np.asarray(part.exterior.coords)
-        rows, cols = draw_polygon(coords[:, 1] * resolution - 0.5, coords[:, 0] * resolution - 0.5,
-                                  shape=mask.shape)
+        rows, cols = draw_polygon(coords[:, 1] * resolution - 0.5, coords[:, 0] * resolution - 0.5, shape=mask.shape)
         mask[rows, cols] = True
     return mask
 
@@ -56,8 +56,8 @@ class NaiveLoop:
         self.rng = np.random.default_rng(seed)
         self.free = [rasterize(p, resolution) for p in self.polygons]
         radius = int(np.ceil(step_length * resolution))
-        yy, xx = np.mgrid[-radius:radius + 1, -radius:radius + 1]
-        self.structure = xx ** 2 + yy ** 2 <= radius ** 2
+        yy, xx = np.mgrid[-radius : radius + 1, -radius : radius + 1]
+        self.structure = xx**2 + yy**2 <= radius**2
         self.positions = np.array([[self._sample(p), self._sample(p)] for p in self.polygons])
         self.contaminated = [np.ones((2, resolution, resolution), bool) & f for f in self.free]
         self.captured = np.zeros(len(self.polygons), dtype=bool)

@@ -13,6 +13,7 @@ Both transforms read only ``"polygon_index"``, ``(agent, "observation")`` and
 code runs where a policy acts and on a replay-buffer sample (``forward`` fills the root
 and ``"next"``): the buffer stores the compact state only.
 """
+
 from __future__ import annotations
 
 import math
@@ -72,7 +73,7 @@ def _lidar_kernel(vertices, n_vertices, polygon_index, points, n_rays):
                 ey = vertices[p, f, 1] - ay
                 denom = dx * ey - dy * ex
                 if denom == 0.0:  # ray parallel to the edge: it meets it only end-on, at a vertex
-                    continue       # that the neighbouring edges also hold
+                    continue  # that the neighbouring edges also hold
                 wx = ax - px
                 wy = ay - py
                 t = (wx * ey - wy * ex) / denom
@@ -98,18 +99,25 @@ def lidar_ranges(polygon: shapely.Polygon, points: np.ndarray, n_rays: int) -> n
         raise ValueError(f"n_rays={n_rays} must be at least 1")
     vertices = as_vertices(polygon)
     points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 2))
-    return _lidar_kernel(vertices[None], np.array([len(vertices)]), np.zeros(len(points), dtype=np.int64),
-                         points, int(n_rays))
+    return _lidar_kernel(
+        vertices[None], np.array([len(vertices)]), np.zeros(len(points), dtype=np.int64), points, int(n_rays)
+    )
 
 
 def lidar_ranges_banked(bank: PolygonBank, polygon_index: np.ndarray, points: np.ndarray, n_rays: int) -> np.ndarray:
     """:func:`lidar_ranges` for a batch over banked polygons: ``[B]``, ``[B, 2]`` -> ``[B, n_rays]``."""
-    return _lidar_kernel(bank.vertices, bank.n_vertices, np.ascontiguousarray(polygon_index, dtype=np.int64),
-                         np.ascontiguousarray(points, dtype=np.float64), int(n_rays))
+    return _lidar_kernel(
+        bank.vertices,
+        bank.n_vertices,
+        np.ascontiguousarray(polygon_index, dtype=np.int64),
+        np.ascontiguousarray(points, dtype=np.float64),
+        int(n_rays),
+    )
 
 
-def sample_region_points(contaminated: torch.Tensor, n_points: int, generator: torch.Generator | None = None,
-                         resolution: int | None = None) -> torch.Tensor:
+def sample_region_points(
+    contaminated: torch.Tensor, n_points: int, generator: torch.Generator | None = None, resolution: int | None = None
+) -> torch.Tensor:
     """``n_points`` points drawn uniformly from each bit-packed region.
 
     Args:
@@ -187,8 +195,12 @@ class LidarRanges(_CompactStateTransform):
         position = td.get((agent, "observation"))[..., 0:2]
         index = td.get("polygon_index")
         batch_shape = index.shape
-        ranges = lidar_ranges_banked(self.bank, index.reshape(-1).cpu().numpy(),
-                                     position.reshape(-1, 2).detach().cpu().double().numpy(), self.n_rays)
+        ranges = lidar_ranges_banked(
+            self.bank,
+            index.reshape(-1).cpu().numpy(),
+            position.reshape(-1, 2).detach().cpu().double().numpy(),
+            self.n_rays,
+        )
         return torch.from_numpy(ranges.astype(np.float32)).reshape(*batch_shape, self.n_rays).to(position.device)
 
 

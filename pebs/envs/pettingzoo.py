@@ -39,6 +39,7 @@ run from the repository root)::
         observations, rewards, terminations, truncations, infos = env.step(actions)
     print("the pursuer won" if terminations["pursuer"] else "the evader won")
 """
+
 from __future__ import annotations
 
 import os
@@ -77,11 +78,15 @@ def render_modes() -> tuple[str, ...]:
 
 def _check_render_mode(render_mode: str | None) -> None:
     if render_mode is not None and render_mode not in RENDER_MODES:
-        raise ValueError(f"render_mode={render_mode!r} is not a render mode of this env; use None, "
-                         f"{' or '.join(repr(m) for m in RENDER_MODES)}.")
+        raise ValueError(
+            f"render_mode={render_mode!r} is not a render mode of this env; use None, "
+            f"{' or '.join(repr(m) for m in RENDER_MODES)}."
+        )
     if render_mode == "human" and display_missing():
-        raise ValueError("render_mode='human' opens a matplotlib window but this machine has no display "
-                         "(neither DISPLAY nor WAYLAND_DISPLAY is set); use render_mode='rgb_array'.")
+        raise ValueError(
+            "render_mode='human' opens a matplotlib window but this machine has no display "
+            "(neither DISPLAY nor WAYLAND_DISPLAY is set); use render_mode='rgb_array'."
+        )
 
 
 def _window_backend() -> None:
@@ -98,8 +103,10 @@ def _window_backend() -> None:
             return
         except (ImportError, RuntimeError):
             continue
-    raise ValueError("render_mode='human' needs a matplotlib window backend (Qt, GTK, Tk, wx or macOS) and none "
-                     "loads here; install one (e.g. PyQt6) or use render_mode='rgb_array'.")
+    raise ValueError(
+        "render_mode='human' needs a matplotlib window backend (Qt, GTK, Tk, wx or macOS) and none "
+        "loads here; install one (e.g. PyQt6) or use render_mode='rgb_array'."
+    )
 
 
 class PursuitEvasionParallelEnv(ParallelEnv):
@@ -115,14 +122,20 @@ class PursuitEvasionParallelEnv(ParallelEnv):
         torchrl_env: the TorchRL env underneath (batch size 1), with its image transform.
     """
 
-    metadata = {"name": "pebs_pursuit_evasion_v0", "render_modes": list(RENDER_MODES), "render_fps": 10,
-                "is_parallelizable": True}
+    metadata = {
+        "name": "pebs_pursuit_evasion_v0",
+        "render_modes": list(RENDER_MODES),
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
     def __init__(self, render_mode: str | None = None, **env_overrides):
         _check_render_mode(render_mode)
         if env_overrides.get("batch_size", 1) != 1:
-            raise ValueError(f"batch_size={env_overrides['batch_size']} does not apply: the PettingZoo env plays one "
-                             f"game; use pebs.envs.pursuit_evasion.make_env for a batch of games.")
+            raise ValueError(
+                f"batch_size={env_overrides['batch_size']} does not apply: the PettingZoo env plays one "
+                f"game; use pebs.envs.pursuit_evasion.make_env for a batch of games."
+            )
         config = as_env_config(**{**env_overrides, "batch_size": 1})
         if render_mode == "human":
             _window_backend()
@@ -132,10 +145,15 @@ class PursuitEvasionParallelEnv(ParallelEnv):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         r = config.resolution
-        self.observation_spaces = {agent: gymnasium.spaces.Dict({
-            "observation": gymnasium.spaces.Box(0.0, 1.0, (5,), np.float32),
-            "pixels": gymnasium.spaces.Box(0, PIXEL_SCALE, (3, r, r), np.uint8),
-        }) for agent in AGENTS}
+        self.observation_spaces = {
+            agent: gymnasium.spaces.Dict(
+                {
+                    "observation": gymnasium.spaces.Box(0.0, 1.0, (5,), np.float32),
+                    "pixels": gymnasium.spaces.Box(0, PIXEL_SCALE, (3, r, r), np.uint8),
+                }
+            )
+            for agent in AGENTS
+        }
         self.action_spaces = {agent: gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32) for agent in AGENTS}
         self.state_space = gymnasium.spaces.Box(0.0, 1.0, (5,), np.float32)
         self._td = None
@@ -179,8 +197,9 @@ class PursuitEvasionParallelEnv(ParallelEnv):
         for agent in self.agents:
             action = np.asarray(actions[agent], dtype=np.float32)
             if action.shape != (2,):
-                raise ValueError(f"the {agent}'s action has shape {action.shape}; give a target point of shape (2,) "
-                                 f"in [-1, 1].")
+                raise ValueError(
+                    f"the {agent}'s action has shape {action.shape}; give a target point of shape (2,) in [-1, 1]."
+                )
             self._td.set((agent, "action"), torch.from_numpy(action.copy()).unsqueeze(0))
         nxt = self.torchrl_env.step(self._td)["next"]
         self._td = nxt
@@ -206,8 +225,9 @@ class PursuitEvasionParallelEnv(ParallelEnv):
         :meth:`~pebs.envs.pursuit_evasion.PursuitEvasionEnv.render`); ``"human"``: shown in
         the window, returns None; no render mode: a warning, None."""
         if self.render_mode is None:
-            gymnasium.logger.warn("render() was called without a render mode; pass render_mode='rgb_array' or "
-                                  "'human' to the env.")
+            gymnasium.logger.warn(
+                "render() was called without a render mode; pass render_mode='rgb_array' or 'human' to the env."
+            )
             return None
         if self._td is None:
             raise ValueError("call reset() before render().")
@@ -241,9 +261,13 @@ class PursuitEvasionParallelEnv(ParallelEnv):
             self._window = None
 
     def _observations(self, td) -> dict:
-        return {agent: {"observation": td[agent, "observation"][0].cpu().numpy().copy(),
-                        "pixels": td[agent, "pixels"][0].cpu().numpy() * np.uint8(PIXEL_SCALE)}
-                for agent in self.agents}
+        return {
+            agent: {
+                "observation": td[agent, "observation"][0].cpu().numpy().copy(),
+                "pixels": td[agent, "pixels"][0].cpu().numpy() * np.uint8(PIXEL_SCALE),
+            }
+            for agent in self.agents
+        }
 
 
 class ParallelPlayer:
@@ -282,8 +306,9 @@ class ParallelPlayer:
         self._scripted = isinstance(self.player, ScriptedPlayer)
         if self.player.env_transforms():
             if env.tensordict is not None:
-                raise ValueError(f"the {agent} {self.name!r} adds a transform to the env; build it before the env's "
-                                 f"first reset().")
+                raise ValueError(
+                    f"the {agent} {self.name!r} adds a transform to the env; build it before the env's first reset()."
+                )
             add_player_transforms(env.torchrl_env, self.player)
         self._torch_state = torch.Generator().manual_seed(int(seed)).get_state()
 

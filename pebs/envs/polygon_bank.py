@@ -9,6 +9,7 @@ Arrays (P polygons, padded to ``max_vertices``; R = resolution, W = ceil(R / 64)
 (:func:`~pebs.world.raster.beyond_y_ranges`), ``free (P, R, W)`` uint64,
 ``passable (P, 4, R, W)`` uint64 (see :mod:`pebs.world.raster`), ``y_range (P, 2)``.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -33,6 +33,7 @@ Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer
 :meth:`PursuitEvasionEnv.render` draws one sub-env as an RGB picture (the PettingZoo and
 Gymnasium views' ``render_mode="rgb_array"``); it reads the env and changes nothing.
 """
+
 from __future__ import annotations
 
 import math
@@ -57,8 +58,13 @@ _START_CANDIDATES = 256
 _SPLIT_SEED_OFFSET = {"train": 0, "test": 1 << 40}
 # render(): colours (RGB) and the smallest side of the picture (pixels); the players are
 # matplotlib's tab:red / tab:blue, their colours in pebs.plots
-RENDER_COLOURS = {"wall": (64, 64, 64), "free": (255, 255, 255), "contaminated": (253, 208, 162),
-                  "pursuer": (214, 39, 40), "evader": (31, 119, 180)}
+RENDER_COLOURS = {
+    "wall": (64, 64, 64),
+    "free": (255, 255, 255),
+    "contaminated": (253, 208, 162),
+    "pursuer": (214, 39, 40),
+    "evader": (31, 119, 180),
+}
 RENDER_MIN_SIDE = 256
 
 
@@ -196,8 +202,9 @@ class PursuitEvasionEnv(EnvBase):
         # one batch of both players' images, [player, channel (free, own disk, contaminated), R, R];
         # the pursuer's region both times
         index = torch.from_numpy(np.repeat(self._polygon_index[env_index], n_players))
-        regions = torch.from_numpy(np.repeat(self._contaminated[env_index:env_index + 1, 0], n_players, axis=0)
-                                   .view(np.int64))
+        regions = torch.from_numpy(
+            np.repeat(self._contaminated[env_index : env_index + 1, 0], n_players, axis=0).view(np.int64)
+        )
         positions = torch.from_numpy(self._positions[env_index].copy())
         images = render_images(self.bank, index, regions, positions, self.config.self_radius_px).numpy().astype(bool)
         colours = {name: np.array(rgb, dtype=np.uint8) for name, rgb in RENDER_COLOURS.items()}
@@ -237,8 +244,10 @@ class PursuitEvasionEnv(EnvBase):
             )
             rew[agent] = Composite(reward=Unbounded(shape=(*b, 1), dtype=torch.float32, device=dev), shape=b)
             done[agent] = Composite(
-                {key: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)
-                 for key in ("done", "terminated", "truncated")},
+                {
+                    key: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)
+                    for key in ("done", "terminated", "truncated")
+                },
                 shape=b,
             )
         self.observation_spec = Composite(
@@ -252,8 +261,10 @@ class PursuitEvasionEnv(EnvBase):
         self.reward_spec = Composite(**rew, shape=b)
         self.done_spec = Composite(
             **done,
-            **{key: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)
-               for key in ("done", "terminated", "truncated")},
+            **{
+                key: Categorical(2, shape=(*b, 1), dtype=torch.bool, device=dev)
+                for key in ("done", "terminated", "truncated")
+            },
             shape=b,
         )
 
@@ -286,10 +297,24 @@ class PursuitEvasionEnv(EnvBase):
             candidates = np.empty((self.batch_size[0], _START_CANDIDATES, 2))
             candidates[mask] = self._rng.random((n, _START_CANDIDATES, 2))
             bank = self.bank
-            reset_kernel(bank.vertices, bank.n_vertices, bank.beyond_y, bank.free, bank.y_range, self._polygon_index,
-                         mask, candidates, self.config.hidden_start, self.config.min_start_distance,
-                         self.config.full_visibility, self.config.reveal_radius_px,
-                         self.config.window_halo_px, self._positions, self._contaminated, self._sight)
+            reset_kernel(
+                bank.vertices,
+                bank.n_vertices,
+                bank.beyond_y,
+                bank.free,
+                bank.y_range,
+                self._polygon_index,
+                mask,
+                candidates,
+                self.config.hidden_start,
+                self.config.min_start_distance,
+                self.config.full_visibility,
+                self.config.reveal_radius_px,
+                self.config.window_halo_px,
+                self._positions,
+                self._contaminated,
+                self._sight,
+            )
             self._steps[mask] = 0
             if self.config.exploration_reward:
                 self._explored[mask] = bank.free[self._polygon_index[mask]] & ~self._contaminated[mask, 0]
@@ -328,10 +353,27 @@ class PursuitEvasionEnv(EnvBase):
             if cfg.clearing_reward:
                 region_before = region_pixels(self._contaminated[:, 0])
             captured_now[:] = False
-            step_kernel(bank.vertices, bank.n_vertices, bank.beyond_y, bank.free, bank.passable, bank.y_range,
-                        self._polygon_index, self._positions, actions, self._contaminated,
-                        cfg.step_length, cfg.capture_radius, cfg.full_visibility, self.growth_steps,
-                        cfg.reveal_radius_px, cfg.window_halo_px, active, self._sight, captured_now)
+            step_kernel(
+                bank.vertices,
+                bank.n_vertices,
+                bank.beyond_y,
+                bank.free,
+                bank.passable,
+                bank.y_range,
+                self._polygon_index,
+                self._positions,
+                actions,
+                self._contaminated,
+                cfg.step_length,
+                cfg.capture_radius,
+                cfg.full_visibility,
+                self.growth_steps,
+                cfg.reveal_radius_px,
+                cfg.window_halo_px,
+                active,
+                self._sight,
+                captured_now,
+            )
             captured |= captured_now  # the kernel writes captures of active sub-envs only
             self._steps[active] += 1
             move_reward = np.where(captured_now, cfg.capture_reward, -cfg.time_penalty)
@@ -357,8 +399,17 @@ class PursuitEvasionEnv(EnvBase):
         observations = np.empty((n_players, b, 5), dtype=np.float32)
         state = np.empty((b, 5), dtype=np.float32)
         regions = np.empty((n_players, b, r, w), dtype=np.uint64)
-        observation_kernel(self._positions, self._sight, self.config.full_visibility, self._steps,
-                           self.config.max_steps, self._contaminated, observations, state, regions)
+        observation_kernel(
+            self._positions,
+            self._sight,
+            self.config.full_visibility,
+            self._steps,
+            self.config.max_steps,
+            self._contaminated,
+            observations,
+            state,
+            regions,
+        )
         observations = torch.from_numpy(observations)
         regions = torch.from_numpy(regions.view(np.int64))
         out = {}
@@ -375,8 +426,15 @@ class PursuitEvasionEnv(EnvBase):
                 entry["reward"] = torch.from_numpy(sign * rewards).unsqueeze(-1)
             out[agent] = self._tensordict(entry)
         return self._tensordict(
-            {**out, "polygon_index": torch.from_numpy(self._polygon_index.copy()),
-             "state": torch.from_numpy(state), "is_init": is_init, "done": done, "terminated": terminated, "truncated": truncated},
+            {
+                **out,
+                "polygon_index": torch.from_numpy(self._polygon_index.copy()),
+                "state": torch.from_numpy(state),
+                "is_init": is_init,
+                "done": done,
+                "terminated": terminated,
+                "truncated": truncated,
+            },
         )
 
     def _tensordict(self, source: dict) -> TensorDictBase:
@@ -393,8 +451,9 @@ class PursuitEvasionEnv(EnvBase):
         return TensorDict(source, batch_size=self.batch_size, device=self.device)
 
 
-def make_env(config: EnvConfig | None = None, bank: PolygonBank | None = None, transform: bool = True,
-             **overrides) -> EnvBase:
+def make_env(
+    config: EnvConfig | None = None, bank: PolygonBank | None = None, transform: bool = True, **overrides
+) -> EnvBase:
     """The env with its :class:`~pebs.envs.transforms.BeliefImages` transform.
 
     ``overrides`` are :class:`~pebs.config.EnvConfig` fields (``batch_size``, ``n_vertices``,
@@ -429,5 +488,13 @@ def as_env_config(config=None, **overrides) -> EnvConfig:
     return replace(base, **overrides)
 
 
-__all__ = ["AGENTS", "RENDER_COLOURS", "PursuitEvasionEnv", "make_env", "as_env_config", "polygon_seed", "growth_steps",
-           "region_pixels"]
+__all__ = [
+    "AGENTS",
+    "RENDER_COLOURS",
+    "PursuitEvasionEnv",
+    "make_env",
+    "as_env_config",
+    "polygon_seed",
+    "growth_steps",
+    "region_pixels",
+]

@@ -12,6 +12,7 @@ of :func:`store_bits_as_pixels`.
 Streaming stores are weakly ordered: a kernel ends its writes with :func:`store_fence`
 before other threads may read them. On CPUs without them LLVM emits ordinary stores.
 """
+
 from __future__ import annotations
 
 import platform
@@ -30,8 +31,7 @@ def store_bits_as_pixels(typingctx, array, index, word):
     64 (unchecked). With AVX-512 the bits become bytes in one instruction (a mask register
     expanded to bytes); other CPUs get LLVM's equivalent sequence.
     """
-    if not (isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C"
-            and array.dtype == types.uint8):
+    if not (isinstance(array, types.Array) and array.ndim == 1 and array.layout == "C" and array.dtype == types.uint8):
         return None
     if not isinstance(index, types.Integer) or not isinstance(word, types.Integer):
         return None

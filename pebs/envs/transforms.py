@@ -13,6 +13,7 @@ Two backends of the same computation: a numba kernel for CPU tensors (the hot pa
 multiple of 64) and a torch one for other devices and resolutions; a test pins them to each
 other.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -41,7 +42,7 @@ def unpack_bits_torch(bits: torch.Tensor, resolution: int) -> torch.Tensor:
 
 def disk_mask_torch(centres: torch.Tensor, radius_px: float, resolution: int) -> torch.Tensor:
     """``[..., 2]`` (x, y) points -> ``[..., R, R]`` bool disks, own pixel always set."""
-    coords = (torch.arange(resolution, device=centres.device, dtype=torch.float64) + 0.5)
+    coords = torch.arange(resolution, device=centres.device, dtype=torch.float64) + 0.5
     cj = centres[..., 0:1].double() * resolution - 0.5  # column coordinate of the centre
     ci = centres[..., 1:2].double() * resolution - 0.5  # row coordinate
     dj = (coords - 0.5 - cj).unsqueeze(-2)  # [..., 1, R]
@@ -77,8 +78,14 @@ def render_images(bank: PolygonBank, polygon_index, contaminated, own_positions,
         # torch allocates CPU tensors 64-byte aligned, as the kernel's 64-pixel stores need
         images = torch.empty((flat_index.shape[0], 3, resolution, resolution), dtype=torch.uint8)
         if images.data_ptr() % 64 == 0:
-            render_kernel(bank.free, flat_index.cpu().numpy(), flat_region.contiguous().numpy().view(np.uint64),
-                          flat_pos.double().numpy(), float(self_radius_px), images.numpy())
+            render_kernel(
+                bank.free,
+                flat_index.cpu().numpy(),
+                flat_region.contiguous().numpy().view(np.uint64),
+                flat_pos.double().numpy(),
+                float(self_radius_px),
+                images.numpy(),
+            )
         else:  # not seen; the torch backend below is always right
             images = None
     if images is None:
@@ -103,8 +110,13 @@ class BeliefImages(Transform):
     def render(self, td: TensorDictBase) -> TensorDictBase:
         index = td.get("polygon_index")
         for agent in self.agents:
-            images = render_images(self.bank, index, td.get((agent, "contaminated")),
-                                   td.get((agent, "observation"))[..., 0:2], self.self_radius_px)
+            images = render_images(
+                self.bank,
+                index,
+                td.get((agent, "contaminated")),
+                td.get((agent, "observation"))[..., 0:2],
+                self.self_radius_px,
+            )
             td.set((agent, "pixels"), images)
         return td
 
@@ -200,8 +212,9 @@ class ImageEnv(TransformedEnv):
         if not done.any():
             return tensordict
         reset = done.reshape(-1)
-        return self._merge_reset(tensordict, self.base_env.reset_rows(reset.cpu().numpy().copy()), reset,
-                                 merge_done=False)
+        return self._merge_reset(
+            tensordict, self.base_env.reset_rows(reset.cpu().numpy().copy()), reset, merge_done=False
+        )
 
     def _reset(self, tensordict=None, **kwargs):
         # with other transforms, TorchRL's path throughout: they may read the images in theirs

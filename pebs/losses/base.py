@@ -32,6 +32,7 @@ the fields of its ``Params`` dataclass): the dataclass *is* the schema, so every
 hyper-parameter is declared once and a misspelt key fails at start-up. ``conf/algo/<name>.yaml``
 lists the schema first and documents each value.
 """
+
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
@@ -48,8 +49,18 @@ from torch import nn
 
 from pebs.config import params_schema
 
-__all__ = ["ALGORITHMS", "EnvInfo", "Learner", "register_algorithm", "algorithm_class", "make_learner", "expert_action",
-           "algorithm_config", "ComputeInputs", "adam"]
+__all__ = [
+    "ALGORITHMS",
+    "EnvInfo",
+    "Learner",
+    "register_algorithm",
+    "algorithm_class",
+    "make_learner",
+    "expert_action",
+    "algorithm_config",
+    "ComputeInputs",
+    "adam",
+]
 
 ALGORITHMS: dict[str, type[Learner]] = {}
 
@@ -65,8 +76,12 @@ class EnvInfo:
 
     @classmethod
     def from_env_config(cls, env_config) -> EnvInfo:
-        return cls(int(env_config.resolution), int(env_config.action_repeat), float(env_config.self_radius_px),
-                   int(env_config.max_steps))
+        return cls(
+            int(env_config.resolution),
+            int(env_config.action_repeat),
+            float(env_config.self_radius_px),
+            int(env_config.max_steps),
+        )
 
     @classmethod
     def from_saved(cls, saved: Mapping) -> EnvInfo:
@@ -119,8 +134,7 @@ class Learner(nn.Module):
     #: once a decision): another decision interval feeds that memory a cadence it never learned
     recurrent: ClassVar[bool] = False
 
-    def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, acting_only: bool = False,
-                 **params):
+    def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, acting_only: bool = False, **params):
         super().__init__()
         self.agents = tuple(agents)
         self.env_info = env_info
@@ -141,9 +155,16 @@ class Learner(nn.Module):
         """The compact keys a transition keeps (everything else is recomputed at sampling)."""
         keys: list[NestedKey] = ["polygon_index", ("next", "polygon_index")]
         for agent in self.agents:
-            keys += [(agent, "observation"), (agent, "contaminated"), (agent, "action"),
-                     ("next", agent, "observation"), ("next", agent, "contaminated"),
-                     ("next", agent, "reward"), ("next", agent, "done"), ("next", agent, "terminated")]
+            keys += [
+                (agent, "observation"),
+                (agent, "contaminated"),
+                (agent, "action"),
+                ("next", agent, "observation"),
+                ("next", agent, "contaminated"),
+                ("next", agent, "reward"),
+                ("next", agent, "done"),
+                ("next", agent, "terminated"),
+            ]
             if self.uses_demonstrations:
                 keys += [(agent, "expert"), (agent, "expert_action")]
         return keys
@@ -196,8 +217,11 @@ class Learner(nn.Module):
         """The entries of ``state_dict()`` that hold the tensors of :meth:`acting_networks`,
         each tensor once (a module registered under two names keeps its first); loading them
         with ``strict=False`` restores everything acting reads."""
-        wanted = {(t.data_ptr(), tuple(t.shape)) for module in self.acting_networks()
-                  for t in (*module.parameters(), *module.buffers())}
+        wanted = {
+            (t.data_ptr(), tuple(t.shape))
+            for module in self.acting_networks()
+            for t in (*module.parameters(), *module.buffers())
+        }
         kept, seen = {}, set()
         for key, tensor in self.state_dict(keep_vars=True).items():
             identity = (tensor.data_ptr(), tuple(tensor.shape))
@@ -208,8 +232,7 @@ class Learner(nn.Module):
 
     def training_state(self) -> dict:
         """Models, target networks and optimiser states."""
-        return {"modules": self.state_dict(),
-                "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
+        return {"modules": self.state_dict(), "optimizers": {k: o.state_dict() for k, o in self.optimizers.items()}}
 
     def load_training_state(self, state: dict) -> None:
         self.load_state_dict(state["modules"])
@@ -232,8 +255,11 @@ class Learner(nn.Module):
 
     def describe(self) -> dict:
         """The algorithm config that rebuilds it: ``_target_``, ``name`` and its parameters."""
-        return {"_target_": f"{type(self).__module__}.{type(self).__qualname__}", "name": self.name,
-                **asdict(self.params)}
+        return {
+            "_target_": f"{type(self).__module__}.{type(self).__qualname__}",
+            "name": self.name,
+            **asdict(self.params),
+        }
 
 
 class ComputeInputs(TensorDictModuleBase):
@@ -283,8 +309,7 @@ def algorithm_config(name: str, base: Mapping | None = None, overrides: Mapping 
     config of the same algorithm, e.g. the ``algo`` group) and then ``overrides``; unknown
     keys are one sentence listing the valid ones."""
     cls = algorithm_class(name, (base or {}).get("_target_"))
-    config = {"_target_": f"{cls.__module__}.{cls.__qualname__}", "name": name,
-              **asdict(cls.Params())}
+    config = {"_target_": f"{cls.__module__}.{cls.__qualname__}", "name": name, **asdict(cls.Params())}
     for source in (base or {}), (overrides or {}):
         _check_parameters(cls, name, {k for k in source if k not in ("_target_", "name")})
         config.update(source)
@@ -296,18 +321,21 @@ def _check_parameters(cls: type[Learner], name: str, keys) -> None:
     valid = [f.name for f in fields(cls.Params)]
     unknown = sorted(set(keys) - set(valid))
     if unknown:
-        raise ValueError(f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; "
-                         f"valid parameters: {', '.join(valid)}.")
+        raise ValueError(
+            f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; valid parameters: {', '.join(valid)}."
+        )
 
 
-def make_learner(config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed: int = 0,
-                 acting_only: bool = False) -> Learner:
+def make_learner(
+    config: Mapping, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, acting_only: bool = False
+) -> Learner:
     """A learner from an algorithm config (``name``, optional ``_target_``, parameters)."""
     config = dict(config)
     name = config.pop("name")
     cls = algorithm_class(name, config.pop("_target_", None))
     _check_parameters(cls, name, config)
     if cls.owns_both_sides and len(agents) != 2:
-        raise ValueError(f"algorithm {name!r} trains both players; set pursuer=learned and evader=learned, "
-                         f"both with {name}.")
+        raise ValueError(
+            f"algorithm {name!r} trains both players; set pursuer=learned and evader=learned, both with {name}."
+        )
     return cls(agents, env_info, seed=seed, acting_only=acting_only, **config)

@@ -26,6 +26,7 @@ both players.
 ``acting_only=True`` (a player in ``pebs-eval``) builds the actors alone: no critic, no
 target network, no optimiser, no noise.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -54,8 +55,9 @@ class _TanhMLP(nn.Module):
 
     def __init__(self, in_features: int, out_features: int, hidden: int):
         super().__init__()
-        self.mlp = MLP(in_features=in_features, out_features=out_features, num_cells=[hidden, hidden],
-                       activation_class=nn.ReLU)
+        self.mlp = MLP(
+            in_features=in_features, out_features=out_features, num_cells=[hidden, hidden], activation_class=nn.ReLU
+        )
 
     def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
         return torch.tanh(self.mlp(*inputs))
@@ -98,25 +100,37 @@ class MADDPGLearner(Learner):
             return
         p = self.params
         spec = Bounded(-1.0, 1.0, shape=(ACTION_DIM,))
-        self.noise = nn.ModuleDict({
-            agent: AdditiveGaussianModule(spec, sigma_init=p.sigma_init, sigma_end=p.sigma_end,
-                                          annealing_num_steps=p.noise_annealing_steps, action_key=(agent, "action"))
-            for agent in AGENTS})
+        self.noise = nn.ModuleDict(
+            {
+                agent: AdditiveGaussianModule(
+                    spec,
+                    sigma_init=p.sigma_init,
+                    sigma_end=p.sigma_end,
+                    annealing_num_steps=p.noise_annealing_steps,
+                    action_key=(agent, "action"),
+                )
+                for agent in AGENTS
+            }
+        )
         self.losses = nn.ModuleDict()
         self.target_updaters = {}
         self.optimizers = {}
         for agent in AGENTS:
-            loss = DDPGLoss(self.actors[agent], self._make_critic(agent), delay_actor=True, delay_value=True,
-                            loss_function="l2")
-            loss.set_keys(state_action_value=(agent, "state_action_value"), reward=(agent, "reward"),
-                          done=(agent, "done"), terminated=(agent, "terminated"), priority=(agent, "td_error"))
+            loss = DDPGLoss(
+                self.actors[agent], self._make_critic(agent), delay_actor=True, delay_value=True, loss_function="l2"
+            )
+            loss.set_keys(
+                state_action_value=(agent, "state_action_value"),
+                reward=(agent, "reward"),
+                done=(agent, "done"),
+                terminated=(agent, "terminated"),
+                priority=(agent, "td_error"),
+            )
             loss.make_value_estimator(ValueEstimators.TD0, gamma=p.gamma)
             self.losses[agent] = loss
             self.target_updaters[agent] = SoftUpdate(loss, tau=p.tau)
-            self.optimizers[f"actor_{agent}"] = adam(
-                loss.actor_network_params.flatten_keys().values(), lr=p.actor_lr)
-            self.optimizers[f"critic_{agent}"] = adam(
-                loss.value_network_params.flatten_keys().values(), lr=p.critic_lr)
+            self.optimizers[f"actor_{agent}"] = adam(loss.actor_network_params.flatten_keys().values(), lr=p.actor_lr)
+            self.optimizers[f"critic_{agent}"] = adam(loss.value_network_params.flatten_keys().values(), lr=p.critic_lr)
 
     def acting_networks(self) -> list:
         return [self.actors]
@@ -125,12 +139,17 @@ class MADDPGLearner(Learner):
         p = self.params
         modules, keys, features = [], [(agent, "observation")], OBSERVATION_DIM
         if p.encoder == "cnn":
-            modules.append(TensorDictModule(
-                BeliefEncoder(self.env_info.resolution, belief_dim=p.feature_dim, channels=p.encoder_channels),
-                in_keys=[(agent, "pixels")], out_keys=[(agent, "features")]))
+            modules.append(
+                TensorDictModule(
+                    BeliefEncoder(self.env_info.resolution, belief_dim=p.feature_dim, channels=p.encoder_channels),
+                    in_keys=[(agent, "pixels")],
+                    out_keys=[(agent, "features")],
+                )
+            )
             keys, features = [(agent, "features"), (agent, "observation")], features + p.feature_dim
-        modules.append(TensorDictModule(_TanhMLP(features, ACTION_DIM, p.hidden), in_keys=keys,
-                                        out_keys=[(agent, "action")]))
+        modules.append(
+            TensorDictModule(_TanhMLP(features, ACTION_DIM, p.hidden), in_keys=keys, out_keys=[(agent, "action")])
+        )
         return TensorDictSequential(*modules)
 
     def _make_critic(self, agent: str) -> ValueOperator:

@@ -19,6 +19,7 @@ this player's side (``train.expert_share``), the actor also maximises the log-li
 the expert's action -- behaviour cloning next to SAC, whose critic learns from the same
 transitions (docs/algorithms.md).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -66,8 +67,9 @@ class SACLearner(Learner):
         p = self.params
         self.build_inputs()
         actor_keys, critic_keys, in_features = self.input_keys()
-        self.actor = make_actor(agent, actor_keys, in_features=in_features, hidden=p.hidden,
-                                relative_to_self=p.actor_relative)
+        self.actor = make_actor(
+            agent, actor_keys, in_features=in_features, hidden=p.hidden, relative_to_self=p.actor_relative
+        )
         self.qvalue = make_qvalue(agent, critic_keys, in_features=in_features, hidden=p.hidden)
         self.sac = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=p.alpha_init, fixed_alpha=False)
         self.sac.set_keys(**sac_loss_keys(agent))

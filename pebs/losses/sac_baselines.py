@@ -9,6 +9,7 @@
 - ``sac_cnn``: PEBS's 4-layer CNN on the 3-channel image straight into SAC: no decoder,
   renderer or belief loss; the SAC losses train the encoder.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -70,13 +71,15 @@ class SACMLPSamplingLearner(SACLearner):
 
         def __post_init__(self):
             if self.n_samples < 1:
-                raise ValueError(f"sac_mlp_sampling: n_samples={self.n_samples} must be at least 1; "
-                                 f"set algo.n_samples.")
+                raise ValueError(
+                    f"sac_mlp_sampling: n_samples={self.n_samples} must be at least 1; set algo.n_samples."
+                )
 
     def build_inputs(self) -> None:
         agent = self.agent
-        self.flatten = TensorDictModule(_Flatten(), in_keys=[(agent, "region_points")],
-                                        out_keys=[(agent, "region_points_flat")])
+        self.flatten = TensorDictModule(
+            _Flatten(), in_keys=[(agent, "region_points")], out_keys=[(agent, "region_points_flat")]
+        )
 
     def input_keys(self):
         keys = [(self.agent, "region_points_flat"), (self.agent, "observation")]
@@ -84,8 +87,7 @@ class SACMLPSamplingLearner(SACLearner):
 
     def input_transform(self, bank):
         # replay draws come from their own stream, apart from the acting draws
-        return RegionPoints(self.env_info.resolution, self.params.n_samples, seed=self.seed + 1,
-                            agents=(self.agent,))
+        return RegionPoints(self.env_info.resolution, self.params.n_samples, seed=self.seed + 1, agents=(self.agent,))
 
     def acting_transform(self, bank):
         return RegionPoints(self.env_info.resolution, self.params.n_samples, seed=self.seed, agents=(self.agent,))
@@ -112,7 +114,9 @@ class SACCNNLearner(SACLearner):
         p = self.params
         self.encoder = TensorDictModule(
             BeliefEncoder(self.env_info.resolution, belief_dim=p.feature_dim, channels=p.encoder_channels),
-            in_keys=[(self.agent, "pixels")], out_keys=[(self.agent, "features")])
+            in_keys=[(self.agent, "pixels")],
+            out_keys=[(self.agent, "features")],
+        )
 
     def input_keys(self):
         keys = [(self.agent, "features"), (self.agent, "observation")]

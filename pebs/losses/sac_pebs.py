@@ -18,6 +18,7 @@ reaches the belief encoder: the image loss alone teaches the belief the contamin
 but nothing of the walls, and a policy that cannot see walls walks into them (offline, 3,000
 cloning updates on RLS: SR against rash 0.12 detached, 0.33 with the gradient in; docs/algorithms.md, what pebs_quick adds).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -49,9 +50,14 @@ class SACPEBSLearner(SACLearner):
 
     def build_inputs(self) -> None:
         agent, p = self.agent, self.params
-        self.belief = make_belief_module(agent, self.env_info.resolution, belief_dim=p.belief_dim,
-                                         n_points=p.n_points, channels=p.encoder_channels,
-                                         mask_free=p.belief_mask_free)
+        self.belief = make_belief_module(
+            agent,
+            self.env_info.resolution,
+            belief_dim=p.belief_dim,
+            n_points=p.n_points,
+            channels=p.encoder_channels,
+            mask_free=p.belief_mask_free,
+        )
         self.encoder = self.belief[0]  # pixels -> belief only, for acting
         self._stop_gradient = detached(agent, "belief")
         # the encoder as updates run it (compile_updates may compile it): a plain function, not a
@@ -120,8 +126,12 @@ class SACPEBSLearner(SACLearner):
         with torch.no_grad():
             self.belief(batch)
         path = Path(run_dir) / f"belief_{agent}.png"
-        belief_figure(batch[agent, "pixels"].cpu().numpy(), batch[agent, "belief_image"].cpu().numpy(), path,
-                      title=f"{agent}: rendered belief vs true region")
+        belief_figure(
+            batch[agent, "pixels"].cpu().numpy(),
+            batch[agent, "belief_image"].cpu().numpy(),
+            path,
+            title=f"{agent}: rendered belief vs true region",
+        )
         return [path]
 
 

@@ -20,6 +20,7 @@ Replay and update are ``sac_cnn_rnn``'s (slices of ``sequence_length`` decisions
 stored state with a burn-in); the belief loss, like the SAC losses, runs on the trained steps
 of each slice (a mid-episode slice's burn-in steps only warm the GRU up).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass

@@ -37,6 +37,7 @@ shorter at a trajectory's ends; the sampler marks each slice's last step).
    slice's first trained step (the next-state memory of the SAC target); the SAC losses
    (and an auxiliary loss, PEBS's belief loss) run on the trained steps.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -87,14 +88,18 @@ class RecurrentSACLearner(SACLearner):
         if p.rnn_hidden < 1:
             raise ValueError(f"{self.name}: rnn_hidden={p.rnn_hidden} must be at least 1.")
         if p.burn_in < 0 or p.sequence_length <= p.burn_in:
-            raise ValueError(f"{self.name}: sequence_length={p.sequence_length} must be longer than "
-                             f"burn_in={p.burn_in} (and burn_in at least 0); raise algo.sequence_length "
-                             f"or lower algo.burn_in.")
+            raise ValueError(
+                f"{self.name}: sequence_length={p.sequence_length} must be longer than "
+                f"burn_in={p.burn_in} (and burn_in at least 0); raise algo.sequence_length "
+                f"or lower algo.burn_in."
+            )
         episode = env_info.decisions_per_episode
         if p.sequence_length > episode:
-            raise ValueError(f"{self.name}: sequence_length={p.sequence_length} is longer than an episode "
-                             f"({episode} decisions: env.max_steps={env_info.max_steps} / env.action_repeat="
-                             f"{env_info.action_repeat}); set algo.sequence_length to at most {episode}.")
+            raise ValueError(
+                f"{self.name}: sequence_length={p.sequence_length} is longer than an episode "
+                f"({episode} decisions: env.max_steps={env_info.max_steps} / env.action_repeat="
+                f"{env_info.action_repeat}); set algo.sequence_length to at most {episode}."
+            )
         super().__init__(agents, env_info, seed=seed, acting_only=acting_only, **params)
 
     # ------------------------------------------------------------------ declared by subclasses
@@ -108,9 +113,12 @@ class RecurrentSACLearner(SACLearner):
         agent = self.agent
         keys, size = self.memory_input_keys()
         self.rnn_input = TensorDictModule(_Concat(), in_keys=keys, out_keys=[(agent, "rnn_input")])
-        self.gru = GRUModule(input_size=size, hidden_size=self.params.rnn_hidden,
-                             in_keys=[(agent, "rnn_input"), (agent, "recurrent_state")],
-                             out_keys=[(agent, "memory"), ("next", agent, "recurrent_state")])
+        self.gru = GRUModule(
+            input_size=size,
+            hidden_size=self.params.rnn_hidden,
+            in_keys=[(agent, "rnn_input"), (agent, "recurrent_state")],
+            out_keys=[(agent, "memory"), ("next", agent, "recurrent_state")],
+        )
 
     def input_keys(self):
         keys = [(self.agent, "memory"), (self.agent, "observation")]
@@ -138,8 +146,13 @@ class RecurrentSACLearner(SACLearner):
 
     def make_sampler(self) -> SliceSampler:
         # init_key=None: the stored "is_init" keeps meaning "an episode's first decision"
-        return SliceSampler(slice_len=self.params.sequence_length, traj_key=TRAJECTORY_KEY, strict_length=False,
-                            init_key=None, truncated_key=SLICE_END_KEY)
+        return SliceSampler(
+            slice_len=self.params.sequence_length,
+            traj_key=TRAJECTORY_KEY,
+            strict_length=False,
+            init_key=None,
+            truncated_key=SLICE_END_KEY,
+        )
 
     def replay_batch_size(self, requested: int) -> int:
         length = self.params.sequence_length
@@ -161,8 +174,10 @@ class RecurrentSACLearner(SACLearner):
         """``(agent, "memory")`` of the trained steps :meth:`prepare` returned, run again from
         their ``(agent, "rnn_input")`` (e.g. one with another graph, for the cloning loss)."""
         agent = self.agent
-        train.set((agent, "memory"), self._memory(train, train.get((agent, "sequence_start")),
-                                                  train.get((agent, "state_before"))))
+        train.set(
+            (agent, "memory"),
+            self._memory(train, train.get((agent, "sequence_start")), train.get((agent, "state_before"))),
+        )
         return train
 
     def prepare(self, batch: TensorDictBase) -> TensorDictBase:

@@ -84,9 +84,7 @@ class BeliefEncoder(nn.Module):
     ) -> None:
         super().__init__()
         if resolution < 32:  # the last layer's instance norm needs at least 2x2 pixels
-            raise ValueError(
-                f"BeliefEncoder needs resolution >= 32 (four stride-2 layers), got {resolution}."
-            )
+            raise ValueError(f"BeliefEncoder needs resolution >= 32 (four stride-2 layers), got {resolution}.")
         self.resolution = resolution
         self.in_channels = in_channels
         layers: list[nn.Module] = []
@@ -216,9 +214,7 @@ class GaussianSplatRenderer(nn.Module):
         return -torch.expm1(-self.density(points, weights))
 
 
-def belief_iou(
-    rendered: torch.Tensor, target: torch.Tensor, threshold: float = 0.5
-) -> torch.Tensor:
+def belief_iou(rendered: torch.Tensor, target: torch.Tensor, threshold: float = 0.5) -> torch.Tensor:
     """IoU of ``rendered > threshold`` against the boolean ``target`` mask, per image.
 
     rendered [.., R, R] float, target [.., R, R] (bool, or {0, 1} of any dtype) -> [..] float.
@@ -300,6 +296,7 @@ def make_belief_module(
     )
     if not mask_free:
         return TensorDictSequential(encoder, decoder, renderer)
-    mask = TensorDictModule(FreeSpaceMask(), in_keys=[(agent, "belief_image"), (agent, "pixels")],
-                            out_keys=[(agent, "belief_image")])
+    mask = TensorDictModule(
+        FreeSpaceMask(), in_keys=[(agent, "belief_image"), (agent, "pixels")], out_keys=[(agent, "belief_image")]
+    )
     return TensorDictSequential(encoder, decoder, renderer, mask)

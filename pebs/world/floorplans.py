@@ -77,6 +77,7 @@ Map set on disk (``DIR``, written by ``pebs-maps``)
 
 :func:`load_map_set` reads a map set back as ``[(name, polygon), ...]``.
 """
+
 from __future__ import annotations
 
 import json
@@ -198,7 +199,9 @@ def _read_yaml(path: Path, plan_path: Path) -> dict:
     return data
 
 
-def _meta_number(meta: dict, key: str, meta_path: Path, plan_path: Path, low: float, high: float, default=None) -> float:
+def _meta_number(
+    meta: dict, key: str, meta_path: Path, plan_path: Path, low: float, high: float, default=None
+) -> float:
     """``meta[key]`` as a float in ``(low, high]`` (``default`` when absent); raises :class:`FloorPlanError`."""
     value = meta.get(key, default)
     number = isinstance(value, (int, float)) and not isinstance(value, bool)
@@ -379,8 +382,7 @@ def _footprint(plan: FloorPlan, settings: ImportSettings) -> np.ndarray:
     if len(keep) > 1:
         sizes = ", ".join(_area_text(a, plan.metres_per_pixel) for a in sorted(enclosed[keep], reverse=True)[:4])
         reason = (
-            f"its free space has {len(keep)} separate components ({sizes}), "
-            "so it is discarded as not fully navigable"
+            f"its free space has {len(keep)} separate components ({sizes}), so it is discarded as not fully navigable"
         )
         raise FloorPlanError(plan.path, reason, f"{len(keep)} components")
     return labels == keep[0] + 1
@@ -569,9 +571,7 @@ def _raster_pieces(polygon: shapely.Polygon, resolution: int) -> int:
     return int(count)
 
 
-def _plan_record(
-    plan: FloorPlan, traced: TracedPlan, name: str, out_dir: Path, settings: ImportSettings
-) -> MapRecord:
+def _plan_record(plan: FloorPlan, traced: TracedPlan, name: str, out_dir: Path, settings: ImportSettings) -> MapRecord:
     """Normalise, check on the env's rasters, save ``out_dir/<name>.json``; raises :class:`FloorPlanError`."""
     polygon = normalize_polygon(traced.polygon, margin=settings.margin)
     for resolution in settings.check_resolutions:
@@ -758,8 +758,15 @@ def draw_contact_sheet(path, maps: Sequence[MapRecord], discarded: Sequence[Disc
         ax.set_axis_off()
     for ax, (kind, card) in zip(axes.ravel(), cards):
         if card.thumbnail is not None:
-            ax.imshow(card.thumbnail.pixels, cmap="gray", vmin=0, vmax=255, extent=card.thumbnail.extent,
-                      alpha=1.0 if kind == "map" else 0.4, interpolation="nearest")
+            ax.imshow(
+                card.thumbnail.pixels,
+                cmap="gray",
+                vmin=0,
+                vmax=255,
+                extent=card.thumbnail.extent,
+                alpha=1.0 if kind == "map" else 0.4,
+                interpolation="nearest",
+            )
         if kind == "map":
             x, y = card.plan_polygon.exterior.xy
             ax.plot(x, y, color="tab:red", linewidth=0.8)
@@ -799,6 +806,7 @@ def load_map_set(directory) -> list[tuple[str, shapely.Polygon]]:
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as err:
         raise InvalidMapSetError(f"map set {directory}: {INDEX_NAME} cannot be read as JSON ({err}); {fix}.") from None
     entries = index.get("maps") if isinstance(index, dict) else None
+
     def well_formed(entry) -> bool:
         return isinstance(entry, dict) and isinstance(entry.get("name"), str) and isinstance(entry.get("file"), str)
 

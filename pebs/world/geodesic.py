@@ -28,6 +28,7 @@ returned include that displacement, and the paths start and end at the points as
 so ``path_length(shortest_path(a, b)) == geodesic_distance(a, b)``; the error against the
 exact geodesic is at most ~1e-9 for points of W.
 """
+
 from __future__ import annotations
 
 from collections import deque
@@ -133,8 +134,14 @@ def _vertex_visibility(vertices, ids):
             ib = ids[b]
             s = _sees(
                 vertices,
-                vertices[ia, 0], vertices[ia, 1], _KIND_VERTEX, ia,
-                vertices[ib, 0], vertices[ib, 1], _KIND_VERTEX, ib,
+                vertices[ia, 0],
+                vertices[ia, 1],
+                _KIND_VERTEX,
+                ia,
+                vertices[ib, 0],
+                vertices[ib, 1],
+                _KIND_VERTEX,
+                ib,
             )
             out[a, b] = s
             out[b, a] = s
@@ -153,8 +160,15 @@ def _points_see_vertices(vertices, points, kinds, indices, ids):
         for m in range(g):
             iv = ids[m]
             out[k, m] = _sees(
-                vertices, px, py, kinds[k], indices[k],
-                vertices[iv, 0], vertices[iv, 1], _KIND_VERTEX, iv,
+                vertices,
+                px,
+                py,
+                kinds[k],
+                indices[k],
+                vertices[iv, 0],
+                vertices[iv, 1],
+                _KIND_VERTEX,
+                iv,
             )
     return out
 
@@ -166,8 +180,15 @@ def _point_sees_points(vertices, ax, ay, akind, aindex, points, kinds, indices):
     out = np.zeros(k_count, dtype=np.bool_)
     for k in range(k_count):
         out[k] = _sees(
-            vertices, ax, ay, akind, aindex,
-            points[k, 0], points[k, 1], kinds[k], indices[k],
+            vertices,
+            ax,
+            ay,
+            akind,
+            aindex,
+            points[k, 0],
+            points[k, 1],
+            kinds[k],
+            indices[k],
         )
     return out
 
@@ -223,9 +244,7 @@ def _ear_clip(vertices):
                 j = nxt[q]
                 while j != p:
                     x, y = vertices[j, 0], vertices[j, 1]
-                    same = (x == ax and y == ay) or (x == bx and y == by) or (
-                        x == cx and y == cy
-                    )
+                    same = (x == ax and y == ay) or (x == bx and y == by) or (x == cx and y == cy)
                     if not same:
                         o1 = (bx - ax) * (y - ay) - (by - ay) * (x - ax)
                         o2 = (cx - bx) * (y - by) - (cy - by) * (x - bx)
@@ -236,8 +255,12 @@ def _ear_clip(vertices):
                     j = nxt[j]
                 if ok:
                     l2 = (
-                        (bx - ax) ** 2 + (by - ay) ** 2 + (cx - bx) ** 2 + (cy - by) ** 2
-                        + (ax - cx) ** 2 + (ay - cy) ** 2
+                        (bx - ax) ** 2
+                        + (by - ay) ** 2
+                        + (cx - bx) ** 2
+                        + (cy - by) ** 2
+                        + (ax - cx) ** 2
+                        + (ay - cy) ** 2
                     )
                     quality = area2 / l2
                     if quality > best_q:
@@ -349,8 +372,14 @@ class DistanceField:
         prepared = points if isinstance(points, PreparedPoints) else PreparedPoints(p, points)
         snapped = prepared.snapped
         direct = _point_sees_points(
-            p.vertices, self.snapped[0], self.snapped[1], self.kind, self.index,
-            snapped, prepared.kinds, prepared.indices,
+            p.vertices,
+            self.snapped[0],
+            self.snapped[1],
+            self.kind,
+            self.index,
+            snapped,
+            prepared.kinds,
+            prepared.indices,
         )
         dist = np.where(direct, np.hypot(*(snapped - self.snapped).T), np.inf)
         last = np.full(snapped.shape[0], -1, dtype=np.int64)
@@ -503,9 +532,7 @@ class PolygonPaths:
             w = np.hypot(*(self.graph_points[i] - self.graph_points[j]).T)
             # Sparse input: a dense one would drop weights below 1e-8 as "no edge".
             graph = scipy.sparse.csr_matrix((w, (i, j)), shape=(g, g))
-            dist, pred = _csgraph_shortest_path(
-                graph, method="FW", directed=False, return_predecessors=True
-            )
+            dist, pred = _csgraph_shortest_path(graph, method="FW", directed=False, return_predecessors=True)
             self.graph_dist = dist
             self.graph_pred = pred
         else:
@@ -540,9 +567,9 @@ class PolygonPaths:
                     return None
                 ids[t, k] = i
         p = v[ids]
-        area2 = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (
-            p[:, 1, 1] - p[:, 0, 1]
-        ) * (p[:, 2, 0] - p[:, 0, 0])
+        area2 = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (
+            p[:, 2, 0] - p[:, 0, 0]
+        )
         flip = area2 < 0.0
         ids[flip] = ids[flip][:, ::-1]
         if np.any(area2 == 0.0):
@@ -623,9 +650,7 @@ class PolygonPaths:
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 2)
         chunk = 2048  # bounds the (chunk, T, 3, 2) temporaries
         if pts.shape[0] > chunk:
-            return np.concatenate(
-                [self.locate(pts[i : i + chunk]) for i in range(0, pts.shape[0], chunk)]
-            )
+            return np.concatenate([self.locate(pts[i : i + chunk]) for i in range(0, pts.shape[0], chunk)])
         tri = self.triangles
         rel = pts[:, None, None, :] - tri[None, :, :, :]  # (K, T, 3, 2)
         d = self._tri_edge_dir[None]
@@ -639,7 +664,8 @@ class PolygonPaths:
             r = rel[outside]  # (k, T, 3, 2)
             u = np.clip(
                 (r[..., 0] * d[..., 0] + r[..., 1] * d[..., 1]) / self._tri_edge_len[None] ** 2,
-                0.0, 1.0,
+                0.0,
+                1.0,
             )
             gap = np.hypot(r[..., 0] - u * d[..., 0], r[..., 1] - u * d[..., 1]).min(axis=2)
             out[outside] = np.argmin(gap, axis=1)
@@ -750,9 +776,7 @@ class PolygonPaths:
         """``(K,)`` bool: ``a`` ``(2,)`` sees each of ``points`` ``(K, 2)`` (boundary-safe)."""
         src, kinds, indices, _ = self._prepare(np.asarray(a, dtype=np.float64).reshape(1, 2))
         snapped, k2, i2, _ = self._prepare(points)
-        return _point_sees_points(
-            self.vertices, src[0, 0], src[0, 1], int(kinds[0]), int(indices[0]), snapped, k2, i2
-        )
+        return _point_sees_points(self.vertices, src[0, 0], src[0, 1], int(kinds[0]), int(indices[0]), snapped, k2, i2)
 
     point_along_path = staticmethod(point_along_path)
     path_length = staticmethod(path_length)

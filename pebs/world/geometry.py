@@ -13,6 +13,7 @@ The compiled kernels here (``numba.njit``) are the single implementation of each
 predicate; :func:`visibility_mask_reference` is a plain numpy float64 reference that the
 tests pin the fast raster kernels (``pebs.world.raster``) to.
 """
+
 from __future__ import annotations
 
 import numba
@@ -92,9 +93,7 @@ def _segments_cross_properly(ax, ay, bx, by, cx, cy, dx, dy):
     d2 = _orient(cx, cy, dx, dy, bx, by)
     d3 = _orient(ax, ay, bx, by, cx, cy)
     d4 = _orient(ax, ay, bx, by, dx, dy)
-    return ((d1 > 0.0 and d2 < 0.0) or (d1 < 0.0 and d2 > 0.0)) and (
-        (d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0)
-    )
+    return ((d1 > 0.0 and d2 < 0.0) or (d1 < 0.0 and d2 > 0.0)) and ((d3 > 0.0 and d4 < 0.0) or (d3 < 0.0 and d4 > 0.0))
 
 
 @numba.njit(cache=True)
@@ -109,9 +108,7 @@ def segment_in_polygon(vertices, ax, ay, bx, by):
     n = vertices.shape[0]
     for i in range(n):
         j = i + 1 if i + 1 < n else 0
-        if _segments_cross_properly(
-            ax, ay, bx, by, vertices[i, 0], vertices[i, 1], vertices[j, 0], vertices[j, 1]
-        ):
+        if _segments_cross_properly(ax, ay, bx, by, vertices[i, 0], vertices[i, 1], vertices[j, 0], vertices[j, 1]):
             return False
     # Between consecutive points where ab touches the boundary (its ends and the vertices
     # lying on it) the segment is wholly inside or wholly outside; a midpoint decides. This

@@ -5,6 +5,7 @@ Coordinates are unit-square units; ``vertices`` is a polygon's ``(V, 2)`` float6
 :func:`simulate_moves` replays it for candidate targets, so a scripted player or a controller
 knows exactly where a target point takes it.
 """
+
 from __future__ import annotations
 
 import numba
@@ -73,8 +74,7 @@ def as_sent(targets: np.ndarray) -> np.ndarray:
     return (action.astype(np.float64) + 1.0) * 0.5
 
 
-def simulate_moves(vertices: np.ndarray, position: np.ndarray, targets: np.ndarray,
-                   step_length: float) -> np.ndarray:
+def simulate_moves(vertices: np.ndarray, position: np.ndarray, targets: np.ndarray, step_length: float) -> np.ndarray:
     """Where the env's step (:func:`move_point`) takes a player at
     ``position`` ``(2,)`` for each target ``(K, 2)``: ``(K, 2)`` positions."""
     targets = np.ascontiguousarray(as_sent(np.asarray(targets).reshape(-1, 2)))

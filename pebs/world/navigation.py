@@ -8,6 +8,7 @@ Per polygon, the triangulation, dual tree and geodesic machinery
 (:class:`~pebs.world.geodesic.PolygonPaths`) are built once and kept in a bounded cache
 (:class:`PolygonCache`) shared by everything that plays on one polygon bank.
 """
+
 from __future__ import annotations
 
 import math
@@ -206,8 +207,9 @@ class PolygonCache:
 # --------------------------------------------------------------------------------------
 
 
-def heading_targets(position: np.ndarray, n_headings: int, radius: float,
-                    angles: np.ndarray | None = None) -> np.ndarray:
+def heading_targets(
+    position: np.ndarray, n_headings: int, radius: float, angles: np.ndarray | None = None
+) -> np.ndarray:
     """``(n, 2)`` points at ``radius`` around ``position``: ``n_headings`` evenly spaced
     headings, or the given ``angles`` (radians)."""
     if angles is None:
@@ -229,8 +231,14 @@ def _blocked(position: np.ndarray, targets: np.ndarray, ends: np.ndarray, step_l
     return np.hypot(*(ends - position).T) < wanted - 1e-9
 
 
-def geodesic_step(polygon: CachedPolygon, position: np.ndarray, goal: np.ndarray,
-                  step_length: float, n_headings: int = 32, stuck: bool = False) -> np.ndarray:
+def geodesic_step(
+    polygon: CachedPolygon,
+    position: np.ndarray,
+    goal: np.ndarray,
+    step_length: float,
+    n_headings: int = 32,
+    stuck: bool = False,
+) -> np.ndarray:
     """The target point that moves a player from ``position`` along the geodesic to ``goal``
     at full speed (all ``(2,)``, unit-square units).
 
@@ -258,12 +266,15 @@ def geodesic_step(polygon: CachedPolygon, position: np.ndarray, goal: np.ndarray
         return point_along_path(path, step_length)
     ideal = point_along_path(path, step_length)
     corner = path[1]
-    candidates = np.concatenate([
-        corner[None], ideal[None],
-        fan_targets(position, corner, step_length),
-        fan_targets(position, ideal, step_length),
-        heading_targets(position, n_headings, step_length),
-    ])
+    candidates = np.concatenate(
+        [
+            corner[None],
+            ideal[None],
+            fan_targets(position, corner, step_length),
+            fan_targets(position, ideal, step_length),
+            heading_targets(position, n_headings, step_length),
+        ]
+    )
     ends = simulate_moves(polygon.vertices, position, candidates, step_length)
     remaining = paths.geodesic_distances(goal, ends)
     blocked = _blocked(position, candidates, ends, step_length)
@@ -272,8 +283,14 @@ def geodesic_step(polygon: CachedPolygon, position: np.ndarray, goal: np.ndarray
     return candidates[int(np.argmin(remaining))]
 
 
-def reach_point(polygon: CachedPolygon, position: np.ndarray, point: np.ndarray, step_length: float,
-                n_headings: int = 32, via: np.ndarray | None = None) -> np.ndarray:
+def reach_point(
+    polygon: CachedPolygon,
+    position: np.ndarray,
+    point: np.ndarray,
+    step_length: float,
+    n_headings: int = 32,
+    via: np.ndarray | None = None,
+) -> np.ndarray:
     """The target that takes a player from ``position`` to ``point`` (within one step), or,
     when that straight step is blocked (a reflex corner in the way, or one the env's wall
     clearance stops short of), the candidate step (the points ``via`` ``(K, 2)``, headings
@@ -282,13 +299,15 @@ def reach_point(polygon: CachedPolygon, position: np.ndarray, point: np.ndarray,
     first = simulate_moves(polygon.vertices, position, point[None], step_length)[0]
     if np.hypot(*(first - point)) <= 1e-7:
         return np.asarray(point, dtype=np.float64).copy()
-    candidates = np.concatenate([
-        point[None],
-        np.zeros((0, 2)) if via is None else np.asarray(via, dtype=np.float64).reshape(-1, 2),
-        fan_targets(position, point, step_length),
-        heading_targets(position, n_headings, step_length),
-        heading_targets(position, n_headings, 0.5 * step_length),
-    ])
+    candidates = np.concatenate(
+        [
+            point[None],
+            np.zeros((0, 2)) if via is None else np.asarray(via, dtype=np.float64).reshape(-1, 2),
+            fan_targets(position, point, step_length),
+            heading_targets(position, n_headings, step_length),
+            heading_targets(position, n_headings, 0.5 * step_length),
+        ]
+    )
     ends = simulate_moves(polygon.vertices, position, candidates, step_length)
     gap = np.hypot(*(ends - point).T)
     blocked = _blocked(position, candidates, ends, step_length)

@@ -30,6 +30,7 @@ sides are concave chains; it also alternates with the orthogonal route when that
 failing (counts near the extremes: almost all vertices convex, or almost all reflex).
 Measured on this 2-core machine: n = 40 with r = 5..20 takes ~10 ms a polygon.
 """
+
 from __future__ import annotations
 
 import json
@@ -297,9 +298,7 @@ _DISK_TABLE = _build_disk_table()
 _NEIGHBOURS = ((1, 0), (1, 1), (0, 1), (-1, 1), (-1, 0), (-1, -1), (0, -1), (1, -1))
 
 
-def _grow_polyomino(
-    rng: np.random.Generator, target_reflex: int, max_side: int
-) -> tuple[np.ndarray, int]:
+def _grow_polyomino(rng: np.random.Generator, target_reflex: int, max_side: int) -> tuple[np.ndarray, int]:
     """Random simply connected polyomino with at most ``target_reflex`` reflex corners.
 
     Returns ``(cells, reflex)``: ``cells`` an ``(k, 2)`` int array of ``(x, y)`` cell
@@ -368,9 +367,7 @@ def _outline(cells: np.ndarray) -> np.ndarray:
     return ring[corner]
 
 
-def _orthogonal_base(
-    rng: np.random.Generator, target_reflex: int, width: float
-) -> tuple[np.ndarray, int]:
+def _orthogonal_base(rng: np.random.Generator, target_reflex: int, width: float) -> tuple[np.ndarray, int]:
     """Jittered, maybe rotated, normalised polyomino outline ``(V, 2)`` and its reflex count."""
     # Cap the grid so that an average cell spans at least ~3 corridor widths.
     max_side = int((1.0 - 2.0 * DEFAULT_MARGIN) / (3.0 * width))
@@ -393,9 +390,7 @@ def _orthogonal_base(
     return polygon_vertices(normalize_polygon(shapely.Polygon(vertices))), reflex
 
 
-def _edits_ok(
-    vertices: np.ndarray, new_edges: list[int], n_reflex: int, min_turn: float, width: float
-) -> bool:
+def _edits_ok(vertices: np.ndarray, new_edges: list[int], n_reflex: int, min_turn: float, width: float) -> bool:
     """Local checks after an edit: counts, turn margins, spike angle, new-edge clearance."""
     if np.count_nonzero(reflex_vertex_mask(vertices)) != n_reflex:
         return False
@@ -520,9 +515,7 @@ def _add_vertices(rng, vertices, add_reflex, add_convex, width) -> np.ndarray | 
                 if method == "chamfer":
                     done = _chamfer(rng, vertices, int(k), n_reflex, min_turn, width)
                 else:
-                    done = _edge_insert(
-                        rng, vertices, turns, int(k), sign, n_reflex, min_turn, width
-                    )
+                    done = _edge_insert(rng, vertices, turns, int(k), sign, n_reflex, min_turn, width)
                 if done is not None:
                     break
             if done is not None:
@@ -662,9 +655,7 @@ def random_polygon(
     )
 
 
-def polygon_pool(
-    n_vertices: int, n_reflex: int, seeds, resolution: int = 128
-) -> list[shapely.Polygon]:
+def polygon_pool(n_vertices: int, n_reflex: int, seeds, resolution: int = 128) -> list[shapely.Polygon]:
     """``[random_polygon(n_vertices, n_reflex, s, resolution) for s in seeds]``."""
     return [random_polygon(n_vertices, n_reflex, int(s), resolution) for s in seeds]
 
@@ -724,9 +715,7 @@ def _rings_from_geojson(path, obj) -> list[np.ndarray]:
     coords = obj.get("coordinates")
     if not isinstance(coords, list) or not coords:
         _fail(path, "the Polygon has no coordinates", "give its outer ring as [x, y] pairs")
-    return [
-        _ring_from_positions(path, ring, f"ring {k}", geojson=True) for k, ring in enumerate(coords)
-    ]
+    return [_ring_from_positions(path, ring, f"ring {k}", geojson=True) for k, ring in enumerate(coords)]
 
 
 def _rings_from_wkt(path, text: str) -> list[np.ndarray]:

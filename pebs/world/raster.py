@@ -16,6 +16,7 @@ masks, one per direction), which stops leaks through thin walls and across corne
 Square (8-neighbour) and cross (4-neighbour) steps alternate, starting with a square, to
 approximate a Euclidean step length.
 """
+
 from __future__ import annotations
 
 import numba
@@ -121,9 +122,7 @@ def passable_bits_kernel(vertices, free_bits, resolution):
                     continue
                 if (free_bits[i2, j2 >> 6] >> np.uint64(j2 & 63)) & np.uint64(1) == 0:
                     continue
-                if segment_in_polygon(
-                    vertices, (j + 0.5) * inv, (i + 0.5) * inv, (j2 + 0.5) * inv, (i2 + 0.5) * inv
-                ):
+                if segment_in_polygon(vertices, (j + 0.5) * inv, (i + 0.5) * inv, (j2 + 0.5) * inv, (i2 + 0.5) * inv):
                     out[d, i, j >> 6] |= np.uint64(1) << np.uint64(j & 63)
     return out
 
@@ -186,16 +185,30 @@ def _fill_convex(out, kinds, alphas, betas, spans, i0, i1, resolution, closed):
         a0, a1, a2 = alphas[0], alphas[1], alphas[2]
         b0, b1, b2 = betas[0], betas[1], betas[2]
         _fill_convex_w2(
-            out, spans, i0, i1, resolution, closed,
-            a0 if k0 == _LOWER else -1e30, b0 if k0 == _LOWER else 0.0,
-            a1 if k1 == _LOWER else -1e30, b1 if k1 == _LOWER else 0.0,
-            a2 if k2 == _LOWER else -1e30, b2 if k2 == _LOWER else 0.0,
-            a0 if k0 == _UPPER else 1e30, b0 if k0 == _UPPER else 0.0,
-            a1 if k1 == _UPPER else 1e30, b1 if k1 == _UPPER else 0.0,
-            a2 if k2 == _UPPER else 1e30, b2 if k2 == _UPPER else 0.0,
-            a0 if k0 == _ROW_ONLY else 1.0, b0 if k0 == _ROW_ONLY else 0.0,
-            a1 if k1 == _ROW_ONLY else 1.0, b1 if k1 == _ROW_ONLY else 0.0,
-            a2 if k2 == _ROW_ONLY else 1.0, b2 if k2 == _ROW_ONLY else 0.0,
+            out,
+            spans,
+            i0,
+            i1,
+            resolution,
+            closed,
+            a0 if k0 == _LOWER else -1e30,
+            b0 if k0 == _LOWER else 0.0,
+            a1 if k1 == _LOWER else -1e30,
+            b1 if k1 == _LOWER else 0.0,
+            a2 if k2 == _LOWER else -1e30,
+            b2 if k2 == _LOWER else 0.0,
+            a0 if k0 == _UPPER else 1e30,
+            b0 if k0 == _UPPER else 0.0,
+            a1 if k1 == _UPPER else 1e30,
+            b1 if k1 == _UPPER else 0.0,
+            a2 if k2 == _UPPER else 1e30,
+            b2 if k2 == _UPPER else 0.0,
+            a0 if k0 == _ROW_ONLY else 1.0,
+            b0 if k0 == _ROW_ONLY else 0.0,
+            a1 if k1 == _ROW_ONLY else 1.0,
+            b1 if k1 == _ROW_ONLY else 0.0,
+            a2 if k2 == _ROW_ONLY else 1.0,
+            b2 if k2 == _ROW_ONLY else 0.0,
         )
         return
     inv = 1.0 / resolution
@@ -232,8 +245,32 @@ def span_word(j0, j1):
 
 
 @numba.njit(cache=True, boundscheck=False, inline="always")
-def _fill_convex_w2(out, spans, i0, i1, resolution, closed, la0, lb0, la1, lb1, la2, lb2,
-                    ua0, ub0, ua1, ub1, ua2, ub2, ra0, rb0, ra1, rb1, ra2, rb2):
+def _fill_convex_w2(
+    out,
+    spans,
+    i0,
+    i1,
+    resolution,
+    closed,
+    la0,
+    lb0,
+    la1,
+    lb1,
+    la2,
+    lb2,
+    ua0,
+    ub0,
+    ua1,
+    ub1,
+    ua2,
+    ub2,
+    ra0,
+    rb0,
+    ra1,
+    rb1,
+    ra2,
+    rb2,
+):
     """:func:`_fill_convex` for ``(R, 2)`` masks, the constraints in fixed slots: x above
     ``la + lb * y``, x below ``ua + ub * y``, and ``ra + rb * y > 0`` (three of each).
 
@@ -336,8 +373,7 @@ def beyond_y_ranges(vertices):
 
 
 @numba.njit(cache=True)
-def _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
-                kinds, alphas, betas, spans):
+def _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas, spans):
     """OR into ``out`` (R, W) the pixel centres in the shadow of any edge facing (px, py):
     all of those in W, some of those outside (callers AND the mask with the free space).
 
@@ -373,8 +409,9 @@ def _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_l
 
 
 @numba.njit(cache=True)
-def _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
-                     kinds, alphas, betas, spans):
+def _or_window_halos(
+    vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px, kinds, alphas, betas, spans
+):
     """OR into ``out`` the pixel centres within ``halo_px`` of a window seen from (px, py).
 
     A window is where sight past a reflex vertex a continues into W, along the ray from a
@@ -441,16 +478,16 @@ def _or_hidden(vertices, beyond_y, px, py, row_lo, row_hi, y_lo, y_hi, halo_px, 
     """Rows row_lo..row_hi of ``out`` (R, W) <- shadows plus window halos of the viewer
     (exact on the free pixels); the other rows are left as they are."""
     resolution = out.shape[0]
-    out[row_lo:row_hi + 1, :] = 0
+    out[row_lo : row_hi + 1, :] = 0
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
     spans = np.empty((2, resolution + 8), dtype=np.uint64)
-    _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi,
-                kinds, alphas, betas, spans)
+    _or_shadows(vertices, beyond_y, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, kinds, alphas, betas, spans)
     if halo_px > 0.0:
-        _or_window_halos(vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px,
-                         kinds, alphas, betas, spans)
+        _or_window_halos(
+            vertices, px, py, out, row_lo, row_hi, resolution, y_lo, y_hi, halo_px, kinds, alphas, betas, spans
+        )
 
 
 @numba.njit(cache=True)
@@ -490,9 +527,22 @@ def visibility_bits(vertices, px, py, free_bits):
     kinds = np.empty(4, dtype=np.int64)
     alphas = np.empty(4)
     betas = np.empty(4)
-    _or_shadows(vertices, beyond_y_ranges(vertices), px, py, shadow, 0, resolution - 1, resolution,
-                vertices[:, 1].min(), vertices[:, 1].max(), kinds, alphas, betas,
-                np.empty((2, resolution + 8), dtype=np.uint64))
+    _or_shadows(
+        vertices,
+        beyond_y_ranges(vertices),
+        px,
+        py,
+        shadow,
+        0,
+        resolution - 1,
+        resolution,
+        vertices[:, 1].min(),
+        vertices[:, 1].max(),
+        kinds,
+        alphas,
+        betas,
+        np.empty((2, resolution + 8), dtype=np.uint64),
+    )
     return free_bits & ~shadow
 
 
@@ -663,13 +713,15 @@ def _grow_bits_generic(region, passable, n_steps, work, resolution):
         if square:
             for k in range(k0, kv):
                 new[k + n_w] |= ((reg[k] & p_ne[k]) << one) | ((reg[k] & p_nw[k]) >> one)  # NE, NW
-                new[k] |= (((reg[k + n_w] >> one) & p_ne[k])  # SW
-                           | ((reg[k + n_w] << one) & p_nw[k]))  # SE
+                new[k] |= (
+                    ((reg[k + n_w] >> one) & p_ne[k])  # SW
+                    | ((reg[k + n_w] << one) & p_nw[k])
+                )  # SE
         if n_w > 1:  # bits crossing word boundaries, towards +x (from word w-1) and -x
             for i in range(r0, r1 + 1):
                 for w in range(1, n_w):
                     k = i * n_w + w
-                    new[k] |= ((reg[k - 1] & p_e[k - 1]) >> top)  # E
+                    new[k] |= (reg[k - 1] & p_e[k - 1]) >> top  # E
                     new[k - 1] |= (reg[k] << top) & p_e[k - 1]  # W
                     if square and i < resolution - 1:
                         new[k + n_w] |= (reg[k - 1] & p_ne[k - 1]) >> top  # NE
@@ -688,8 +740,7 @@ def disk_rows(cy, radius_px, resolution):
     """First and last pixel row that a disk of ``radius_px`` pixels about y = ``cy`` can meet
     (clipped to the raster; empty when the first exceeds the last)."""
     ci = cy * resolution - 0.5
-    return (max(int(np.floor(ci - radius_px)), 0),
-            min(int(np.ceil(ci + radius_px)), resolution - 1))
+    return (max(int(np.floor(ci - radius_px)), 0), min(int(np.ceil(ci + radius_px)), resolution - 1))
 
 
 @numba.njit(cache=True, inline="always")
@@ -702,15 +753,13 @@ def disk_row_span(i, cx, cy, radius_px, resolution):
         return 0, -1
     half = np.sqrt(rem)
     cj = cx * resolution - 0.5
-    return (max(int(np.ceil(cj - half)), 0),
-            min(int(np.floor(cj + half)), resolution - 1))
+    return (max(int(np.ceil(cj - half)), 0), min(int(np.floor(cj + half)), resolution - 1))
 
 
 @numba.njit(cache=True, inline="always")
 def own_pixel(cx, cy, resolution):
     """(row, column) of the pixel holding the point (cx, cy), clipped to the raster."""
-    return (min(max(int(cy * resolution), 0), resolution - 1),
-            min(max(int(cx * resolution), 0), resolution - 1))
+    return (min(max(int(cy * resolution), 0), resolution - 1), min(max(int(cx * resolution), 0), resolution - 1))
 
 
 @numba.njit(cache=True)

@@ -1,5 +1,6 @@
 """Helpers shared by the scripted-player tests: hand-made banks, observations, the env's step,
 a player built from its config."""
+
 import hydra
 import numpy as np
 import shapely
@@ -14,10 +15,26 @@ from pebs.world.motion import move_point
 V = EnvConfig().step_length  # the env's default step length
 
 # a comb of five teeth; shortest paths run along walls between reflex corners on y = 0.3
-COMB = np.array([
-    (0.05, 0.05), (0.95, 0.05), (0.95, 0.9), (0.85, 0.9), (0.85, 0.3), (0.7, 0.3), (0.7, 0.8), (0.6, 0.8),
-    (0.6, 0.3), (0.45, 0.3), (0.45, 0.95), (0.35, 0.95), (0.35, 0.3), (0.2, 0.3), (0.2, 0.7), (0.05, 0.7),
-])
+COMB = np.array(
+    [
+        (0.05, 0.05),
+        (0.95, 0.05),
+        (0.95, 0.9),
+        (0.85, 0.9),
+        (0.85, 0.3),
+        (0.7, 0.3),
+        (0.7, 0.8),
+        (0.6, 0.8),
+        (0.6, 0.3),
+        (0.45, 0.3),
+        (0.45, 0.95),
+        (0.35, 0.95),
+        (0.35, 0.3),
+        (0.2, 0.3),
+        (0.2, 0.7),
+        (0.05, 0.7),
+    ]
+)
 
 
 def hand_bank(*polygons):
@@ -32,8 +49,14 @@ def observe(agent, own, visible, opponent, index, first):
     if visible:
         obs[0, 2] = 1.0
         obs[0, 3:5] = opponent
-    return TensorDict({(agent, "observation"): torch.from_numpy(obs),
-                       "polygon_index": torch.tensor([index]), "is_init": torch.tensor([[first]])}, batch_size=[1])
+    return TensorDict(
+        {
+            (agent, "observation"): torch.from_numpy(obs),
+            "polygon_index": torch.tensor([index]),
+            "is_init": torch.tensor([[first]]),
+        },
+        batch_size=[1],
+    )
 
 
 def env_move(vertices, position, action, step_length=V):

@@ -3,6 +3,7 @@
 Rollouts use the real env; scripted scenarios apply the env's own step rule
 (:func:`pebs.world.motion.move_point`) to the decoded float32 action.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -52,8 +53,12 @@ def play(env, pursuer, evader, steps):
 def test_static_evader_never_moves():
     env = small_env()
     config = env.base_env.config
-    log = play(env, make_player("pursuer", "random", env.base_env.bank, config, seed=1),
-               make_player("evader", "static", env.base_env.bank, config), 60)
+    log = play(
+        env,
+        make_player("pursuer", "random", env.base_env.bank, config, seed=1),
+        make_player("evader", "static", env.base_env.bank, config),
+        60,
+    )
     for obs, nxt, done in zip(log["obs"], log["next"], log["done"]):
         moved = np.hypot(*(nxt["evader"][:, 0:2] - obs["evader"][:, 0:2]).T)
         assert np.all(moved[~done] <= STILL)
@@ -63,8 +68,12 @@ def test_static_evader_never_moves():
 def test_rash_evader_does_not_move_while_hidden_and_flees_when_seen():
     env = small_env()
     config = env.base_env.config
-    log = play(env, make_player("pursuer", "rls", env.base_env.bank, config, seed=0),
-               make_player("evader", "rash", env.base_env.bank, config), config.max_steps)
+    log = play(
+        env,
+        make_player("pursuer", "rls", env.base_env.bank, config, seed=0),
+        make_player("evader", "rash", env.base_env.bank, config),
+        config.max_steps,
+    )
     fled = 0
     for obs, nxt in zip(log["obs"], log["next"]):
         moved = np.hypot(*(nxt["evader"][:, 0:2] - obs["evader"][:, 0:2]).T)

@@ -1,5 +1,6 @@
 """The planner pursuer (pebs.baselines.planner): its model of the region update is the env's,
 its scores are what the docstring says, it reads only its own information, and it plays."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -15,8 +16,13 @@ from pebs.world.raster import grow_bits, pack_bits, unpack_bits
 
 def _bank_rasters(bank, index):
     n = bank.n_vertices[index]
-    return (bank.vertices[index, :n], bank.beyond_y[index, :n], bank.free[index], bank.passable[index],
-            bank.y_range[index])
+    return (
+        bank.vertices[index, :n],
+        bank.beyond_y[index, :n],
+        bank.free[index],
+        bank.passable[index],
+        bank.y_range[index],
+    )
 
 
 def test_a_visit_is_the_envs_region_update_exactly():
@@ -66,10 +72,36 @@ def test_scores_are_the_value_per_move_of_each_viewpoint_without_lookahead():
     own = td["pursuer", "observation"][0, :2].double().numpy()
     distances = polygon.paths.geodesic_distances(own, views.points)
     v, n_grow, weight = config.step_length, growth_steps(config, bank.resolution), 0.3
-    scores = plan_scores(region, explored, views.masks, distances, views.distances, v, 0, len(views.points),
-                         passable, free, n_grow, weight, False)
-    first = plan_scores(region, explored, views.masks, distances, views.distances, v, 0, len(views.points),
-                        passable, free, n_grow, weight, True)
+    scores = plan_scores(
+        region,
+        explored,
+        views.masks,
+        distances,
+        views.distances,
+        v,
+        0,
+        len(views.points),
+        passable,
+        free,
+        n_grow,
+        weight,
+        False,
+    )
+    first = plan_scores(
+        region,
+        explored,
+        views.masks,
+        distances,
+        views.distances,
+        v,
+        0,
+        len(views.points),
+        passable,
+        free,
+        n_grow,
+        weight,
+        True,
+    )
     sees_fresh = np.array([unpack_bits(region & ~explored & m, bank.resolution).any() for m in views.masks])
     assert sees_fresh.any() and not sees_fresh.all()
     assert np.array_equal(first[sees_fresh], scores[sees_fresh]) and np.all(first[~sees_fresh] == -1.0)
@@ -118,7 +150,7 @@ def test_planner_reads_only_its_own_information():
     base = actions(td)
     other = td.clone()
     other["state"] = torch.rand_like(other["state"])
-    other["evader", "contaminated"] = torch.randint_like(other["evader", "contaminated"], -2**62, 2**62)
+    other["evader", "contaminated"] = torch.randint_like(other["evader", "contaminated"], -(2**62), 2**62)
     other["evader", "observation"] = torch.rand_like(other["evader", "observation"])
     other["evader", "pixels"] = 1 - other["evader", "pixels"]
     assert torch.equal(actions(other), base)
@@ -154,12 +186,15 @@ def test_planner_is_seeded():
     assert not np.array_equal(trajectory(0, 1.0), trajectory(1, 1.0))
 
 
-@pytest.mark.parametrize("params, message", [
-    ({"lookahead": -1}, "lookahead=-1 must be >= 0"),
-    ({"randomisation": 1.5}, r"randomisation=1.5 must lie in \[0, 1\]"),
-    ({"recontaminated_weight": -0.1}, r"recontaminated_weight=-0.1 must lie in \[0, 1\]"),
-    ({"beam": 0}, "beam=0 must be >= 1"),
-])
+@pytest.mark.parametrize(
+    "params, message",
+    [
+        ({"lookahead": -1}, "lookahead=-1 must be >= 0"),
+        ({"randomisation": 1.5}, r"randomisation=1.5 must lie in \[0, 1\]"),
+        ({"recontaminated_weight": -0.1}, r"recontaminated_weight=-0.1 must lie in \[0, 1\]"),
+        ({"beam": 0}, "beam=0 must be >= 1"),
+    ],
+)
 def test_bad_planner_parameters_are_one_sentence(params, message):
     env = small_env(transform=False)
     with pytest.raises(ValueError, match=f"^planner pursuer: {message}"):

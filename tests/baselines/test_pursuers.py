@@ -4,6 +4,7 @@ Dynamics in the scripted scenarios are the env's own step rule
 (:func:`pebs.world.motion.move_point`) applied to the decoded float32 action; geodesics
 come from :class:`pebs.world.geodesic.PolygonPaths` (tested in ``tests/envs``).
 """
+
 from __future__ import annotations
 
 import math
@@ -82,8 +83,9 @@ def test_rooted_tree_leaf_counts_match_the_dual_tree():
     for root in range(paths.n_triangles):
         tree = RootedTree.build(paths, root)
         np.testing.assert_array_equal(tree.leaf_counts, paths.subtree_leaf_counts(root))
-        assert tree.parent[root] == -1 and all(tree.parent[c] == t for t in range(paths.n_triangles)
-                                               for c in tree.children[t])
+        assert tree.parent[root] == -1 and all(
+            tree.parent[c] == t for t in range(paths.n_triangles) for c in tree.children[t]
+        )
 
 
 @pytest.mark.slow  # 8000 draws

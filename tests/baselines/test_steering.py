@@ -1,4 +1,5 @@
 """GeodesicSteering: a learned player's target point played as a waypoint (pebs.baselines.steering)."""
+
 import numpy as np
 import pytest
 import torch
@@ -57,9 +58,11 @@ def test_the_step_covers_the_envs_moves_per_step():
     polygon = PolygonCache.for_bank(bank).get(comb)
     steering = GeodesicSteering("pursuer", bank, EnvConfig(action_repeat=3))
     own, waypoint = np.array([0.12, 0.5]), np.array([0.4, 0.8])
-    np.testing.assert_allclose(steer(steering, own, waypoint, comb, True),
-                               2.0 * geodesic_step(polygon, own.astype(np.float32).astype(np.float64), waypoint,
-                                                   3 * V) - 1.0, atol=1e-6)
+    np.testing.assert_allclose(
+        steer(steering, own, waypoint, comb, True),
+        2.0 * geodesic_step(polygon, own.astype(np.float32).astype(np.float64), waypoint, 3 * V) - 1.0,
+        atol=1e-6,
+    )
 
 
 def test_an_unknown_steering_is_a_clear_error():

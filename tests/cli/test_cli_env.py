@@ -1,4 +1,5 @@
 """The command-line apps as a user types them (subprocesses, temporary run dirs)."""
+
 import json
 
 import pytest
@@ -7,8 +8,14 @@ pytestmark = pytest.mark.slow  # every test runs an app in a subprocess
 
 
 def test_demo_plays_the_committed_player_and_writes_its_page(tmp_path, run_cli):
-    out = run_cli("pebs-demo", f"hydra.run.dir={tmp_path}", "demo.games=2", "demo.pursuers=[learned,rls]",
-                  "demo.steps=5", cwd=tmp_path)
+    out = run_cli(
+        "pebs-demo",
+        f"hydra.run.dir={tmp_path}",
+        "demo.games=2",
+        "demo.pursuers=[learned,rls]",
+        "demo.steps=5",
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr
     lines = out.stdout.splitlines()
     for name, gif in (("PEBS", "pebs.gif"), ("RLS", "rls.gif")):  # a line per pursuer: SR, CT, its file
@@ -16,8 +23,11 @@ def test_demo_plays_the_committed_player_and_writes_its_page(tmp_path, run_cli):
         assert "unseen polygons: SR" in line and "Gibson maps: SR" in line and str(tmp_path / gif) in line
     rows = json.loads((tmp_path / "demo.json").read_text())["rows"]
     assert [(r["pursuer"], r["setting"], r["episodes"]) for r in rows] == [
-        ("learned", "unseen polygons", 2), ("learned", "Gibson maps", 2),
-        ("rls", "unseen polygons", 2), ("rls", "Gibson maps", 2)]
+        ("learned", "unseen polygons", 2),
+        ("learned", "Gibson maps", 2),
+        ("rls", "unseen polygons", 2),
+        ("rls", "Gibson maps", 2),
+    ]
     import imageio.v2 as imageio
 
     pebs_frames, rls_frames = (imageio.mimread(tmp_path / name) for name in ("pebs.gif", "rls.gif"))
@@ -29,17 +39,31 @@ def test_demo_plays_the_committed_player_and_writes_its_page(tmp_path, run_cli):
 
 
 def test_demo_without_its_committed_player_names_the_command_that_makes_it(tmp_path, run_cli):
-    out = run_cli("pebs-demo", f"hydra.run.dir={tmp_path}", "demo.player=results/none/players/sac_pebs_seed0",
-                  cwd=tmp_path)
+    out = run_cli(
+        "pebs-demo", f"hydra.run.dir={tmp_path}", "demo.player=results/none/players/sac_pebs_seed0", cwd=tmp_path
+    )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
-    assert "results/none/players/sac_pebs_seed0" in out.stderr and "pebs-export runs/train/sac_pebs_seed0 --out results/quick/players/sac_pebs_seed0" in out.stderr
+    assert (
+        "results/none/players/sac_pebs_seed0" in out.stderr
+        and "pebs-export runs/train/sac_pebs_seed0 --out results/quick/players/sac_pebs_seed0" in out.stderr
+    )
 
 
 def test_bench_prints_json_last(tmp_path, run_cli):
-    out = run_cli("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_size=4", "env.pool_size=2",
-                  "env.resolution=64", "bench.steps=3", "bench.warmup=1", "bench.repeats=3",
-                  "bench.naive_env_steps=8", "bench.turns=2", cwd=tmp_path)
+    out = run_cli(
+        "pebs-bench",
+        f"hydra.run.dir={tmp_path}",
+        "env.batch_size=4",
+        "env.pool_size=2",
+        "env.resolution=64",
+        "bench.steps=3",
+        "bench.warmup=1",
+        "bench.repeats=3",
+        "bench.naive_env_steps=8",
+        "bench.turns=2",
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["turns"] == 2
@@ -53,10 +77,23 @@ def test_bench_prints_json_last(tmp_path, run_cli):
 
 
 def test_bench_player_times_a_scripted_pursuer_beside_rls(tmp_path, run_cli):
-    out = run_cli("pebs-bench", f"hydra.run.dir={tmp_path}", "bench.target=player", "player=planner",
-                  "+player_params.lookahead=0", "bench.player_batch=4", "env.pool_size=2", "env.n_vertices=16",
-                  "env.n_reflex=4", "env.resolution=64", "bench.steps=4", "bench.warmup=1", "bench.repeats=2",
-                  "bench.turns=2", cwd=tmp_path)
+    out = run_cli(
+        "pebs-bench",
+        f"hydra.run.dir={tmp_path}",
+        "bench.target=player",
+        "player=planner",
+        "+player_params.lookahead=0",
+        "bench.player_batch=4",
+        "env.pool_size=2",
+        "env.n_vertices=16",
+        "env.n_reflex=4",
+        "env.resolution=64",
+        "bench.steps=4",
+        "bench.warmup=1",
+        "bench.repeats=2",
+        "bench.turns=2",
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr
     result = json.loads(out.stdout.strip().splitlines()[-1])
     assert result["player"] == "planner" and result["baseline"] == "rls" and result["batch_size"] == 4
@@ -68,8 +105,15 @@ def test_bench_player_times_a_scripted_pursuer_beside_rls(tmp_path, run_cli):
 
 
 def test_bench_turns_below_one_is_a_one_line_error(tmp_path, run_cli):
-    out = run_cli("pebs-bench", f"hydra.run.dir={tmp_path}", "env.batch_size=4", "env.pool_size=2",
-                  "env.resolution=64", "bench.turns=0", cwd=tmp_path)
+    out = run_cli(
+        "pebs-bench",
+        f"hydra.run.dir={tmp_path}",
+        "env.batch_size=4",
+        "env.pool_size=2",
+        "env.resolution=64",
+        "bench.turns=0",
+        cwd=tmp_path,
+    )
     assert out.returncode != 0
     assert "bench.turns=0" in out.stderr and "Traceback" not in out.stderr
 

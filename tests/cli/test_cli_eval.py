@@ -1,4 +1,5 @@
 """pebs-eval as a user types it: bad names and values, determinism, one W&B run per job."""
+
 import json
 
 import pytest
@@ -25,9 +26,17 @@ def test_non_positive_episodes_is_a_clear_error(tmp_path, run_cli):
 def test_same_seed_same_numbers(tmp_path, run_cli):
     results = []
     for k in range(2):
-        out = run_cli("pebs-eval", "pursuer=random", "evader=static", "eval.episodes=6", "env.batch_size=3",
-                      "eval.progress=false", f"eval.out={tmp_path}/r{k}.json", f"hydra.run.dir={tmp_path}/{k}",
-                      cwd=tmp_path)
+        out = run_cli(
+            "pebs-eval",
+            "pursuer=random",
+            "evader=static",
+            "eval.episodes=6",
+            "env.batch_size=3",
+            "eval.progress=false",
+            f"eval.out={tmp_path}/r{k}.json",
+            f"hydra.run.dir={tmp_path}/{k}",
+            cwd=tmp_path,
+        )
         assert out.returncode == 0, out.stderr
         results.append(json.loads((tmp_path / f"r{k}.json").read_text()))
     assert results[0]["episodes_detail"] == results[1]["episodes_detail"]
@@ -42,8 +51,9 @@ def test_each_job_gets_its_own_wandb_run(tmp_path):
 
     ids = []
     for job in range(2):
-        cfg = OmegaConf.create({"eval": {"wandb": True, "wandb_project": "pebs-test", "wandb_mode": "offline"},
-                                "job": job})
+        cfg = OmegaConf.create(
+            {"eval": {"wandb": True, "wandb_project": "pebs-test", "wandb_mode": "offline"}, "job": job}
+        )
         with wandb_run(cfg, tmp_path, f"job{job}") as active:
             active.log({"metric": job})
             ids.append(active.id)
@@ -54,8 +64,9 @@ def test_each_job_gets_its_own_wandb_run(tmp_path):
 
 @pytest.mark.slow  # an app in a subprocess
 def test_missing_checkpoint_is_one_sentence(tmp_path, run_cli):
-    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path}/nope", f"hydra.run.dir={tmp_path}",
-                  cwd=tmp_path)
+    out = run_cli(
+        "pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path}/nope", f"hydra.run.dir={tmp_path}", cwd=tmp_path
+    )
     assert out.returncode == 2
     assert out.stderr.strip().startswith("error: checkpoint") and "nope" in out.stderr
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
@@ -63,9 +74,20 @@ def test_missing_checkpoint_is_one_sentence(tmp_path, run_cli):
 
 @pytest.mark.slow  # an app in a subprocess
 def test_a_seed_sweep_pools_each_match_up_beside_the_papers_numbers(tmp_path, run_cli):
-    out = run_cli("pebs-eval", "-m", "pursuer=rls", "evader=static", "eval.seed=0,1", "eval.episodes=3",
-                  "env.batch_size=3", "env.pool_size=3", "eval.progress=false", "eval.paper_table=I",
-                  f"hydra.sweep.dir={tmp_path}/sweep", cwd=tmp_path)
+    out = run_cli(
+        "pebs-eval",
+        "-m",
+        "pursuer=rls",
+        "evader=static",
+        "eval.seed=0,1",
+        "eval.episodes=3",
+        "env.batch_size=3",
+        "env.pool_size=3",
+        "eval.progress=false",
+        "eval.paper_table=I",
+        f"hydra.sweep.dir={tmp_path}/sweep",
+        cwd=tmp_path,
+    )
     assert out.returncode == 0, out.stderr
     pooled = json.loads((tmp_path / "sweep" / "pooled.json").read_text())
     assert len(pooled) == 1 and pooled[0]["episodes"] == 6 and pooled[0]["seeds"] == [0, 1]
@@ -81,19 +103,37 @@ def test_a_seed_sweep_pools_each_match_up_beside_the_papers_numbers(tmp_path, ru
 def test_unknown_paper_table_is_one_sentence(tmp_path, run_cli):
     out = run_cli("pebs-eval", "eval.paper_table=V", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2
-    assert out.stderr.strip() == "error: eval.paper_table='V' is not a table of the paper; use one of I, II, III, IV or null."
+    assert (
+        out.stderr.strip()
+        == "error: eval.paper_table='V' is not a table of the paper; use one of I, II, III, IV or null."
+    )
 
 
 def _job(directory, overrides, seed, train_seed, setup, captured):
     """A finished pebs-eval job dir: its overrides and an eval.json of one learned pursuer."""
     (directory / ".hydra").mkdir(parents=True)
     (directory / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
-    episodes = [{"episode": k, "polygon": f"test/{k}", "captured": bool(c), "steps": 75 if c else 150,
-                 "capture_time": 0.5 if c else 1.0} for k, c in enumerate(captured)]
-    result = {"seed": seed, "episodes_detail": episodes, "pursuer": "learned", "evader": "rash",
-              "full_visibility": False,
-              "players": {"pursuer": {"algo": "sac_pebs", "label": "sac_pebs@run", "train_seed": train_seed,
-                                      "training": setup}, "evader": {"name": "rash", "label": "rash"}}}
+    episodes = [
+        {
+            "episode": k,
+            "polygon": f"test/{k}",
+            "captured": bool(c),
+            "steps": 75 if c else 150,
+            "capture_time": 0.5 if c else 1.0,
+        }
+        for k, c in enumerate(captured)
+    ]
+    result = {
+        "seed": seed,
+        "episodes_detail": episodes,
+        "pursuer": "learned",
+        "evader": "rash",
+        "full_visibility": False,
+        "players": {
+            "pursuer": {"algo": "sac_pebs", "label": "sac_pebs@run", "train_seed": train_seed, "training": setup},
+            "evader": {"name": "rash", "label": "rash"},
+        },
+    }
     (directory / "eval.json").write_text(json.dumps(result))
 
 
@@ -102,13 +142,21 @@ def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path
 
     from pebs.cli.eval import MultirunSummary
     from pebs.runs import training_setup
+
     runs = {}
     for name, seed, weight in (("a_seed0", 0, 1.0), ("a_seed1", 1, 1.0), ("b_seed0", 0, 0.5)):
         (tmp_path / name / ".hydra").mkdir(parents=True)
-        config = {"algo": {"name": "sac_pebs", "imitation_weight": weight}, "resume": seed == 1,
-                  "train": {"seed": seed, "epochs": 200, "progress": seed == 0,
-                            "play_action_repeat": None if seed == 0 else 1,
-                            "play_steering": "straight" if seed == 0 else "geodesic"}}
+        config = {
+            "algo": {"name": "sac_pebs", "imitation_weight": weight},
+            "resume": seed == 1,
+            "train": {
+                "seed": seed,
+                "epochs": 200,
+                "progress": seed == 0,
+                "play_action_repeat": None if seed == 0 else 1,
+                "play_steering": "straight" if seed == 0 else "geodesic",
+            },
+        }
         OmegaConf.save(OmegaConf.create(config), tmp_path / name / ".hydra" / "config.yaml")
         runs[name] = training_setup(tmp_path / name)
     assert runs["a_seed0"][0] == 0 and runs["a_seed1"][0] == 1
@@ -120,8 +168,14 @@ def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path
     sweep = tmp_path / "sweep"
     outcomes = {"a_seed0": [1, 1, 0, 0], "a_seed1": [1, 0, 0, 0], "b_seed0": [1, 1, 1, 1]}
     for k, name in enumerate(outcomes):
-        _job(sweep / f"{k}_learned_vs_rash", ["pursuer=learned", f"pursuer.checkpoint=runs/{name}", "evader=rash"],
-             7, runs[name][0], runs[name][1], outcomes[name])
+        _job(
+            sweep / f"{k}_learned_vs_rash",
+            ["pursuer=learned", f"pursuer.checkpoint=runs/{name}", "evader=rash"],
+            7,
+            runs[name][0],
+            runs[name][1],
+            outcomes[name],
+        )
     config = OmegaConf.create({"hydra": {"sweep": {"dir": str(sweep)}}, "eval": {"paper_table": None}})
     (sweep / "0_learned_vs_rash" / "row.md").write_text("| a |\n")
     MultirunSummary().on_multirun_end(config)

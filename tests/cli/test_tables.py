@@ -1,5 +1,6 @@
 """pebs-tables end to end at the smoke scale (Table III: every method, RLS, the paper's
 columns), idempotent re-runs, bad input, and pebs-report checked in a headless browser."""
+
 import csv
 import json
 import shutil
@@ -7,16 +8,32 @@ import subprocess
 
 import pytest
 
-METHODS = ["sac_mlp", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "maddpg", "sac_pebs",
-           "sac_pebs_two_step"]
+METHODS = [
+    "sac_mlp",
+    "sac_mlp_lidar",
+    "sac_mlp_sampling",
+    "sac_cnn",
+    "sac_cnn_rnn",
+    "maddpg",
+    "sac_pebs",
+    "sac_pebs_two_step",
+]
 TABLE_TIMEOUT_S = 900  # seconds a smoke table may take (it trains every method)
 
 
 @pytest.fixture(scope="module")
 def table_run(tmp_path_factory, run_cli):
     directory = tmp_path_factory.mktemp("tables") / "III_smoke"
-    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
-                  f"results={directory.parent / 'results'}", cwd=directory.parent, timeout=TABLE_TIMEOUT_S)
+    out = run_cli(
+        "pebs-tables",
+        "table=III",
+        "scale=smoke",
+        "launcher=basic",
+        f"hydra.run.dir={directory}",
+        f"results={directory.parent / 'results'}",
+        cwd=directory.parent,
+        timeout=TABLE_TIMEOUT_S,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     return directory, out
 
@@ -51,8 +68,12 @@ def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_ru
     manifest = json.loads((results / "manifest.json").read_text())
     assert manifest["command"].startswith("pebs-tables table=III scale=smoke")
     training = manifest["trainings"]["sac_pebs_seed0"]
-    assert training["command"] == "pebs-train experiment=smoke train.epochs=1 train.eval_every=0 algo=sac_pebs " \
-                                  "train.seed=0" and training["wall_s"] > 0 and training["train_commit"]
+    assert (
+        training["command"]
+        == "pebs-train experiment=smoke train.epochs=1 train.eval_every=0 algo=sac_pebs train.seed=0"
+        and training["wall_s"] > 0
+        and training["train_commit"]
+    )
     evaluation = manifest["evaluations"]["III__sac_pebs__vs__rash__seed0"]
     assert evaluation["eval_commit"] and evaluation["train_commits"]["pursuer"] == training["train_commit"]
     assert evaluation["wall_s"] > 0 and evaluation["episodes"] == 4
@@ -68,8 +89,16 @@ def test_a_fresh_run_dir_takes_the_published_work_and_trains_nothing(table_run, 
     evaluations, so the same command in a new run dir retrains and re-evaluates nothing."""
     directory, _ = table_run
     fresh = tmp_path / "III_smoke"
-    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={fresh}",
-                  f"results={directory.parent / 'results'}", cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
+    out = run_cli(
+        "pebs-tables",
+        "table=III",
+        "scale=smoke",
+        "launcher=basic",
+        f"hydra.run.dir={fresh}",
+        f"results={directory.parent / 'results'}",
+        cwd=tmp_path,
+        timeout=TABLE_TIMEOUT_S,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert "launching" not in out.stdout and not (fresh / "train").exists()
     assert all(f"{m}_seed0: taken from" in out.stdout for m in METHODS)
@@ -81,8 +110,15 @@ def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_
     directory, _ = table_run
     broken = directory / "eval" / "III__sac_mlp__vs__rash__seed0" / "eval.json"
     broken.write_text('{"episodes": 4')
-    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=basic", f"hydra.run.dir={directory}",
-                  cwd=directory.parent, timeout=TABLE_TIMEOUT_S)
+    out = run_cli(
+        "pebs-tables",
+        "table=III",
+        "scale=smoke",
+        "launcher=basic",
+        f"hydra.run.dir={directory}",
+        cwd=directory.parent,
+        timeout=TABLE_TIMEOUT_S,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     assert all(f"train {m}_seed0: found finished, skipped" in out.stdout for m in METHODS)
     assert "eval: launching 1 job(s) (basic): III__sac_mlp__vs__rash__seed0" in out.stdout
@@ -101,8 +137,16 @@ def test_a_failed_job_does_not_stop_the_others_and_is_named(table_run, tmp_path,
         weights.write(b"altered")  # its sha256 no longer matches: the evaluation refuses it
     for name in (failing, other):
         (copy / "eval" / name / "eval.json").unlink()
-    out = run_cli("pebs-tables", "table=III", "scale=smoke", "launcher=joblib", "phases=[eval]",
-                  f"hydra.run.dir={copy}", cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
+    out = run_cli(
+        "pebs-tables",
+        "table=III",
+        "scale=smoke",
+        "launcher=joblib",
+        "phases=[eval]",
+        f"hydra.run.dir={copy}",
+        cwd=tmp_path,
+        timeout=TABLE_TIMEOUT_S,
+    )
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert f"1 eval job(s) of {copy} failed ({failing}); the others ran." in out.stderr
     assert json.loads((copy / "eval" / other / "eval.json").read_text())["episodes"] > 0
@@ -110,15 +154,23 @@ def test_a_failed_job_does_not_stop_the_others_and_is_named(table_run, tmp_path,
 
 
 @pytest.mark.slow  # an app in a subprocess
-@pytest.mark.parametrize("args, message", [
-    (["table=V"], "error: unknown table 'V'; known tables: I, II, III, IV, crossplay, or all for every one."),
-    (["phases=[train,test]", "table=III", "scale=smoke", "methods=[sac_mlp]"],
-     "error: phases=['train', 'test']: test is not a phase; use a subset of ['train', 'eval'] ([] writes the "
-     "tables from what is finished)."),
-    (["scale=huge"], "error: unknown scale 'huge'; known scales: smoke, quick, paper."),
-    (["table=IV", "map_set=nowhere"], "error: Table IV plays on the imported Gibson maps, but nowhere holds no map "
-                                      "set; run `pebs-maps source=gibson out=nowhere` first (or set map_set=DIR)."),
-])
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["table=V"], "error: unknown table 'V'; known tables: I, II, III, IV, crossplay, or all for every one."),
+        (
+            ["phases=[train,test]", "table=III", "scale=smoke", "methods=[sac_mlp]"],
+            "error: phases=['train', 'test']: test is not a phase; use a subset of ['train', 'eval'] ([] writes the "
+            "tables from what is finished).",
+        ),
+        (["scale=huge"], "error: unknown scale 'huge'; known scales: smoke, quick, paper."),
+        (
+            ["table=IV", "map_set=nowhere"],
+            "error: Table IV plays on the imported Gibson maps, but nowhere holds no map "
+            "set; run `pebs-maps source=gibson out=nowhere` first (or set map_set=DIR).",
+        ),
+    ],
+)
 def test_bad_input_is_one_sentence(args, message, tmp_path, run_cli):
     out = run_cli("pebs-tables", *args, f"hydra.run.dir={tmp_path}", cwd=tmp_path, timeout=120)
     assert out.returncode == 2 and "Traceback" not in out.stderr
@@ -133,8 +185,12 @@ def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
         pytest.skip("chromium is not installed (scripts/setup.sh installs it where it may: apt-get as root)")
-    dom = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom",
-                          (tmp_path / "report.html").as_uri()], capture_output=True, text=True, timeout=120).stdout
+    dom = subprocess.run(
+        [browser, "--headless", "--no-sandbox", "--disable-gpu", "--dump-dom", (tmp_path / "report.html").as_uri()],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    ).stdout
     loaded = dom.split('data-images-loaded="', 1)[1].split('"', 1)[0]
     ok, total = map(int, loaded.split("/"))
     assert total >= 4 and ok == total  # learning curves, strips, GIFs, belief figures: every one decoded
@@ -154,8 +210,16 @@ def test_the_runner_submits_its_jobs_through_submitit(tmp_path, run_cli):
     """The path a Slurm user takes (launcher=submitit_slurm), on submitit's local executor:
     every job pickled, submitted and logged apart, and the table filled."""
     directory = tmp_path / "III_smoke"
-    out = run_cli("pebs-tables", "table=III", "scale=smoke", "methods=[sac_mlp]", "launcher=submitit_local",
-                  f"hydra.run.dir={directory}", cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
+    out = run_cli(
+        "pebs-tables",
+        "table=III",
+        "scale=smoke",
+        "methods=[sac_mlp]",
+        "launcher=submitit_local",
+        f"hydra.run.dir={directory}",
+        cwd=tmp_path,
+        timeout=TABLE_TIMEOUT_S,
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     rows = list(csv.DictReader((directory / "table_III.csv").open()))
     assert [r["pursuer"] for r in rows] == ["rls", "planner", "sac_mlp"] and all(r["SR mean"] for r in rows)

@@ -1,4 +1,5 @@
 """Helpers shared by the PettingZoo and Gymnasium tests: a small game and the committed player."""
+
 import warnings
 from pathlib import Path
 

@@ -1,4 +1,5 @@
 """The batched env: specs, rules of SPEC §2, the contaminated-region invariant of §3."""
+
 import numpy as np
 import pytest
 import shapely
@@ -85,7 +86,7 @@ def hidden_opponent_always_near_contaminated(env, steps, generator):
             rows = np.clip((opponent[:, 1] * r).astype(int), 0, r - 1)
             cols = np.clip((opponent[:, 0] * r).astype(int), 0, r - 1)
             for b in np.nonzero(~visible)[0]:
-                block = region[b, max(rows[b] - 1, 0):rows[b] + 2, max(cols[b] - 1, 0):cols[b] + 2]
+                block = region[b, max(rows[b] - 1, 0) : rows[b] + 2, max(cols[b] - 1, 0) : cols[b] + 2]
                 assert block.any(), f"hidden {AGENTS[1 - k]} is over a pixel from {agent}'s region"
                 checks += 1
             # the region never leaves the free space, and the image channel is the region
@@ -151,11 +152,13 @@ def test_capture_rule_and_rewards():
         k = AGENTS.index(agent)
         td[agent, "action"] = torch.from_numpy(base._positions[:, k] * 2 - 1).float()
     out = env.step(td)["next"]
-    expected = np.array([
-        np.linalg.norm(p[b] - e[b]) <= 0.3
-        and geometry.line_of_sight(base.bank.polygon_vertices(base._polygon_index[b]), *p[b], *e[b])
-        for b in range(64)
-    ])
+    expected = np.array(
+        [
+            np.linalg.norm(p[b] - e[b]) <= 0.3
+            and geometry.line_of_sight(base.bank.polygon_vertices(base._polygon_index[b]), *p[b], *e[b])
+            for b in range(64)
+        ]
+    )
     assert expected.any() and not expected.all()
     assert (out["terminated"].squeeze(-1).numpy() == expected).all()
     reward = out["pursuer", "reward"].squeeze(-1).numpy()
@@ -295,8 +298,10 @@ def test_action_repeat_is_k_moves_with_the_same_target():
                 for name in ("_positions", "_contaminated", "_sight", "_steps"):
                     getattr(plain.base_env, name)[frozen] = saved[name][frozen]
             live &= ~nxt_p["done"].squeeze(-1)
-            saved = {name: getattr(plain.base_env, name).copy()
-                     for name in ("_positions", "_contaminated", "_sight", "_steps")}
+            saved = {
+                name: getattr(plain.base_env, name).copy()
+                for name in ("_positions", "_contaminated", "_sight", "_steps")
+            }
             td_p = nxt_p
         nxt_r = repeated.step(td_r)["next"]
         for name in ("_positions", "_contaminated", "_sight", "_steps"):

@@ -1,6 +1,7 @@
 """The Gymnasium views (pebs.envs.gymnasium): Gymnasium's own env checker on both registered
 ids (one against the committed learned player), the step's Python types, seeded episodes
 that repeat, the default opponents and the refusals."""
+
 import warnings
 
 import gymnasium
@@ -69,8 +70,10 @@ def test_bad_arguments_are_refused_in_one_sentence():
     known = r"\(greedy, planner, random, rls\)"
     with pytest.raises(ValueError, match=rf"pursuer 'lion' is neither a scripted pursuer {known}"):
         gymnasium.make(EVADER_ID, opponent="lion", **SMALL_GAME)
-    with pytest.raises(ValueError, match="render_mode='ansi' is not a render mode"), \
-            pytest.warns(UserWarning, match="not in the possible render_modes"):  # gymnasium.make's own warning
+    with (
+        pytest.raises(ValueError, match="render_mode='ansi' is not a render mode"),
+        pytest.warns(UserWarning, match="not in the possible render_modes"),
+    ):  # gymnasium.make's own warning
         gymnasium.make(EVADER_ID, render_mode="ansi", **SMALL_GAME)
     with pytest.raises(ValueError, match=r"unknown env config keys \['n_reflexes'\]; valid keys"):
         gymnasium.make(PURSUER_ID, n_reflexes=5)

@@ -1,4 +1,5 @@
 """The baselines' inputs from the compact state: exact lidar ranges, points sampled in C."""
+
 import math
 
 import numpy as np
@@ -137,9 +138,14 @@ def test_a_revealed_disk_is_where_the_points_fall():
 def test_transforms_fill_a_stored_batch_root_and_next():
     env = make_env(batch_size=4, pool_size=2, resolution=64, n_vertices=20, n_reflex=5, seed=0)
     td = env.rand_step(env.reset())
-    stored = td.select("polygon_index", ("pursuer", "observation"), ("pursuer", "contaminated"),
-                       ("next", "polygon_index"), ("next", "pursuer", "observation"),
-                       ("next", "pursuer", "contaminated"))
+    stored = td.select(
+        "polygon_index",
+        ("pursuer", "observation"),
+        ("pursuer", "contaminated"),
+        ("next", "polygon_index"),
+        ("next", "pursuer", "observation"),
+        ("next", "pursuer", "contaminated"),
+    )
     LidarRanges(env.base_env.bank, 16, agents=("pursuer",))(stored)
     RegionPoints(64, 8, seed=0, agents=("pursuer",))(stored)
     assert stored["pursuer", "lidar"].shape == (4, 16) and stored["next", "pursuer", "lidar"].shape == (4, 16)
@@ -147,5 +153,6 @@ def test_transforms_fill_a_stored_batch_root_and_next():
     own = stored["pursuer", "observation"][:, :2].double().numpy()
     for b in range(4):
         polygon = env.base_env.bank.polygons[int(stored["polygon_index"][b])]
-        np.testing.assert_allclose(stored["pursuer", "lidar"][b].numpy(), lidar_ranges(polygon, own[b:b + 1], 16)[0],
-                                   rtol=1e-6)
+        np.testing.assert_allclose(
+            stored["pursuer", "lidar"][b].numpy(), lidar_ranges(polygon, own[b : b + 1], 16)[0], rtol=1e-6
+        )

@@ -1,5 +1,6 @@
 """The PettingZoo view (pebs.envs.pettingzoo): PettingZoo's own API and seed tests, the game's
 rules as seen through it, its render modes, its players and its refusals."""
+
 import math
 import runpy
 import sys
@@ -70,7 +71,8 @@ def test_a_game_follows_the_rules_of_the_torchrl_env(game):
         assert np.allclose(state[:4], base.positions.reshape(-1), atol=1e-6) and state[4] == pytest.approx(steps / 10)
         live = list(env.agents)
         observations, rewards, terminations, truncations, infos = env.step(
-            {agent: env.action_space(agent).sample() for agent in live})
+            {agent: env.action_space(agent).sample() for agent in live}
+        )
         steps += 1
         assert set(rewards) == set(terminations) == set(truncations) == set(observations) == set(live)
         assert all(type(r) is float for r in rewards.values()) and rewards["pursuer"] == -rewards["evader"]

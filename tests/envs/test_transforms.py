@@ -1,4 +1,5 @@
 """The image transform: channels, the numba/torch backends pinned together, replay rendering."""
+
 import numpy as np
 import pytest
 import torch
@@ -44,8 +45,9 @@ def test_torch_backend_equals_numba_backend():
     for agent in AGENTS:
         flat = data.reshape(-1)
         fast = flat[agent, "pixels"]
-        slow = render_images_torch(free[flat["polygon_index"]], flat[agent, "contaminated"],
-                                   flat[agent, "observation"][:, :2], 2.0, 128)
+        slow = render_images_torch(
+            free[flat["polygon_index"]], flat[agent, "contaminated"], flat[agent, "observation"][:, :2], 2.0, 128
+        )
         assert torch.equal(fast, slow)
 
 
@@ -53,8 +55,7 @@ def test_replay_buffer_stores_compact_state_and_renders_at_sample_time():
     env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=6)
     data = rollout(env, 10).reshape(-1)
     compact = data.exclude(*[(a, "pixels") for a in AGENTS], *[("next", a, "pixels") for a in AGENTS])
-    buffer = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=16,
-                          transform=BeliefImages(env.base_env.bank))
+    buffer = ReplayBuffer(storage=LazyTensorStorage(100), batch_size=16, transform=BeliefImages(env.base_env.bank))
     buffer.extend(compact)
     per_transition = sum(v.element_size() * v[0].numel() for v in compact.values(True, True))
     assert per_transition < 8 * 1024  # kilobytes, not two pairs of 3 x R x R images
@@ -104,8 +105,9 @@ def test_image_env_with_an_appended_transform_takes_torchrl_path_and_agrees():
     fast = make_env(**_SHORT_GAMES)
     fast.append_transform(StepCounter())
     assert not fast._only_images()
-    generic = TransformedEnv(make_env(transform=False, **_SHORT_GAMES),
-                             Compose(BeliefImages(fast.base_env.bank), StepCounter()))
+    generic = TransformedEnv(
+        make_env(transform=False, **_SHORT_GAMES), Compose(BeliefImages(fast.base_env.bank), StepCounter())
+    )
     _assert_same_rollouts(fast, generic)
 
 
@@ -158,7 +160,7 @@ def test_numba_render_equals_torch_render_for_any_position_and_radius():
         n = 40
         index = torch.from_numpy(rng.integers(0, len(bank.polygons), size=n))
         words = bank.free.shape[-1]
-        region = torch.from_numpy(rng.integers(-2**63, 2**63 - 1, size=(n, resolution, words), dtype=np.int64))
+        region = torch.from_numpy(rng.integers(-(2**63), 2**63 - 1, size=(n, resolution, words), dtype=np.int64))
         positions = torch.from_numpy(rng.uniform(-0.03, 1.03, size=(n, 2)))
         positions[:4] = torch.tensor([[0.0, 0.0], [1.0, 1.0], [0.999, 0.001], [0.5, 0.5]], dtype=torch.float64)
         for radius in (0.0, 2.0, 3.7):

@@ -147,8 +147,13 @@ def test_relative_actor_is_centred_on_the_own_position():
     from tensordict import TensorDict
     from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-    actor = make_actor("pursuer", [("pursuer", "belief"), ("pursuer", "observation")], in_features=8 + 5,
-                       hidden=16, relative_to_self=True)
+    actor = make_actor(
+        "pursuer",
+        [("pursuer", "belief"), ("pursuer", "observation")],
+        in_features=8 + 5,
+        hidden=16,
+        relative_to_self=True,
+    )
     last = actor.module[0].module.mlp[-1]
     torch.nn.init.zeros_(last.weight)
     torch.nn.init.zeros_(last.bias)

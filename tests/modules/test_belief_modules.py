@@ -60,8 +60,11 @@ def test_encoder_equals_an_nchw_instance_norm_reference():
     encoder = BeliefEncoder(64, belief_dim=16, channels=8)
     layers = []
     for k in range(4):
-        layers += [torch.nn.Conv2d(3 if k == 0 else 8, 8, 4, stride=2, padding=1),
-                   torch.nn.InstanceNorm2d(8, affine=True), torch.nn.ReLU()]
+        layers += [
+            torch.nn.Conv2d(3 if k == 0 else 8, 8, 4, stride=2, padding=1),
+            torch.nn.InstanceNorm2d(8, affine=True),
+            torch.nn.ReLU(),
+        ]
     reference = torch.nn.ModuleDict({"conv": torch.nn.Sequential(*layers), "head": torch.nn.Linear(8 * 4 * 4, 16)})
     reference.load_state_dict(encoder.state_dict())  # strict: the same keys
     with torch.no_grad():  # a trained-looking affine part, not the ones / zeros it starts with
@@ -160,13 +163,9 @@ def test_separable_renderer_equals_dense_reference(resolution, sigma_px):
     renderer = GaussianSplatRenderer(resolution, sigma_px=sigma_px)
     points = torch.rand(3, 2, 5, 2, dtype=torch.float64)
     weights = torch.rand(3, 2, 5, dtype=torch.float64) * 2
-    torch.testing.assert_close(
-        renderer(points, weights), _dense_render(renderer, points, weights), rtol=0, atol=1e-13
-    )
+    torch.testing.assert_close(renderer(points, weights), _dense_render(renderer, points, weights), rtol=0, atol=1e-13)
     # no weights means all weights 1
-    torch.testing.assert_close(
-        renderer(points), renderer(points, torch.ones(3, 2, 5, dtype=torch.float64))
-    )
+    torch.testing.assert_close(renderer(points), renderer(points, torch.ones(3, 2, 5, dtype=torch.float64)))
 
 
 def test_renderer_output_stays_in_unit_interval():

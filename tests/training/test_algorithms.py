@@ -1,6 +1,7 @@
 """Every registered algorithm through the learner seam: a few smoke epochs, the resume round
 trip, and pebs-eval loading it without ``algo=`` or ``env.resolution=``. A new algorithm is
 tested by being registered."""
+
 import json
 from dataclasses import fields
 from functools import partial
@@ -32,8 +33,16 @@ def test_every_conf_algo_file_is_a_registered_algorithm():
 
 
 # small encoders keep the test fast; each applies to the algorithms that have the key
-SMALL = {"encoder_channels": 8, "feature_dim": 16, "belief_dim": 16, "n_rays": 8, "n_samples": 8, "rnn_hidden": 16,
-         "sequence_length": 8, "burn_in": 2}
+SMALL = {
+    "encoder_channels": 8,
+    "feature_dim": 16,
+    "belief_dim": 16,
+    "n_rays": 8,
+    "n_samples": 8,
+    "rnn_hidden": 16,
+    "sequence_length": 8,
+    "burn_in": 2,
+}
 
 
 def small(name):
@@ -62,8 +71,16 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path, confi
     fresh.close()
     # the learned player rebuilds it from the checkpoint alone (pebs-eval's path: no algo=; the
     # CLI's resolution from the checkpoint is tested in test_trainer) and plays
-    env = make_env(batch_size=2, pool_size=2, resolution=64, n_vertices=20, n_reflex=5, split="test",
-                   polygon_order="sequential", max_steps=20)
+    env = make_env(
+        batch_size=2,
+        pool_size=2,
+        resolution=64,
+        n_vertices=20,
+        n_reflex=5,
+        split="test",
+        polygon_order="sequential",
+        max_steps=20,
+    )
     player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
     assert player.learner.name == name and player.label == f"{name}@{run_dir} (epoch 2)"
     trained = trainer.sides["pursuer"].state_dict()
@@ -77,8 +94,9 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path, confi
 
 @pytest.mark.slow  # a training
 def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path, config):
-    cfg = config("pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8",
-                 "+pursuer.params.feature_dim=16")
+    cfg = config(
+        "pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8", "+pursuer.params.feature_dim=16"
+    )
     trainer = run_training(cfg, tmp_path)
     pursuer, evader = trainer.sides["pursuer"], trainer.sides["evader"]
     assert (pursuer.name, evader.name) == ("sac_cnn", "sac_mlp_lidar")
@@ -93,14 +111,17 @@ def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path, c
 @pytest.mark.slow  # a training
 def test_a_frozen_side_is_saved_with_the_run(tmp_path, config):
     first = run_training(config("algo=sac_mlp"), tmp_path / "first")
-    second = run_training(config("algo=sac_mlp", f"evader.checkpoint={tmp_path / 'first'}", "evader.frozen=true"),
-                          tmp_path / "second")
+    second = run_training(
+        config("algo=sac_mlp", f"evader.checkpoint={tmp_path / 'first'}", "evader.frozen=true"), tmp_path / "second"
+    )
     assert sorted(second.learners) == ["pursuer"] and sorted(second.sides) == ["evader", "pursuer"]
-    meta = json.loads(sorted((tmp_path / "second" / "checkpoints").glob("epoch*/manifest.json"))[-1]
-                      .read_text())["metadata"]
+    meta = json.loads(sorted((tmp_path / "second" / "checkpoints").glob("epoch*/manifest.json"))[-1].read_text())[
+        "metadata"
+    ]
     assert meta["players"]["evader"]["frozen"] is True and meta["agents"] == ["pursuer"]
-    for (key, a), (_, b) in zip(first.sides["evader"].state_dict().items(),
-                                second.sides["evader"].state_dict().items()):
+    for (key, a), (_, b) in zip(
+        first.sides["evader"].state_dict().items(), second.sides["evader"].state_dict().items()
+    ):
         assert torch.equal(a, b), key
 
 
@@ -123,24 +144,37 @@ def test_algorithm_trains_with_full_visibility(name, tmp_path, config):
 def test_unknown_algorithm_on_a_side_lists_the_registered_ones(tmp_path, run_cli):
     out = run_cli("pebs-train", "experiment=smoke", "pursuer.algo=sac_foo", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert out.stderr.strip() == ("error: unknown algorithm 'sac_foo'; registered algorithms: "
-                                  f"{', '.join(sorted(ALGORITHMS))}.")
+    assert out.stderr.strip() == (
+        f"error: unknown algorithm 'sac_foo'; registered algorithms: {', '.join(sorted(ALGORITHMS))}."
+    )
     group = run_cli("pebs-train", "algo=sac_foo", f"hydra.run.dir={tmp_path}", cwd=tmp_path)
     assert group.returncode != 0 and "sac_mlp_lidar" in group.stderr and "Traceback" not in group.stderr
 
 
 @pytest.mark.slow  # an app in a subprocess
 def test_an_algorithm_on_a_scripted_side_is_an_error_naming_the_side(tmp_path, run_cli):
-    out = run_cli("pebs-train", "experiment=smoke", "pursuer=rls", "pursuer.algo=sac_cnn",
-                  f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    out = run_cli(
+        "pebs-train",
+        "experiment=smoke",
+        "pursuer=rls",
+        "pursuer.algo=sac_cnn",
+        f"hydra.run.dir={tmp_path}",
+        cwd=tmp_path,
+    )
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert "pursuer.algo" in out.stderr
 
 
 @pytest.mark.slow  # an app in a subprocess
 def test_unknown_parameter_of_a_side_is_one_sentence(tmp_path, run_cli):
-    out = run_cli("pebs-train", "experiment=smoke", "pursuer.algo=sac_mlp", "+pursuer.params.n_rays=8",
-                  f"hydra.run.dir={tmp_path}", cwd=tmp_path)
+    out = run_cli(
+        "pebs-train",
+        "experiment=smoke",
+        "pursuer.algo=sac_mlp",
+        "+pursuer.params.n_rays=8",
+        f"hydra.run.dir={tmp_path}",
+        cwd=tmp_path,
+    )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.startswith("error: unknown parameter(s) n_rays for algorithm 'sac_mlp'; valid parameters: ")
 
@@ -150,16 +184,32 @@ def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path, config, ru
     trainer = run_training(config("algo=sac_mlp"), tmp_path / "run")
     manifest = sorted((tmp_path / "run" / "checkpoints").glob("epoch*/manifest.json"))[-1]
     # a resolution the user set that the checkpoint contradicts names both
-    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={tmp_path / 'run'}", "env.resolution=128",
-                  f"hydra.run.dir={tmp_path / 'eval0'}", cwd=tmp_path)
+    out = run_cli(
+        "pebs-eval",
+        "pursuer=learned",
+        f"pursuer.checkpoint={tmp_path / 'run'}",
+        "env.resolution=128",
+        f"hydra.run.dir={tmp_path / 'eval0'}",
+        cwd=tmp_path,
+    )
     assert out.returncode == 2 and out.stderr.strip() == (
         f"error: env.resolution=128 but the pursuer checkpoint '{manifest.parent}' was trained at resolution 64; "
-        "drop env.resolution or set it to 64.")
+        "drop env.resolution or set it to 64."
+    )
     # a checkpoint written before the learner seam (one algo for every side) still loads
     data = json.loads(manifest.read_text())
     new_format = data["metadata"]
-    old = dict(data, metadata={"algo": new_format["players"]["pursuer"]["algo"], "resolution": 64,
-                               "agents": ["evader", "pursuer"], "epoch": 2, "env_steps": 128, "action_repeat": 1})
+    old = dict(
+        data,
+        metadata={
+            "algo": new_format["players"]["pursuer"]["algo"],
+            "resolution": 64,
+            "agents": ["evader", "pursuer"],
+            "epoch": 2,
+            "env_steps": 128,
+            "action_repeat": 1,
+        },
+    )
     manifest.write_text(json.dumps(old))
     learner, meta = learner_from_checkpoint(manifest.parent, "pursuer")
     assert learner.name == "sac_mlp" and meta["env"] == {"resolution": 64, "action_repeat": 1}
@@ -170,8 +220,14 @@ def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path, config, ru
     data["metadata"]["players"]["pursuer"]["algo"]["name"] = "sac_gone"
     data["metadata"]["players"]["pursuer"]["algo"]["_target_"] = "nowhere.Gone"
     manifest.write_text(json.dumps(data))
-    out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={manifest.parent}", "eval.episodes=2",
-                  "env.pool_size=2",
-                  f"hydra.run.dir={tmp_path / 'eval'}", cwd=tmp_path)
+    out = run_cli(
+        "pebs-eval",
+        "pursuer=learned",
+        f"pursuer.checkpoint={manifest.parent}",
+        "eval.episodes=2",
+        "env.pool_size=2",
+        f"hydra.run.dir={tmp_path / 'eval'}",
+        cwd=tmp_path,
+    )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.startswith("error: algorithm 'sac_gone': cannot import its class 'nowhere.Gone'")

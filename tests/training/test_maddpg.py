@@ -1,6 +1,7 @@
 """maddpg: centralised critics that read the true state and the opponent's action,
 decentralised actors that read neither, noise only while collecting, and an evaluation
 player built without critics."""
+
 from functools import partial
 
 import pytest
@@ -73,8 +74,9 @@ def test_noise_explores_while_collecting_anneals_and_is_off_in_the_policy():
 @pytest.fixture(scope="module")
 def config(smoke_config):
     """The quiet smoke preset for 2 epochs of a small maddpg, then the test's overrides."""
-    return partial(smoke_config, "train.epochs=2", "algo=maddpg", "algo.encoder_channels=8", "algo.feature_dim=16",
-                   quiet=True)
+    return partial(
+        smoke_config, "train.epochs=2", "algo=maddpg", "algo.encoder_channels=8", "algo.feature_dim=16", quiet=True
+    )
 
 
 @pytest.mark.slow  # a training
@@ -92,8 +94,10 @@ def test_evaluation_builds_the_actors_alone(tmp_path, config):
 
 @pytest.mark.slow  # an app in a subprocess
 def test_maddpg_with_one_learned_side_says_it_trains_both(tmp_path, run_cli):
-    out = run_cli("pebs-train", "experiment=smoke", "algo=maddpg", "pursuer=rls", f"hydra.run.dir={tmp_path}",
-                  cwd=tmp_path)
+    out = run_cli(
+        "pebs-train", "experiment=smoke", "algo=maddpg", "pursuer=rls", f"hydra.run.dir={tmp_path}", cwd=tmp_path
+    )
     assert out.returncode != 0 and "Traceback" not in out.stderr
-    assert out.stderr.strip() == ("error: algorithm 'maddpg' trains both players; set pursuer=learned and "
-                                  "evader=learned, both with maddpg.")
+    assert out.stderr.strip() == (
+        "error: algorithm 'maddpg' trains both players; set pursuer=learned and evader=learned, both with maddpg."
+    )

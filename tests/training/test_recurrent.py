@@ -1,6 +1,7 @@
 """sac_cnn_rnn: slices within one episode, a hidden state that resets at is_init in collection
 and in pebs-eval, memory of the past (not of the future), and replay memory equal to the
 memory the policy acted with."""
+
 from functools import partial
 
 import pytest
@@ -17,8 +18,14 @@ from pebs.losses.sac_recurrent import SLICE_END_KEY, TRAJECTORY_KEY
 from pebs.players import add_player_transforms
 from pebs.trainer import Trainer, run_training
 
-SMALL = ["algo=sac_cnn_rnn", "algo.encoder_channels=8", "algo.feature_dim=16", "algo.rnn_hidden=16",
-         "algo.sequence_length=6", "algo.burn_in=2"]
+SMALL = [
+    "algo=sac_cnn_rnn",
+    "algo.encoder_channels=8",
+    "algo.feature_dim=16",
+    "algo.rnn_hidden=16",
+    "algo.sequence_length=6",
+    "algo.burn_in=2",
+]
 
 
 @pytest.fixture(scope="module")
@@ -28,8 +35,18 @@ def config(smoke_config):
 
 
 def learner(**params):
-    cfg = algorithm_config("sac_cnn_rnn", overrides={"encoder_channels": 8, "feature_dim": 16, "rnn_hidden": 16,
-                                                     "hidden": 32, "sequence_length": 6, "burn_in": 2, **params})
+    cfg = algorithm_config(
+        "sac_cnn_rnn",
+        overrides={
+            "encoder_channels": 8,
+            "feature_dim": 16,
+            "rnn_hidden": 16,
+            "hidden": 32,
+            "sequence_length": 6,
+            "burn_in": 2,
+            **params,
+        },
+    )
     torch.manual_seed(0)
     return make_learner(cfg, ("pursuer",), EnvInfo(resolution=64, max_steps=20))
 
@@ -100,8 +117,15 @@ def _act(policy, pixels, observation, agent="pursuer"):
     actions, memories, states = [], [], []
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         for t in range(pixels.shape[0]):
-            td = TensorDict({(agent, "pixels"): pixels[t:t + 1], (agent, "observation"): observation[t:t + 1],
-                             (agent, "recurrent_state"): state, "is_init": torch.tensor([[t == 0]])}, batch_size=[1])
+            td = TensorDict(
+                {
+                    (agent, "pixels"): pixels[t : t + 1],
+                    (agent, "observation"): observation[t : t + 1],
+                    (agent, "recurrent_state"): state,
+                    "is_init": torch.tensor([[t == 0]]),
+                },
+                batch_size=[1],
+            )
             td = policy(td)
             states.append(state[0])
             state = td["next", agent, "recurrent_state"]
@@ -132,12 +156,18 @@ def test_replay_memory_equals_the_memory_the_policy_acted_with():
         steps = slice(offset, offset + n - 1)
         nxt = slice(offset + 1, offset + n)
         length = n - 1
-        batch = TensorDict({
-            (agent, "pixels"): pixels[steps], (agent, "observation"): observation[steps],
-            (agent, "recurrent_state"): states[steps], "is_init": torch.tensor([[episode_start]] + [[False]] * (length - 1)),
-            SLICE_END_KEY: torch.tensor([[False]] * (length - 1) + [[True]]),
-            ("next", agent, "pixels"): pixels[nxt], ("next", agent, "observation"): observation[nxt],
-        }, batch_size=[length])
+        batch = TensorDict(
+            {
+                (agent, "pixels"): pixels[steps],
+                (agent, "observation"): observation[steps],
+                (agent, "recurrent_state"): states[steps],
+                "is_init": torch.tensor([[episode_start]] + [[False]] * (length - 1)),
+                SLICE_END_KEY: torch.tensor([[False]] * (length - 1) + [[True]]),
+                ("next", agent, "pixels"): pixels[nxt],
+                ("next", agent, "observation"): observation[nxt],
+            },
+            batch_size=[length],
+        )
         with torch.no_grad():
             train = rnn.prepare(batch)
         trained = slice(offset, offset + length) if episode_start else slice(offset + 2, offset + length)  # burn-in 2
@@ -150,8 +180,16 @@ def test_replay_memory_equals_the_memory_the_policy_acted_with():
 @pytest.mark.slow  # a training
 def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_path, config):
     run_training(config("train.epochs=2"), tmp_path / "run")
-    env = make_env(batch_size=3, pool_size=3, resolution=64, n_vertices=20, n_reflex=5, split="test",
-                   polygon_order="sequential", max_steps=20)
+    env = make_env(
+        batch_size=3,
+        pool_size=3,
+        resolution=64,
+        n_vertices=20,
+        n_reflex=5,
+        split="test",
+        polygon_order="sequential",
+        max_steps=20,
+    )
     player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(tmp_path / "run"))
     evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
     add_player_transforms(env, player, evader)
@@ -170,8 +208,9 @@ def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_pa
         if k not in starts:
             assert bool((state.abs().sum((-1, -2)) > 0).all())
     # a player that holds each decision for 3 moves steps its memory once a decision, as in training
-    holding = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(tmp_path / "run"),
-                            action_repeat=3)
+    holding = LearnedPlayer(
+        "pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(tmp_path / "run"), action_repeat=3
+    )
     seen.clear()
 
     def spy_holding(td):
@@ -187,16 +226,33 @@ def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_pa
 
 @pytest.mark.slow  # an app in a subprocess
 def test_bad_sequence_lengths_are_one_sentence(tmp_path, run_cli):
-    short = run_cli("pebs-train", "experiment=smoke", "algo=sac_cnn_rnn", "algo.sequence_length=4", "algo.burn_in=4",
-                    f"hydra.run.dir={tmp_path / 'a'}", cwd=tmp_path)
+    short = run_cli(
+        "pebs-train",
+        "experiment=smoke",
+        "algo=sac_cnn_rnn",
+        "algo.sequence_length=4",
+        "algo.burn_in=4",
+        f"hydra.run.dir={tmp_path / 'a'}",
+        cwd=tmp_path,
+    )
     assert short.returncode != 0 and "Traceback" not in short.stderr
-    assert short.stderr.strip() == ("error: sac_cnn_rnn: sequence_length=4 must be longer than burn_in=4 (and burn_in "
-                                    "at least 0); raise algo.sequence_length or lower algo.burn_in.")
-    long = run_cli("pebs-train", "experiment=smoke", "algo=sac_cnn_rnn", "algo.sequence_length=32",
-                   f"hydra.run.dir={tmp_path / 'b'}", cwd=tmp_path)
+    assert short.stderr.strip() == (
+        "error: sac_cnn_rnn: sequence_length=4 must be longer than burn_in=4 (and burn_in "
+        "at least 0); raise algo.sequence_length or lower algo.burn_in."
+    )
+    long = run_cli(
+        "pebs-train",
+        "experiment=smoke",
+        "algo=sac_cnn_rnn",
+        "algo.sequence_length=32",
+        f"hydra.run.dir={tmp_path / 'b'}",
+        cwd=tmp_path,
+    )
     assert long.returncode != 0 and "Traceback" not in long.stderr
-    assert long.stderr.strip() == ("error: sac_cnn_rnn: sequence_length=32 is longer than an episode (20 decisions: "
-                                   "env.max_steps=20 / env.action_repeat=1); set algo.sequence_length to at most 20.")
+    assert long.stderr.strip() == (
+        "error: sac_cnn_rnn: sequence_length=32 is longer than an episode (20 decisions: "
+        "env.max_steps=20 / env.action_repeat=1); set algo.sequence_length to at most 20."
+    )
 
 
 def test_a_batch_of_slices_shorter_than_the_burn_in_still_trains():
@@ -205,12 +261,17 @@ def test_a_batch_of_slices_shorter_than_the_burn_in_still_trains():
     rnn = learner()
     pixels, observation = _trajectory(4)
     agent = "pursuer"
-    batch = TensorDict({
-        (agent, "pixels"): pixels[:4], (agent, "observation"): observation[:4],
-        (agent, "recurrent_state"): torch.rand(4, 1, 16), "is_init": torch.zeros(4, 1, dtype=torch.bool),
-        SLICE_END_KEY: torch.tensor([[False], [True], [False], [True]]),  # two slices of 2 < burn-in 2 + 1
-        ("next", agent, "pixels"): pixels[1:5], ("next", agent, "observation"): observation[1:5],
-    }, batch_size=[4])
+    batch = TensorDict(
+        {
+            (agent, "pixels"): pixels[:4],
+            (agent, "observation"): observation[:4],
+            (agent, "recurrent_state"): torch.rand(4, 1, 16),
+            "is_init": torch.zeros(4, 1, dtype=torch.bool),
+            SLICE_END_KEY: torch.tensor([[False], [True], [False], [True]]),  # two slices of 2 < burn-in 2 + 1
+            ("next", agent, "pixels"): pixels[1:5],
+            ("next", agent, "observation"): observation[1:5],
+        },
+        batch_size=[4],
+    )
     train = rnn.prepare(batch)
     assert train.shape[0] == 4 and bool(torch.isfinite(train[agent, "memory"]).all())
-

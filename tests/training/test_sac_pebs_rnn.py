@@ -4,6 +4,7 @@ Its gradients: the SAC losses train the GRU and not the belief, the cloning loss
 belief through the GRU. Replay memory equal to the memory it acted with; what an export keeps;
 the note of a player asked to decide at another interval than it was trained at. (Its export
 round trip is tests/test_export.py's, which runs every registered algorithm.)"""
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -16,8 +17,7 @@ from pebs.losses.sac_recurrent import SLICE_END_KEY
 from pebs.trainer import Trainer, run_training
 
 AGENT = "pursuer"
-PARAMS = {"encoder_channels": 8, "belief_dim": 16, "n_points": 8, "rnn_hidden": 16, "sequence_length": 6,
-          "burn_in": 2}
+PARAMS = {"encoder_channels": 8, "belief_dim": 16, "n_points": 8, "rnn_hidden": 16, "sequence_length": 6, "burn_in": 2}
 SMALL = ["algo=sac_pebs_rnn", *(f"algo.{k}={v}" for k, v in PARAMS.items())]
 
 
@@ -74,14 +74,22 @@ def test_the_gru_state_is_zero_at_every_is_init_and_carried_elsewhere(trained):
 def test_acting_from_a_stale_state_at_is_init_is_acting_from_zero():
     policy = learner().policy(AGENT)
     g = torch.Generator().manual_seed(1)
-    td = TensorDict({(AGENT, "pixels"): torch.randint(0, 2, (3, 3, 64, 64), generator=g, dtype=torch.uint8),
-                     (AGENT, "observation"): torch.rand(3, 5, generator=g), "is_init": torch.ones(3, 1, dtype=torch.bool)},
-                    batch_size=[3])
+    td = TensorDict(
+        {
+            (AGENT, "pixels"): torch.randint(0, 2, (3, 3, 64, 64), generator=g, dtype=torch.uint8),
+            (AGENT, "observation"): torch.rand(3, 5, generator=g),
+            "is_init": torch.ones(3, 1, dtype=torch.bool),
+        },
+        batch_size=[3],
+    )
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         stale = policy(td.clone().set((AGENT, "recurrent_state"), torch.rand(3, 1, 16, generator=g)))
         zero = policy(td.clone().set((AGENT, "recurrent_state"), torch.zeros(3, 1, 16)))
-        carried = policy(td.clone().set((AGENT, "recurrent_state"), stale["next", AGENT, "recurrent_state"])
-                         .set("is_init", torch.zeros(3, 1, dtype=torch.bool)))
+        carried = policy(
+            td.clone()
+            .set((AGENT, "recurrent_state"), stale["next", AGENT, "recurrent_state"])
+            .set("is_init", torch.zeros(3, 1, dtype=torch.bool))
+        )
     assert torch.equal(stale[AGENT, "action"], zero[AGENT, "action"])
     assert torch.equal(stale["next", AGENT, "recurrent_state"], zero["next", AGENT, "recurrent_state"])
     assert not torch.allclose(carried[AGENT, "memory"], zero[AGENT, "memory"])  # a carried state is read
@@ -99,17 +107,22 @@ def _slices(pixels, observation, states=None, demonstrations=False):
     n = pixels.shape[0] - 1
     half = n // 2
     g = torch.Generator().manual_seed(2)
-    steps = TensorDict({
-        (AGENT, "pixels"): pixels[:-1], (AGENT, "observation"): observation[:-1],
-        (AGENT, "action"): torch.rand(n, 2, generator=g) * 2 - 1,
-        (AGENT, "recurrent_state"): torch.zeros(n, 1, 16) if states is None else states[:n],
-        "is_init": torch.tensor([[k == 0] for k in range(n)]),
-        SLICE_END_KEY: torch.tensor([[k in (half - 1, n - 1)] for k in range(n)]),
-        ("next", AGENT, "pixels"): pixels[1:], ("next", AGENT, "observation"): observation[1:],
-        ("next", AGENT, "reward"): torch.rand(n, 1, generator=g),
-        ("next", AGENT, "done"): torch.zeros(n, 1, dtype=torch.bool),
-        ("next", AGENT, "terminated"): torch.zeros(n, 1, dtype=torch.bool),
-    }, batch_size=[n])
+    steps = TensorDict(
+        {
+            (AGENT, "pixels"): pixels[:-1],
+            (AGENT, "observation"): observation[:-1],
+            (AGENT, "action"): torch.rand(n, 2, generator=g) * 2 - 1,
+            (AGENT, "recurrent_state"): torch.zeros(n, 1, 16) if states is None else states[:n],
+            "is_init": torch.tensor([[k == 0] for k in range(n)]),
+            SLICE_END_KEY: torch.tensor([[k in (half - 1, n - 1)] for k in range(n)]),
+            ("next", AGENT, "pixels"): pixels[1:],
+            ("next", AGENT, "observation"): observation[1:],
+            ("next", AGENT, "reward"): torch.rand(n, 1, generator=g),
+            ("next", AGENT, "done"): torch.zeros(n, 1, dtype=torch.bool),
+            ("next", AGENT, "terminated"): torch.zeros(n, 1, dtype=torch.bool),
+        },
+        batch_size=[n],
+    )
     if demonstrations:
         steps[AGENT, "expert"] = torch.arange(n) % 2 == 0
         steps[AGENT, "expert_action"] = torch.rand(n, 2, generator=g) * 2 - 1
@@ -123,8 +136,17 @@ def test_the_replay_memory_is_the_memory_it_acted_with():
     with set_exploration_type(ExplorationType.DETERMINISTIC), torch.no_grad():
         policy = rnn.policy(AGENT)
         for t in range(pixels.shape[0]):
-            td = policy(TensorDict({(AGENT, "pixels"): pixels[t:t + 1], (AGENT, "observation"): observation[t:t + 1],
-                                    (AGENT, "recurrent_state"): state, "is_init": torch.tensor([[t == 0]])}, [1]))
+            td = policy(
+                TensorDict(
+                    {
+                        (AGENT, "pixels"): pixels[t : t + 1],
+                        (AGENT, "observation"): observation[t : t + 1],
+                        (AGENT, "recurrent_state"): state,
+                        "is_init": torch.tensor([[t == 0]]),
+                    },
+                    [1],
+                )
+            )
             states.append(state[0])
             memories.append(td[AGENT, "memory"][0])
             state = td["next", AGENT, "recurrent_state"]
@@ -185,8 +207,16 @@ def run(smoke_config, tmp_path_factory):
 
 @pytest.mark.slow  # a training
 def test_a_player_asked_for_another_interval_says_what_it_was_trained_at(run, capsys):
-    env = make_env(batch_size=2, pool_size=2, resolution=64, n_vertices=20, n_reflex=5, split="test",
-                   polygon_order="sequential", max_steps=20)
+    env = make_env(
+        batch_size=2,
+        pool_size=2,
+        resolution=64,
+        n_vertices=20,
+        n_reflex=5,
+        split="test",
+        polygon_order="sequential",
+        max_steps=20,
+    )
     bank, config = env.base_env.bank, env.base_env.config
     LearnedPlayer(AGENT, bank, config, checkpoint=str(run))
     assert "note:" not in capsys.readouterr().out  # at the interval it was trained at: nothing to say
@@ -195,4 +225,5 @@ def test_a_player_asked_for_another_interval_says_what_it_was_trained_at(run, ca
     assert capsys.readouterr().out == (
         f"note: the sac_pebs_rnn pursuer of '{player.checkpoint}' was trained deciding every move and plays "
         f"deciding every 3 moves; its GRU memory steps once a decision, so it now steps at a cadence it never "
-        f"learned (pursuer.action_repeat=1 plays it as trained).\n")
+        f"learned (pursuer.action_repeat=1 plays it as trained).\n"
+    )

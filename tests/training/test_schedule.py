@@ -1,5 +1,6 @@
 """The two-step schedule: three stages in one run dir, each from the one before, each kept;
 a finished stage is skipped on resume."""
+
 import json
 import shutil
 from functools import partial
@@ -37,8 +38,9 @@ def test_two_step_runs_three_stages_each_from_the_one_before(tmp_path, config):
     for (key, a), (_, b) in zip(stage1.state_dict().items(), stage2.state_dict().items()):
         assert torch.equal(a, b), key
     # a killed last stage resumes in that stage: the finished stages are skipped, not retrained
-    kept = {d: sorted(p.stat().st_mtime_ns for p in (d / "checkpoints").glob("*/manifest.json"))
-            for d in (first, second)}
+    kept = {
+        d: sorted(p.stat().st_mtime_ns for p in (d / "checkpoints").glob("*/manifest.json")) for d in (first, second)
+    }
     shutil.rmtree(tmp_path / "checkpoints")
     (tmp_path / "progress.json").unlink()
     again = run_training(config("resume=true"), tmp_path)

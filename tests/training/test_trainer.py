@@ -1,4 +1,5 @@
 """A few epochs of the smoke preset: logs, checkpoints, resume round trip, learned players."""
+
 import csv
 import json
 
@@ -81,8 +82,16 @@ def test_checkpoint_that_does_not_fit_is_a_clear_error(trained, smoke_config):
 def test_learned_players_load_into_pebs_eval(trained, tmp_path, run_cli):
     _, run_dir, _ = trained
     for side, other in (("pursuer", "evader=static"), ("evader", "pursuer=random")):
-        out = run_cli("pebs-eval", f"{side}=learned", f"{side}.checkpoint={run_dir}", other, "eval.episodes=3",
-                      "env.pool_size=3", "eval.progress=false", f"hydra.run.dir={tmp_path / side}")
+        out = run_cli(
+            "pebs-eval",
+            f"{side}=learned",
+            f"{side}.checkpoint={run_dir}",
+            other,
+            "eval.episodes=3",
+            "env.pool_size=3",
+            "eval.progress=false",
+            f"hydra.run.dir={tmp_path / side}",
+        )
         assert out.returncode == 0, out.stderr
         assert f"note: env.resolution=64, from the {side} checkpoint" in out.stdout  # the user did not say
         result = json.loads((tmp_path / side / "eval.json").read_text())
@@ -98,9 +107,18 @@ def test_sampling_learned_player_repeats_per_eval_seed(trained, tmp_path, run_cl
     _, run_dir, _ = trained
     details = []
     for k in range(2):  # the default samples the policy; the seed fixes the samples
-        out = run_cli("pebs-eval", "pursuer=learned", f"pursuer.checkpoint={run_dir}", "evader=random",
-                      "env.resolution=64", "eval.episodes=4", "env.pool_size=4", "eval.progress=false",
-                      "eval.seed=3", f"hydra.run.dir={tmp_path / str(k)}")
+        out = run_cli(
+            "pebs-eval",
+            "pursuer=learned",
+            f"pursuer.checkpoint={run_dir}",
+            "evader=random",
+            "env.resolution=64",
+            "eval.episodes=4",
+            "env.pool_size=4",
+            "eval.progress=false",
+            "eval.seed=3",
+            f"hydra.run.dir={tmp_path / str(k)}",
+        )
         assert out.returncode == 0, out.stderr
         result = json.loads((tmp_path / str(k) / "eval.json").read_text())
         assert result["config"]["pursuer"]["deterministic"] is False
@@ -157,13 +175,16 @@ def test_an_expert_share_that_fills_the_batch_says_so(tmp_path, capsys, smoke_co
 
 @pytest.mark.slow  # collects and stores
 @pytest.mark.parametrize("demonstration_games", [True, False])
-def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_path, smoke_config,
-                                                                           demonstration_games):
+def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_path, smoke_config, demonstration_games):
     """The two-step schedule's stage 2 (a pursuer against a frozen evader) and any scripted
     opponent: its expert only ever played a learning opponent, so without these games the
     pursuer would have no demonstrations at all."""
-    cfg = smoke_config("evader=static", "train.expert_share=0.25", "algo.imitation_weight=1.0",
-                       f"train.demonstration_games={str(demonstration_games).lower()}")
+    cfg = smoke_config(
+        "evader=static",
+        "train.expert_share=0.25",
+        "algo.imitation_weight=1.0",
+        f"train.demonstration_games={str(demonstration_games).lower()}",
+    )
     trainer = Trainer(cfg, tmp_path)
     assert trainer.expert_games["pursuer"].tolist() == [True, True] + [False] * 6  # vs the rash evader
     data = collect_and_store(trainer)
@@ -180,8 +201,9 @@ def test_a_cloning_learner_against_a_fixed_opponent_gets_its_experts_games(tmp_p
 def test_learned_player_holds_its_target_for_the_trained_decision_interval(trained):
     _, run_dir, _ = trained
     env = make_env(batch_size=4, pool_size=2, resolution=64, n_reflex=5)
-    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir),
-                           deterministic=False, action_repeat=3)
+    player = LearnedPlayer(
+        "pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir), deterministic=False, action_repeat=3
+    )
     td = env.reset()
     actions = []
     for t in range(5):
@@ -199,8 +221,9 @@ def pursuer_of_a_saved_run(cfg, tmp_path, **player_settings):
     checkpoint = trainer.save()
     trainer.close()
     env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5)
-    return LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint),
-                         **player_settings)
+    return LearnedPlayer(
+        "pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(checkpoint), **player_settings
+    )
 
 
 @pytest.mark.parametrize("play_every, override, expected", [(None, None, 3), (1, None, 1), (1, 2, 2)])
@@ -212,10 +235,13 @@ def test_a_checkpoint_plays_at_its_runs_play_interval(tmp_path, smoke_config, pl
     assert player.trained_action_repeat == 3 and player.action_repeat == expected
 
 
-@pytest.mark.parametrize("play_steering, override, expected",
-                         [(None, None, "straight"), ("geodesic", None, "geodesic"), ("geodesic", "straight", "straight")])
-def test_a_checkpoint_plays_its_target_points_as_its_run_says(tmp_path, smoke_config, play_steering, override,
-                                                              expected):
+@pytest.mark.parametrize(
+    "play_steering, override, expected",
+    [(None, None, "straight"), ("geodesic", None, "geodesic"), ("geodesic", "straight", "straight")],
+)
+def test_a_checkpoint_plays_its_target_points_as_its_run_says(
+    tmp_path, smoke_config, play_steering, override, expected
+):
     """train.play_steering is saved in the checkpoint; the player's own steering overrides it."""
     overrides = [f"train.play_steering={play_steering}"] if play_steering else []
     player = pursuer_of_a_saved_run(smoke_config(*overrides), tmp_path, steering=override)
@@ -255,6 +281,7 @@ def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path, smo
     learner = trainer.learners["pursuer"]
     demos = buffer[:][buffer[:]["pursuer", "expert"].reshape(-1)]
     from pebs.envs.transforms import BeliefImages
+
     batch = BeliefImages(trainer.bank, agents=("pursuer",))(demos.clone())
     losses = [learner.update(batch.clone())["pursuer/loss_imitation"] for _ in range(15)]
     assert losses[-1] < losses[0]  # the actor moves towards the expert's targets
@@ -269,6 +296,7 @@ def test_expert_mix_plays_its_rows_and_labels_the_policys():
 
     class Constant(TensorDictModuleBase):
         """Target point ``value`` in its active rows, ``-1`` (a corner) elsewhere."""
+
         in_keys, out_keys = [("pursuer", "observation")], [("pursuer", "action")]
 
         def __init__(self, value):
@@ -281,8 +309,13 @@ def test_expert_mix_plays_its_rows_and_labels_the_policys():
             return td
 
     expert = Constant(0.5)
-    mix = ExpertMix("pursuer", Constant(-0.25), expert, rows=np.array([True, False, False, False]),
-                    label_rows=np.array([False, True, True, False]))
+    mix = ExpertMix(
+        "pursuer",
+        Constant(-0.25),
+        expert,
+        rows=np.array([True, False, False, False]),
+        label_rows=np.array([False, True, True, False]),
+    )
     assert expert.active_rows.tolist() == [True, True, True, False]  # it computes where it plays or labels
     td = mix(TensorDict({("pursuer", "observation"): torch.zeros(4, 5)}, batch_size=[4]))
     assert td["pursuer", "action"][:, 0].tolist() == [0.5, -0.25, -0.25, -0.25]  # it plays only its rows
@@ -371,8 +404,9 @@ def test_a_compiled_update_equals_the_eager_one():
         td[agent, "action"] = torch.rand(8, 2) * 2 - 1
     batch = env.step(td)
     batch["pursuer", "expert"] = torch.tensor([True, False] * 4).unsqueeze(-1)
-    batch = BeliefImages(env.bank, agents=("pursuer",))(batch.exclude(("pursuer", "pixels"),
-                                                                       ("next", "pursuer", "pixels")))
+    batch = BeliefImages(env.bank, agents=("pursuer",))(
+        batch.exclude(("pursuer", "pixels"), ("next", "pursuer", "pixels"))
+    )
     learners = []
     for compiled in (False, True):
         torch.manual_seed(0)

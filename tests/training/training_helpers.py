@@ -1,4 +1,5 @@
 """Helpers shared by the training tests."""
+
 import torch
 
 

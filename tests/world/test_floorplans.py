@@ -1,4 +1,5 @@
 """Floor-plan import (pebs.world.floorplans, pebs-maps): synthetic plans drawn here, ROS maps, bad input."""
+
 from __future__ import annotations
 
 import json
@@ -417,7 +418,9 @@ def test_gibson_source_without_data_says_how_to_get_it(tmp_path):
 def test_run_maps_imports_a_folder(tmp_path):
     write_png(tmp_path / "plans" / "a.png", house()[0])
     write_png(tmp_path / "plans" / "b.png", two_buildings())
-    report = run_maps(MapsConfig(source="image", path=str(tmp_path / "plans"), out=str(tmp_path / "maps"), progress=False))
+    report = run_maps(
+        MapsConfig(source="image", path=str(tmp_path / "plans"), out=str(tmp_path / "maps"), progress=False)
+    )
     assert [m.name for m in report.maps] == ["a"] and [d.name for d in report.discarded] == ["b"]
 
 

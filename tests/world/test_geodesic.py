@@ -5,6 +5,7 @@ graph over *all* polygon vertices and the query points, with sight decided by sh
 (``covers`` on a 1e-9 buffer of W, so that segments along walls count as inside), and
 Dijkstra from scipy.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -24,32 +25,61 @@ from pebs.world.geodesic import PolygonPaths, path_length, point_along_path
 
 SQUARE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)])
 L_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.4), (0.4, 0.4), (0.4, 0.9), (0.1, 0.9)])
-U_SHAPE = np.array(
-    [(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)]
-)
+U_SHAPE = np.array([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.7, 0.9), (0.7, 0.3), (0.3, 0.3), (0.3, 0.9), (0.1, 0.9)])
 # A notch whose two upper reflex corners see each other only *through the exterior*: the
 # shared line_of_sight predicate alone accepts that segment (both ends on the boundary).
 V_NOTCH = np.array(
     [
-        (0.1, 0.1), (0.5, 0.1), (0.9, 0.1), (0.9, 0.9), (0.6, 0.9), (0.6, 0.5),
-        (0.5, 0.4), (0.4, 0.5), (0.4, 0.9), (0.1, 0.9),
+        (0.1, 0.1),
+        (0.5, 0.1),
+        (0.9, 0.1),
+        (0.9, 0.9),
+        (0.6, 0.9),
+        (0.6, 0.5),
+        (0.5, 0.4),
+        (0.4, 0.5),
+        (0.4, 0.9),
+        (0.1, 0.9),
     ]
 )  # (0.5, 0.1) is a flat vertex
 # Orthogonal comb: teeth up from a base whose reflex corners are all on y = 0.3, so that
 # shortest paths run along walls and graze several reflex corners in a row.
 COMB = np.array(
     [
-        (0.05, 0.05), (0.95, 0.05), (0.95, 0.9), (0.85, 0.9), (0.85, 0.3), (0.7, 0.3),
-        (0.7, 0.8), (0.6, 0.8), (0.6, 0.3), (0.45, 0.3), (0.45, 0.95), (0.35, 0.95),
-        (0.35, 0.3), (0.2, 0.3), (0.2, 0.7), (0.05, 0.7),
+        (0.05, 0.05),
+        (0.95, 0.05),
+        (0.95, 0.9),
+        (0.85, 0.9),
+        (0.85, 0.3),
+        (0.7, 0.3),
+        (0.7, 0.8),
+        (0.6, 0.8),
+        (0.6, 0.3),
+        (0.45, 0.3),
+        (0.45, 0.95),
+        (0.35, 0.95),
+        (0.35, 0.3),
+        (0.2, 0.3),
+        (0.2, 0.7),
+        (0.05, 0.7),
     ]
 )
 
 
 def _spiral() -> np.ndarray:
     centre_line = shapely.LineString(
-        [(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9), (0.1, 0.3), (0.7, 0.3), (0.7, 0.7),
-         (0.3, 0.7), (0.3, 0.5), (0.5, 0.5)]
+        [
+            (0.1, 0.1),
+            (0.9, 0.1),
+            (0.9, 0.9),
+            (0.1, 0.9),
+            (0.1, 0.3),
+            (0.7, 0.3),
+            (0.7, 0.7),
+            (0.3, 0.7),
+            (0.3, 0.5),
+            (0.5, 0.5),
+        ]
     )
     poly = centre_line.buffer(0.04, cap_style="flat", join_style="mitre").simplify(0.0)
     return geometry.polygon_vertices(poly)
@@ -143,7 +173,7 @@ def reference_distances(vertices: np.ndarray, a: np.ndarray, points: np.ndarray)
     # Sparse input keeps explicit zero weights (a dense one drops weights below 1e-8).
     w = scipy.sparse.csr_matrix((length[visible], (i[visible], j[visible])), shape=(n, n))
     dist = dijkstra(w, directed=False, indices=0)
-    return dist[1 + vertices.shape[0]:]
+    return dist[1 + vertices.shape[0] :]
 
 
 def check_against_reference(vertices: np.ndarray, seed: int, k: int = 8) -> None:
@@ -393,9 +423,7 @@ def test_convex_polygon_is_euclidean():
     assert paths.graph_ids.size == 0
     rng = np.random.default_rng(0)
     pts = sample_inside(SQUARE, 20, rng)
-    np.testing.assert_allclose(
-        paths.geodesic_distances(pts[0], pts), np.hypot(*(pts - pts[0]).T), atol=1e-15
-    )
+    np.testing.assert_allclose(paths.geodesic_distances(pts[0], pts), np.hypot(*(pts - pts[0]).T), atol=1e-15)
     assert paths.shortest_path(pts[0], pts[1]).shape == (2, 2)
 
 

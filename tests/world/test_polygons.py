@@ -4,6 +4,7 @@ Checks of generated polygons are made independently of ``polygon_problems`` wher
 cheap (shapely distances, scipy labels), so a bug in the generator's own validator
 cannot hide a bad polygon.
 """
+
 from __future__ import annotations
 
 import json
@@ -182,9 +183,7 @@ def test_polygon_problems_catches_defects():
          (0.5 - slot, 0.3), (0.5 - slot, 0.95), (0.05, 0.95)]
     )  # fmt: skip
     assert any("narrower" in p for p in polygon_problems(u_shape))
-    nearly_flat = shapely.Polygon(
-        [(0.05, 0.05), (0.5, 0.051), (0.95, 0.05), (0.95, 0.95), (0.05, 0.95)]
-    )
+    nearly_flat = shapely.Polygon([(0.05, 0.05), (0.5, 0.051), (0.95, 0.05), (0.95, 0.95), (0.05, 0.95)])
     assert any("collinear" in p for p in polygon_problems(nearly_flat))
     square = normalize_polygon(shapely.box(0, 0, 1, 1))
     assert polygon_problems(square, 4, 0) == []
@@ -253,9 +252,7 @@ def test_save_load_round_trip(tmp_path, curriculum_polygons):
         assert path.exists()
         loaded = load_polygon(path)
         # Normalised input: exactly the same coordinates come back.
-        assert np.array_equal(
-            np.asarray(loaded.exterior.coords), np.asarray(polygon.exterior.coords)
-        )
+        assert np.array_equal(np.asarray(loaded.exterior.coords), np.asarray(polygon.exterior.coords))
         assert list(json.loads(path.read_text())) == ["vertices"]
     names = sorted(p.name for p in (tmp_path / "maps").iterdir())
     assert names == ["map_13.json", "map_20.json", "map_5.json"]  # no temporary files
@@ -298,9 +295,7 @@ GOOD_FILES = {
     "collection.geojson": json.dumps(
         {"type": "FeatureCollection", "features": [{"type": "Feature", "geometry": _l_geojson()}]}
     ),
-    "with_z.geojson": json.dumps(
-        {"type": "Polygon", "coordinates": [[[x, y, 7.0] for x, y in L_SHAPE]]}
-    ),
+    "with_z.geojson": json.dumps({"type": "Polygon", "coordinates": [[[x, y, 7.0] for x, y in L_SHAPE]]}),
     "room.wkt": "POLYGON ((0 0, 2 0, 2 1, 1 1, 1 2, 0 2, 0 0))\n",
     "room.txt": "  polygon ((0 0, 2 0, 2 1, 1 1, 1 2, 0 2, 0 0))",
 }
@@ -335,7 +330,7 @@ BAD_FILES = {
     "triple.json": (json.dumps([[0, 0, 0], [1, 0, 0], [0, 1, 0]]), "vertex 0"),
     "two_vertices.json": (json.dumps([[0, 0], [1, 0], [0, 0]]), "only 2 distinct"),
     "one_point.json": (json.dumps([[0.5, 0.5]] * 4), "only 1 distinct vertex"),
-    "nan.json": ('[[0, 0], [1, 0], [NaN, 1]]', "NaN or infinite"),
+    "nan.json": ("[[0, 0], [1, 0], [NaN, 1]]", "NaN or infinite"),
     "inf.json": ('{"vertices": [[0, 0], [Infinity, 0], [0, 1]]}', "NaN or infinite"),
     "bowtie.json": (json.dumps(_bowtie()), "intersects itself"),
     "figure8.json": (  # two squares touching at the corner (1, 1)
@@ -344,8 +339,12 @@ BAD_FILES = {
     ),
     "collinear.json": (json.dumps([[0, 0], [1, 1], [2, 2]]), "zero area"),
     "hole.geojson": (
-        json.dumps({"type": "Polygon", "coordinates": [
-            [[0, 0], [3, 0], [3, 3], [0, 3], [0, 0]], [[1, 1], [2, 1], [2, 2], [1, 2], [1, 1]]]}),
+        json.dumps(
+            {
+                "type": "Polygon",
+                "coordinates": [[[0, 0], [3, 0], [3, 3], [0, 3], [0, 0]], [[1, 1], [2, 1], [2, 2], [1, 2], [1, 1]]],
+            }
+        ),
         "1 hole (interior rings)",
     ),  # fmt: skip
     "line.geojson": (
@@ -357,9 +356,15 @@ BAD_FILES = {
         "not a Polygon",
     ),
     "two_features.geojson": (
-        json.dumps({"type": "FeatureCollection", "features": [
-            {"type": "Feature", "geometry": _l_geojson()},
-            {"type": "Feature", "geometry": _l_geojson()}]}),
+        json.dumps(
+            {
+                "type": "FeatureCollection",
+                "features": [
+                    {"type": "Feature", "geometry": _l_geojson()},
+                    {"type": "Feature", "geometry": _l_geojson()},
+                ],
+            }
+        ),
         "2 features",
     ),  # fmt: skip
     "no_features.geojson": (

@@ -1,4 +1,5 @@
 """The compiled raster kernels against float64 references (SPEC §1 pixel convention)."""
+
 import numpy as np
 import pytest
 import shapely
@@ -9,12 +10,41 @@ from pebs.world import geometry, raster
 from pebs.world.polygons import random_polygon
 
 # Hand-drawn polygons in the unit square (CCW): a comb, an L, a spiral-ish corridor.
-COMB = np.array([[0.05, 0.05], [0.95, 0.05], [0.95, 0.95], [0.8, 0.95], [0.8, 0.3], [0.65, 0.3],
-                 [0.65, 0.95], [0.5, 0.95], [0.5, 0.3], [0.35, 0.3], [0.35, 0.95], [0.2, 0.95],
-                 [0.2, 0.3], [0.05, 0.3]])
+COMB = np.array(
+    [
+        [0.05, 0.05],
+        [0.95, 0.05],
+        [0.95, 0.95],
+        [0.8, 0.95],
+        [0.8, 0.3],
+        [0.65, 0.3],
+        [0.65, 0.95],
+        [0.5, 0.95],
+        [0.5, 0.3],
+        [0.35, 0.3],
+        [0.35, 0.95],
+        [0.2, 0.95],
+        [0.2, 0.3],
+        [0.05, 0.3],
+    ]
+)
 ELL = np.array([[0.1, 0.1], [0.9, 0.1], [0.9, 0.4], [0.4, 0.4], [0.4, 0.9], [0.1, 0.9]])
-SPIRAL = np.array([[0.05, 0.05], [0.95, 0.05], [0.95, 0.95], [0.25, 0.95], [0.25, 0.45], [0.6, 0.45],
-                   [0.6, 0.6], [0.4, 0.6], [0.4, 0.8], [0.8, 0.8], [0.8, 0.25], [0.05, 0.25]])
+SPIRAL = np.array(
+    [
+        [0.05, 0.05],
+        [0.95, 0.05],
+        [0.95, 0.95],
+        [0.25, 0.95],
+        [0.25, 0.45],
+        [0.6, 0.45],
+        [0.6, 0.6],
+        [0.4, 0.6],
+        [0.4, 0.8],
+        [0.8, 0.8],
+        [0.8, 0.25],
+        [0.05, 0.25],
+    ]
+)
 HAND_DRAWN = {"comb": COMB, "ell": ELL, "spiral": SPIRAL}
 
 
@@ -103,8 +133,9 @@ def test_segment_in_polygon_and_wall_hits():
 
 def test_passable_links_never_cross_walls():
     # a wall thinner than a pixel: pixels on both sides are free, but no link crosses it
-    thin = shapely.Polygon([(0.05, 0.05), (0.95, 0.05), (0.95, 0.95), (0.505, 0.95), (0.505, 0.3),
-                            (0.5, 0.3), (0.5, 0.95), (0.05, 0.95)])
+    thin = shapely.Polygon(
+        [(0.05, 0.05), (0.95, 0.05), (0.95, 0.95), (0.505, 0.95), (0.505, 0.3), (0.5, 0.3), (0.5, 0.95), (0.05, 0.95)]
+    )
     vertices = geometry.polygon_vertices(thin)
     free = raster.free_bits_kernel(vertices, 64)
     passable = raster.passable_bits_kernel(vertices, free, 64)
@@ -117,7 +148,7 @@ def test_passable_links_never_cross_walls():
     raster.grow_bits(region, passable, free, 6, np.zeros((64, 1), np.uint64), 64)
     grown = raster.unpack_bits(region, 64)
     assert grown[row, column_left_of_wall - 3]
-    assert not grown[:, column_left_of_wall + 1:].any()  # nothing leaked through the wall
+    assert not grown[:, column_left_of_wall + 1 :].any()  # nothing leaked through the wall
 
 
 def test_growth_alternates_square_and_cross_steps():
@@ -186,8 +217,9 @@ def test_clip_to_hidden_equals_region_and_hidden_bits(resolution):
                 mask[: rng.integers(0, resolution)] = False  # regions spanning some rows only
                 region = raster.pack_bits(mask) & free
                 expected = region & hidden
-                raster.clip_to_hidden(region, vertices, beyond, point[0], point[1], free, y_lo, y_hi,
-                                      1.0, np.zeros_like(region))
+                raster.clip_to_hidden(
+                    region, vertices, beyond, point[0], point[1], free, y_lo, y_hi, 1.0, np.zeros_like(region)
+                )
                 assert (region == expected).all()
 
 
@@ -227,8 +259,9 @@ def test_hidden_mask_cut_to_beyond_ranges_equals_the_uncut_mask(resolution):
         for point in random_inside(vertices, rng, 4):
             cut_mask = np.zeros_like(free)
             uncut_mask = np.zeros_like(free)
-            raster.hidden_bits(vertices, raster.beyond_y_ranges(vertices), point[0], point[1], free,
-                               y_lo, y_hi, 1.0, cut_mask)
+            raster.hidden_bits(
+                vertices, raster.beyond_y_ranges(vertices), point[0], point[1], free, y_lo, y_hi, 1.0, cut_mask
+            )
             raster.hidden_bits(vertices, uncut, point[0], point[1], free, y_lo, y_hi, 1.0, uncut_mask)
             assert (cut_mask == uncut_mask).all(), seed
             assert cut_mask.any()
