@@ -54,7 +54,22 @@ def imports(module: str) -> list[tuple[str, str | None]]:
     return out
 
 
-GRAPH = {m: {resolve(target) for target, _ in imports(m)} - {None, m} for m in MODULES}
+def packages_of(module: str, importer: str) -> set[str]:
+    """The packages whose ``__init__`` importing ``module`` runs first (``pebs.a.b`` -> pebs,
+    pebs.a), but not those ``importer`` lies in: they are being imported already (a package's
+    modules importing each other is the usual package, not a cycle)."""
+    parts = module.split(".")
+    above = {".".join(parts[:k]) for k in range(1, len(parts))} & set(MODULES)
+    return {p for p in above if not importer.startswith(p + ".")}
+
+
+# an edge per import, and from each module to the packages above what it imports (importing
+# it runs them)
+GRAPH = {
+    m: ({resolve(target) for target, _ in imports(m)} | {p for target, _ in imports(m) for p in packages_of(target, m)})
+    - {None, m}
+    for m in MODULES
+}
 
 
 def test_no_import_cycle():
@@ -95,8 +110,9 @@ def test_no_private_name_imported_from_another_module():
     assert not found, "\n".join(found)
 
 
-# Atomic file writes: a stdlib-only leaf that the world's polygon and map files are written with.
-LEAVES = {"pebs.io"}
+# Modules that import nothing of pebs: the root package (its __init__ runs before any module),
+# and the atomic file writes (stdlib only) that the world's polygon and map files are written with.
+LEAVES = {"pebs", "pebs.io"}
 
 
 def test_leaves_import_nothing_of_pebs():

@@ -18,6 +18,7 @@ again with the same arguments, picks up where it stopped. Finally it writes
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -121,8 +122,9 @@ def export_finished(run: Path, planned: dict) -> None:
             print(f"train {name}: published in {results}", flush=True)
 
 
-def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
-    """One Hydra multirun of ``pebs-tables-job`` over ``jobs`` through ``cfg.launcher``."""
+def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> list[str]:
+    """One Hydra multirun of ``pebs-tables-job`` over ``jobs`` through ``cfg.launcher``;
+    returns the names of the jobs that failed (each recorded its error in ``FAILED_FILE``)."""
     command = [
         str(Path(sys.executable).parent / "pebs-tables-job"),
         "--multirun",
@@ -135,21 +137,19 @@ def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> None:
     if cfg.launcher == "joblib":
         command.append(f"hydra.launcher.n_jobs={cfg.parallel_jobs}")
     command += list(cfg.launcher_overrides)
+    for job in jobs:  # an earlier try's failure; a job that does not start this time must not report it
+        (run / phase / job["name"] / FAILED_FILE).unlink(missing_ok=True)
     print(f"{phase}: launching {len(jobs)} job(s) ({cfg.launcher}): {', '.join(j['name'] for j in jobs)}", flush=True)
     done = subprocess.run(command)
     failed = [j["name"] for j in jobs if (run / phase / j["name"] / FAILED_FILE).exists()]
-    if failed:
+    if done.returncode != 0:  # the launcher itself stopped: the jobs after the one it stopped at did not run
+        recorded = f" ({len(failed)} recorded a failure: {', '.join(failed)})" if failed else ""
         raise ValueError(
-            f"{len(failed)} {phase} job(s) of {run} failed ({', '.join(failed)}); the others ran. "
-            f"Each error is printed above and in {run / phase}/<job>/{FAILED_FILE}; fix it and run the "
-            f"same pebs-tables command again (finished jobs are kept)."
-        )
-    if done.returncode != 0:
-        raise ValueError(
-            f"a {phase} job of {run} failed (exit {done.returncode}); its error is printed above and "
+            f"a {phase} job of {run} failed (exit {done.returncode}){recorded}; its error is printed above and "
             f"in {run / phase}/<job>/; fix it and run the same pebs-tables command again "
             f"(finished jobs are kept)."
         )
+    return failed
 
 
 def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
@@ -264,6 +264,7 @@ def main(cfg: DictConfig) -> None:
     if results is not None:
         for name in adopt(run, results, planned, job_complete):
             print(f"{name}: taken from {results} (published earlier)", flush=True)
+    failed: list[str] = []  # phase/job of each job that failed
     for phase in PHASES:
         if phase == "eval":
             export_finished(run, planned)
@@ -278,7 +279,7 @@ def main(cfg: DictConfig) -> None:
                 print(f"{phase} {job['name']}: its players are not trained yet, left for later", flush=True)
         pending = [j for j in pending if not unplayable(j)]
         if pending:
-            launch(cfg, run, phase, pending)
+            failed += [f"{phase}/{name}" for name in launch(cfg, run, phase, pending)]
     text = write_tables(cfg, run, planned)
     if results is not None:
         publish_run(run, results, planned, "pebs-tables " + " ".join(sys.argv[1:]))
@@ -288,6 +289,13 @@ def main(cfg: DictConfig) -> None:
         ALL: "table_<T>.md, .csv, .tex and crossplay.*",
     }
     print(f"wrote {run}/" + written.get(cfg.table, f"table_{cfg.table}.md, .csv, .tex"))
+    if failed:
+        # the jobs are independent: the others ran, and the tables hold what finished
+        raise ValueError(
+            f"{len(failed)} job(s) of {run} failed ({', '.join(failed)}); the others ran and the tables hold what "
+            f"finished. Each error is printed above and in {run}/<phase>/<job>/{FAILED_FILE}; fix it and run the "
+            f"same pebs-tables command again (finished jobs are kept)."
+        )
 
 
 def check_results_folder(results: Path, run: Path, cfg: DictConfig) -> None:
@@ -414,6 +422,8 @@ def job_main(cfg: DictConfig) -> None:
         atomic_write_json(
             directory / FAILED_FILE, {"error": f"{type(error).__name__}: {error}", "traceback": traceback.format_exc()}
         )
+        if os.environ.get("PEBS_DEBUG"):  # the traceback, as every app gives it in debug mode
+            raise
         return
     minutes = (time.perf_counter() - start) / 60
     print(f"[pebs-tables] {phase} {job['name']}: done in {minutes:.1f} min{summary}", flush=True)

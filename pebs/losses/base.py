@@ -210,7 +210,7 @@ class Learner(nn.Module):
 
     def acting_networks(self) -> list[nn.Module]:
         """The modules its policies and :meth:`acting_metrics` read (default: all of it); an
-        exported player (:mod:`pebs.export`) keeps only their tensors."""
+        exported player (:mod:`pebs.checkpoints`) keeps only their tensors."""
         return [self]
 
     def acting_state_dict(self) -> dict[str, torch.Tensor]:

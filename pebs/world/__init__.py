@@ -1,4 +1,5 @@
-"""The world the game is played in, without the game: no torch, nothing else of pebs.
+"""The world the game is played in, without the game: no torch, and of pebs only the atomic
+file writes of :mod:`pebs.io` (a stdlib-only leaf).
 
 - :mod:`~pebs.world.geometry`: exact float64 predicates on a simple polygon W (inside,
   line of sight, wall hits) and the SPEC pixel convention.

@@ -2,7 +2,7 @@
 
 Dynamics in the scripted scenarios are the env's own step rule
 (:func:`pebs.world.motion.move_point`) applied to the decoded float32 action; geodesics
-come from :class:`pebs.world.geodesic.PolygonPaths` (tested in ``tests/envs``).
+come from :class:`pebs.world.geodesic.PolygonPaths` (tested in ``tests/world``).
 """
 
 from __future__ import annotations

@@ -128,29 +128,31 @@ def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_
 @pytest.mark.slow  # an app in a subprocess
 def test_a_failed_job_does_not_stop_the_others_and_is_named(table_run, tmp_path, run_cli):
     """A benchmark's jobs are independent: one that fails is recorded and reported at the end
-    (joblib's launcher would otherwise cancel every job after it)."""
+    (joblib's launcher would otherwise cancel every job after it); the same command retries it."""
     directory, _ = table_run
     copy = tmp_path / "III_smoke"
     shutil.copytree(directory, copy)
-    failing, other = "III__sac_mlp__vs__rash__seed0", "III__rls__vs__rash__seed0"
-    with open(copy / "players" / "sac_mlp_seed0" / "pursuer.safetensors", "ab") as weights:
-        weights.write(b"altered")  # its sha256 no longer matches: the evaluation refuses it
-    for name in (failing, other):
+    # sac_mlp's row is planned before sac_mlp_lidar's: joblib (one job at a time) runs them in that order
+    failing, after = "III__sac_mlp__vs__rash__seed0", "III__sac_mlp_lidar__vs__rash__seed0"
+    weights = copy / "players" / "sac_mlp_seed0" / "pursuer.safetensors"
+    intact = weights.read_bytes()
+    weights.write_bytes(intact + b"altered")  # its sha256 no longer matches: the evaluation refuses it
+    for name in (failing, after):
         (copy / "eval" / name / "eval.json").unlink()
-    out = run_cli(
-        "pebs-tables",
-        "table=III",
-        "scale=smoke",
-        "launcher=joblib",
-        "phases=[eval]",
-        f"hydra.run.dir={copy}",
-        cwd=tmp_path,
-        timeout=TABLE_TIMEOUT_S,
-    )
+    args = ["pebs-tables", "table=III", "scale=smoke", "launcher=joblib", f"hydra.run.dir={copy}"]
+    out = run_cli(*args, cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
     assert out.returncode != 0 and "Traceback" not in out.stderr
-    assert f"1 eval job(s) of {copy} failed ({failing}); the others ran." in out.stderr
-    assert json.loads((copy / "eval" / other / "eval.json").read_text())["episodes"] > 0
+    assert (
+        f"1 job(s) of {copy} failed (eval/{failing}); the others ran and the tables hold what finished." in out.stderr
+    )
+    assert json.loads((copy / "eval" / after / "eval.json").read_text())["episodes"] > 0
     assert "does not match the sha256" in json.loads((copy / "eval" / failing / "failed.json").read_text())["error"]
+    assert (copy / "table_III.md").exists()
+    weights.write_bytes(intact)
+    again = run_cli(*args, cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert "eval: launching 1 job(s) (joblib): " + failing in again.stdout
+    assert not (copy / "eval" / failing / "failed.json").exists()
 
 
 @pytest.mark.slow  # an app in a subprocess
