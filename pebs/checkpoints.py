@@ -2,10 +2,12 @@
 
 **Checkpoints** (``pebs-train``): ``RUN/checkpoints/epoch_<N>/``, a TorchRL
 :class:`~torchrl.checkpoint.Checkpoint` kept by a :class:`~torchrl.checkpoint.CheckpointRotation`
-(:func:`checkpoint_rotation`). Its components are each learner's training state (networks,
-optimisers; named by :func:`pebs.losses.base.learner_key`), the trainer's counters and the global RNG
-states; its ``manifest.json`` metadata describes the players (:func:`checkpoint_metadata`), so a
-player is rebuilt through the algorithm registry without being told ``algo=``.
+(:func:`checkpoint_rotation`). Its components (:func:`training_checkpoint`) are each learner's
+training state (networks, optimisers; named by :func:`pebs.losses.base.learner_key`), the
+trainer's counters and the global RNG states; its ``manifest.json`` metadata
+(:func:`training_metadata`, read back by :func:`checkpoint_metadata`) describes the players, so
+a player is rebuilt through the algorithm registry without being told ``algo=``
+(:func:`learner_from_checkpoint`; a learner warm-started from one: :func:`load_learner_state`).
 
 **Exported players** (``pebs-export``, :func:`write_player`): a directory with
 
@@ -33,12 +35,14 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import torch
-from torchrl.checkpoint import Checkpoint, CheckpointRotation
+from torchrl.checkpoint import Checkpoint, CheckpointRotation, GlobalRNGState
 
-from pebs.io import atomic_write_json, replace_dir
+from pebs.io import atomic_write_json, code_commit, replace_dir
+from pebs.losses.base import EnvInfo, Learner, learner_key, make_learner
 
 CHECKPOINT_PREFIX = "epoch"  # RUN/checkpoints/epoch_<N>
 FORMAT = "pebs-player"  # player.json's "format"
@@ -51,6 +55,11 @@ __all__ = [
     "VERSION",
     "PLAYER_FILE",
     "checkpoint_rotation",
+    "training_checkpoint",
+    "training_metadata",
+    "shape_mismatch",
+    "load_learner_state",
+    "learner_from_checkpoint",
     "resolve_checkpoint",
     "run_of",
     "checkpoint_metadata",
@@ -70,6 +79,67 @@ __all__ = [
 def checkpoint_rotation(run_dir: str | os.PathLike, keep_last: int) -> CheckpointRotation:
     """The rotation a training saves its checkpoints with, in ``run_dir/checkpoints``."""
     return CheckpointRotation(Path(run_dir) / "checkpoints", keep_last=keep_last, prefix=CHECKPOINT_PREFIX)
+
+
+class _StateDict:
+    """Adapts a getter/setter pair to the ``state_dict`` protocol of TorchRL's Checkpoint."""
+
+    def __init__(self, get, set_):
+        self._get, self._set = get, set_
+
+    def state_dict(self):
+        return self._get()
+
+    def load_state_dict(self, state):
+        self._set(state)
+
+
+def training_checkpoint(learners: Iterable[Learner], counters: Callable[[], dict], load_counters) -> Checkpoint:
+    """A training run's checkpoint: each learner's :meth:`~pebs.losses.base.Learner.training_state`
+    under its :func:`~pebs.losses.base.learner_key`, the trainer's ``counters`` (getter and
+    setter of a dict of plain values) and the global RNG states. Saving and loading it are
+    :func:`checkpoint_rotation`'s ``save`` / ``load_latest``."""
+    components = {
+        learner_key(learner): _StateDict(learner.training_state, learner.load_training_state) for learner in learners
+    }
+    components["counters"] = _StateDict(counters, load_counters)
+    components["rng"] = GlobalRNGState()
+    return Checkpoint(**components)
+
+
+def training_metadata(
+    sides: dict[str, Learner],
+    learning: Iterable[str],
+    env_info: EnvInfo,
+    play_action_repeat: int,
+    play_steering: str,
+    epoch: int,
+    env_steps: int,
+) -> dict:
+    """A checkpoint's ``manifest.json`` metadata, what a loader needs to rebuild the players
+    without the run's config (read back by :func:`checkpoint_metadata`): per side in
+    ``sides`` its learner's algorithm config, component and sides, and whether it was frozen
+    (not in ``learning``); the env settings, how the players play, the progress, the commit."""
+    learning = sorted(learning)
+    players = {
+        agent: {
+            "algo": learner.describe(),
+            "learner": learner_key(learner),
+            "learner_agents": list(learner.agents),
+            "frozen": agent not in learning,
+        }
+        for agent, learner in sides.items()
+    }
+    return {
+        "players": players,
+        "env": vars(env_info),
+        "play_action_repeat": play_action_repeat,
+        "play_steering": play_steering,
+        "agents": learning,
+        "epoch": epoch,
+        "env_steps": env_steps,
+        "commit": code_commit(),
+    }
 
 
 def resolve_checkpoint(path: str | Path) -> Path:
@@ -148,6 +218,89 @@ def read_modules(path: Path, component: str) -> dict[str, torch.Tensor]:
     return holder["state"]["modules"]
 
 
+def shape_mismatch(expected: dict, saved: dict) -> str:
+    """First difference between two state dicts' keys or shapes ('' when they fit)."""
+    missing = sorted(set(expected) - set(saved))
+    unexpected = sorted(set(saved) - set(expected))
+    if missing:
+        return f"'{missing[0]}' is missing"
+    if unexpected:
+        return f"'{unexpected[0]}' is unexpected"
+    for key, tensor in expected.items():
+        if tuple(tensor.shape) != tuple(saved[key].shape):
+            return f"'{key}' has shape {tuple(saved[key].shape)} but the config makes {tuple(tensor.shape)}"
+    return ""
+
+
+def load_learner_state(learner: Learner, checkpoint: str | Path, component: str, frozen: bool = False) -> None:
+    """Load the networks saved as ``component`` of a checkpoint into ``learner`` (shapes must fit).
+
+    An exported player holds only the acting networks: it loads into an acting-only learner,
+    or into a full one that stays ``frozen`` (it only acts; its critics keep their initial
+    values and are never used)."""
+    path = resolve_checkpoint(checkpoint)
+    if is_export(path):
+        saved = read_weights(path, component)
+        if not (learner.acting_only or frozen):
+            raise ValueError(
+                f"'{path}' is an exported player: it holds only what acts, so it can play or "
+                f"be a frozen opponent but not train further; warm-start from its run dir."
+            )
+        mismatch = shape_mismatch(learner.acting_state_dict(), saved)
+        if mismatch:
+            raise ValueError(
+                f"exported player '{path}' does not fit the {learner.name} networks of the "
+                f"{component}: {mismatch}; use the algo settings it was trained with."
+            )
+        learner.load_state_dict(saved, strict=False)  # what acting reads; the rest is never used
+        return
+    saved = read_modules(path, component)
+    expected = learner.state_dict()
+    if learner.acting_only:  # a player without critics: the policies' part of the saved networks
+        saved = {k: v for k, v in saved.items() if k in expected}
+    mismatch = shape_mismatch(expected, saved)
+    if mismatch:
+        raise ValueError(
+            f"checkpoint '{path}' does not fit the {learner.name} networks of the {component}: "
+            f"{mismatch}; use the algo settings it was trained with."
+        )
+    learner.load_state_dict(saved)
+
+
+def learner_from_checkpoint(
+    checkpoint: str | Path,
+    agent: str,
+    env_info: EnvInfo | None = None,
+    algo: str | None = None,
+    acting_only: bool = False,
+) -> tuple[Learner, dict]:
+    """The learner that played ``agent`` in a checkpoint, rebuilt from its own metadata and
+    loaded; returns it and the metadata. ``algo``: the algorithm the caller expects (an
+    error when the checkpoint's differs); ``env_info``: defaults to the checkpoint's;
+    ``acting_only``: build only its policies (see :class:`~pebs.losses.base.Learner`)."""
+    path = resolve_checkpoint(checkpoint)
+    meta = checkpoint_metadata(path)
+    player = meta["players"].get(agent)
+    if player is None:
+        raise ValueError(
+            f"checkpoint '{path}' holds no {agent} (it has {sorted(meta['players'])}); "
+            f"pick a run that trained the {agent}."
+        )
+    name = player["algo"]["name"]
+    if algo is not None and algo != name:
+        raise ValueError(
+            f"checkpoint '{path}' holds a {name} {agent} but {agent}.algo={algo}; "
+            f"drop {agent}.algo (the checkpoint says which algorithm it is) or pick a {algo} run."
+        )
+    if env_info is None:
+        env_info = EnvInfo.from_saved(meta["env"])
+    component = player.get("learner", agent)
+    learner_agents = tuple(player.get("learner_agents", (agent,)))
+    learner = make_learner(player["algo"], learner_agents, env_info, acting_only=acting_only)
+    load_learner_state(learner, path, component)
+    return learner, meta
+
+
 # --------------------------------------------------------------------------------------
 # Exported players
 # --------------------------------------------------------------------------------------
@@ -175,7 +328,7 @@ def read_player(path: str | os.PathLike) -> dict:
     algorithm registered, every weight file named; the metadata in the form of
     :func:`checkpoint_metadata` plus ``train_seed``, ``training_setup``,
     ``weights``, ``exported_commit``."""
-    from pebs.losses.base import ALGORITHMS
+    from pebs.losses.base import ALGORITHMS  # the registry, filled by importing pebs.losses
 
     path = Path(path)
     file = path / PLAYER_FILE

@@ -115,11 +115,13 @@ class EvalConfig:
     )  # a multirun also pools learned runs whose setups differ in these config keys (e.g. [train.demonstration_games]: added after some runs, no effect on theirs)
 
 
+#: The SPEC §4 test set, as ``EnvConfig`` fields: unseen 40-vertex polygons with 15 to 20 reflex
+#: vertices, played in a fixed order; ``pebs-eval``'s default env, the trainer's evaluations, the demo.
+TEST_SET = {"split": "test", "n_vertices": 40, "n_reflex": 15, "n_reflex_max": 20, "polygon_order": "sequential"}
+
+
 def _eval_env() -> EnvConfig:
-    # unseen 40-vertex test polygons, reflex count 15-20, played in a fixed order
-    return EnvConfig(
-        batch_size=50, split="test", n_reflex=15, n_reflex_max=20, pool_size=100, polygon_order="sequential"
-    )
+    return EnvConfig(batch_size=50, pool_size=100, **TEST_SET)
 
 
 @dataclass
@@ -285,6 +287,7 @@ register_configs()
 
 __all__ = [
     "EnvConfig",
+    "TEST_SET",
     "BenchConfig",
     "BenchAppConfig",
     "DemoConfig",

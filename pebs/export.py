@@ -10,8 +10,14 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pebs.baselines.learned import learner_from_checkpoint
-from pebs.checkpoints import checkpoint_metadata, is_export, resolve_checkpoint, run_of, write_player
+from pebs.checkpoints import (
+    checkpoint_metadata,
+    is_export,
+    learner_from_checkpoint,
+    resolve_checkpoint,
+    run_of,
+    write_player,
+)
 from pebs.io import code_commit
 from pebs.runs import training_setup
 

@@ -56,6 +56,7 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # beyond the paper: in no table's default rows; one table's methods=[...] adds it (table=III
     # methods=[sac_pebs_rnn]), table=all keeps only each table's TABLE_METHODS and leaves it out
     "sac_pebs_rnn": ["algo=sac_pebs_rnn"],
+    "ippo": ["algo=ippo"],  # on-policy: independent PPO on the observation vector (issue 27's proof of the seam)
 }
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

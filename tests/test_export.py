@@ -14,7 +14,7 @@ from pebs.evaluation import play_episodes
 from pebs.export import export_run
 from pebs.losses.base import ALGORITHMS
 from pebs.players import add_player_transforms
-from pebs.trainer import run_training
+from pebs.training import run_training
 
 pytestmark = pytest.mark.slow  # every test needs a training (the two module fixtures), some an app in a subprocess
 
@@ -187,7 +187,7 @@ def test_pebs_export_cli_writes_a_player_and_refuses_to_export_one(pebs_export, 
 
 def test_an_export_is_a_frozen_opponent_but_never_a_warm_start(pebs_export, tmp_path):
     """It holds no critics: a learner that trains on refuses it, a frozen one acts with it."""
-    from pebs.baselines.learned import learner_from_checkpoint, load_learner_state
+    from pebs.checkpoints import learner_from_checkpoint, load_learner_state
     from pebs.losses.base import EnvInfo, make_learner
 
     meta = read_player(pebs_export)

@@ -43,102 +43,13 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.baselines.steering import GeodesicSteering, check_steering
-from pebs.checkpoints import checkpoint_metadata, is_export, read_modules, read_weights, resolve_checkpoint, run_of
+from pebs.checkpoints import checkpoint_metadata, learner_from_checkpoint, resolve_checkpoint, run_of
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.losses.base import EnvInfo, Learner, make_learner
+from pebs.losses.base import Learner
 from pebs.runs import player_training_setup
 
-__all__ = [
-    "LearnedPlayer",
-    "learner_from_checkpoint",
-    "load_learner_state",
-    "shape_mismatch",
-    "recurrent_interval_note",
-]
-
-
-def shape_mismatch(expected: dict, saved: dict) -> str:
-    """First difference between two state dicts' keys or shapes ('' when they fit)."""
-    missing = sorted(set(expected) - set(saved))
-    unexpected = sorted(set(saved) - set(expected))
-    if missing:
-        return f"'{missing[0]}' is missing"
-    if unexpected:
-        return f"'{unexpected[0]}' is unexpected"
-    for key, tensor in expected.items():
-        if tuple(tensor.shape) != tuple(saved[key].shape):
-            return f"'{key}' has shape {tuple(saved[key].shape)} but the config makes {tuple(tensor.shape)}"
-    return ""
-
-
-def load_learner_state(learner: Learner, checkpoint: str | Path, component: str, frozen: bool = False) -> None:
-    """Load the networks saved as ``component`` of a checkpoint into ``learner`` (shapes must fit).
-
-    An exported player holds only the acting networks: it loads into an acting-only learner,
-    or into a full one that stays ``frozen`` (it only acts; its critics keep their initial
-    values and are never used)."""
-    path = resolve_checkpoint(checkpoint)
-    if is_export(path):
-        saved = read_weights(path, component)
-        if not (learner.acting_only or frozen):
-            raise ValueError(
-                f"'{path}' is an exported player: it holds only what acts, so it can play or "
-                f"be a frozen opponent but not train further; warm-start from its run dir."
-            )
-        mismatch = shape_mismatch(learner.acting_state_dict(), saved)
-        if mismatch:
-            raise ValueError(
-                f"exported player '{path}' does not fit the {learner.name} networks of the "
-                f"{component}: {mismatch}; use the algo settings it was trained with."
-            )
-        learner.load_state_dict(saved, strict=False)  # what acting reads; the rest is never used
-        return
-    saved = read_modules(path, component)
-    expected = learner.state_dict()
-    if learner.acting_only:  # a player without critics: the policies' part of the saved networks
-        saved = {k: v for k, v in saved.items() if k in expected}
-    mismatch = shape_mismatch(expected, saved)
-    if mismatch:
-        raise ValueError(
-            f"checkpoint '{path}' does not fit the {learner.name} networks of the {component}: "
-            f"{mismatch}; use the algo settings it was trained with."
-        )
-    learner.load_state_dict(saved)
-
-
-def learner_from_checkpoint(
-    checkpoint: str | Path,
-    agent: str,
-    env_info: EnvInfo | None = None,
-    algo: str | None = None,
-    acting_only: bool = False,
-) -> tuple[Learner, dict]:
-    """The learner that played ``agent`` in a checkpoint, rebuilt from its own metadata and
-    loaded; returns it and the metadata. ``algo``: the algorithm the caller expects (an
-    error when the checkpoint's differs); ``env_info``: defaults to the checkpoint's;
-    ``acting_only``: build only its policies (see :class:`~pebs.losses.base.Learner`)."""
-    path = resolve_checkpoint(checkpoint)
-    meta = checkpoint_metadata(path)
-    player = meta["players"].get(agent)
-    if player is None:
-        raise ValueError(
-            f"checkpoint '{path}' holds no {agent} (it has {sorted(meta['players'])}); "
-            f"pick a run that trained the {agent}."
-        )
-    name = player["algo"]["name"]
-    if algo is not None and algo != name:
-        raise ValueError(
-            f"checkpoint '{path}' holds a {name} {agent} but {agent}.algo={algo}; "
-            f"drop {agent}.algo (the checkpoint says which algorithm it is) or pick a {algo} run."
-        )
-    if env_info is None:
-        env_info = EnvInfo.from_saved(meta["env"])
-    component = player.get("learner", agent)
-    learner_agents = tuple(player.get("learner_agents", (agent,)))
-    learner = make_learner(player["algo"], learner_agents, env_info, acting_only=acting_only)
-    load_learner_state(learner, path, component)
-    return learner, meta
+__all__ = ["LearnedPlayer", "recurrent_interval_note"]
 
 
 def _moves(k: int) -> str:
@@ -197,36 +108,57 @@ class LearnedPlayer(TensorDictModuleBase):
                 f"{agent}.params applies to training; a {agent} loaded from '{path}' keeps the "
                 f"parameters it was trained with."
             )
-        self.agent = agent
-        self.exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
-        self.learner, _ = learner_from_checkpoint(path, agent, algo=algo, acting_only=True)
-        self.learner.eval()
-        self.policy = self.learner.policy(agent, bank)
-        self.in_keys = list(self.policy.in_keys)
-        self.out_keys = list(self.policy.out_keys)
+        learner, _ = learner_from_checkpoint(path, agent, algo=algo, acting_only=True)
+        learner.eval()
         run = run_of(path)
-        self.train_seed, self.training = player_training_setup(path)
+        self.train_seed, self.training_setup = player_training_setup(path)
         self.step = meta.get("epoch")
-        self.label = f"{self.learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
+        self.label = f"{learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
         self.checkpoint = str(path)
-        self.measure = metrics  # the acting metrics cost a PEBS player its decoder and renderer every move
-        self._metric_sums: dict[str, float] = {}
-        self._metric_counts: dict[str, int] = {}
         self.trained_action_repeat = int(meta["env"].get("action_repeat", 1))
         # the run's train.play_action_repeat (older checkpoints: the interval it was trained at)
         saved_repeat = int(meta.get("play_action_repeat") or self.trained_action_repeat)
-        self.action_repeat = int(saved_repeat if action_repeat is None else action_repeat)
-        if self.action_repeat < 1:
-            raise ValueError(f"{agent}.action_repeat={self.action_repeat} must be at least 1.")
-        if self.learner.recurrent and self.action_repeat != self.trained_action_repeat:
-            note = recurrent_interval_note(
-                agent, self.learner.name, path, self.action_repeat, self.trained_action_repeat
-            )
+        action_repeat = int(saved_repeat if action_repeat is None else action_repeat)
+        if action_repeat < 1:
+            raise ValueError(f"{agent}.action_repeat={action_repeat} must be at least 1.")
+        if learner.recurrent and action_repeat != self.trained_action_repeat:
+            note = recurrent_interval_note(agent, learner.name, path, action_repeat, self.trained_action_repeat)
             print(f"note: {note}")
+        # the run's train.play_steering (older checkpoints: straight, as trained)
+        steering = steering or meta.get("play_steering") or "straight"
+        self._play(agent, learner, bank, env_config, deterministic, action_repeat, steering, metrics)
+
+    @classmethod
+    def from_learner(
+        cls, agent: str, learner: Learner, bank: PolygonBank, env_config: EnvConfig, steering: str = "straight"
+    ) -> LearnedPlayer:
+        """The player of a learner in training (the trainer's evaluations): it samples its policy
+        at every step of the env it plays in (whose ``action_repeat`` is then its decision
+        interval), its target played by ``steering``, without acting metrics."""
+        player = cls.__new__(cls)
+        TensorDictModuleBase.__init__(player)
+        player.train_seed, player.training_setup, player.step, player.checkpoint = None, None, None, None
+        player.label = learner.name
+        player.trained_action_repeat = learner.env_info.action_repeat
+        player._play(agent, learner, bank, env_config, False, 1, steering, metrics=False)
+        return player
+
+    def _play(self, agent, learner, bank, env_config, deterministic, action_repeat, steering, metrics) -> None:
+        """Set up acting: ``learner``'s policy for ``agent``, deciding every ``action_repeat``
+        moves, its target played by ``steering``; ``metrics``: measure its acting metrics."""
+        self.agent = agent
+        self.learner = learner
+        self.exploration = ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM
+        self.policy = learner.policy(agent, bank)
+        self.in_keys = list(self.policy.in_keys)
+        self.out_keys = list(self.policy.out_keys)
+        self.measure = metrics  # the acting metrics cost a PEBS player its decoder and renderer every move
+        self._metric_sums: dict[str, float] = {}
+        self._metric_counts: dict[str, int] = {}
+        self.action_repeat = int(action_repeat)
         self._held_action: torch.Tensor | None = None
         self._moves_since_decision: torch.Tensor | None = None
-        # the run's train.play_steering (older checkpoints: straight, as trained)
-        self.steering = check_steering(steering or meta.get("play_steering") or "straight", f"{agent}.steering")
+        self.steering = check_steering(steering, f"{agent}.steering")
         self._steer = GeodesicSteering(agent, bank, env_config) if self.steering == "geodesic" else None
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:

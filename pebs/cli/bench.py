@@ -110,7 +110,7 @@ def bench_train(cfg: DictConfig) -> dict:
     """Collection and update throughput of a training setup (e.g. ``experiment=pebs_quick``)."""
     import tempfile
 
-    from pebs.trainer import Trainer
+    from pebs.training import Trainer
 
     with tempfile.TemporaryDirectory() as tmp, open_dict(cfg):
         cfg.train.wandb = False
@@ -119,23 +119,16 @@ def bench_train(cfg: DictConfig) -> dict:
         collector = trainer.make_collector()
         batches = iter(collector)
         with torch.no_grad():  # fill the buffers so that updates can start
-            while min(len(b) for b in trainer.buffers.values()) < cfg.train.min_buffer:
+            while any(len(b) < cfg.train.min_buffer for b in trainer.buffers.values()):
                 trainer.store(next(batches))
         collect_s = update_s = 0.0
         frames = updates = 0
         warmup, timed = cfg.bench.train_warmup_epochs, cfg.bench.train_epochs
-        for epoch in tqdm(range(warmup + timed), desc="epochs", leave=False):
-            start = time.perf_counter()
-            with torch.no_grad():
-                data = next(batches)
-            collect_time = time.perf_counter() - start
-            trainer.store(data)
-            start = time.perf_counter()
-            done = len(trainer.update_learners())
-            update_time = time.perf_counter() - start
-            if epoch >= warmup:
-                collect_s, update_s = collect_s + collect_time, update_s + update_time
-                frames, updates = frames + data.numel(), updates + done
+        for k in tqdm(range(warmup + timed), desc="epochs", leave=False):
+            epoch = trainer.run_epoch(batches)  # the training's own epoch: collect, store, update
+            if k >= warmup:
+                collect_s, update_s = collect_s + epoch.collect_s, update_s + epoch.update_s
+                frames, updates = frames + epoch.frames, updates + len(epoch.updates)
         collector.shutdown()
         trainer.close()
     return {

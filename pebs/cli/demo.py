@@ -245,9 +245,10 @@ def train_and_evaluate(cfg: DictConfig, directory) -> None:
 
     from pebs.baselines.learned import LearnedPlayer
     from pebs.baselines.scripted import make_player
+    from pebs.config import TEST_SET
     from pebs.evaluation import play_episodes, summarize
     from pebs.players import add_player_transforms
-    from pebs.trainer import run_training
+    from pebs.training import run_training
 
     train_cfg = compose(config_name="train", overrides=[f"experiment={cfg.demo.train_preset}"])
     train_dir = directory / "train"
@@ -255,12 +256,8 @@ def train_and_evaluate(cfg: DictConfig, directory) -> None:
     env = make_env(
         train_cfg.env,
         batch_size=min(cfg.demo.eval_episodes, 20),
-        split="test",
-        n_vertices=40,
-        n_reflex=15,
-        n_reflex_max=20,
         pool_size=cfg.demo.eval_episodes,
-        polygon_order="sequential",
+        **TEST_SET,
     )
     config = env.base_env.config
     pursuer = LearnedPlayer("pursuer", env.base_env.bank, config, checkpoint=str(train_dir))

@@ -150,7 +150,7 @@ def play_match(cfg: DictConfig) -> Match:
                 checkpoint=player.checkpoint,
                 step=player.step,
                 train_seed=player.train_seed,
-                training=player.training,
+                training=player.training_setup,
                 action_repeat=player.action_repeat,
                 trained_action_repeat=player.trained_action_repeat,
                 steering=player.steering,

@@ -44,7 +44,6 @@ from pebs.results import (
     record_job,
     write_manifest,
 )
-from pebs.schedule import finished
 from pebs.tables import (
     ALL,
     GIBSON_IMPORT,
@@ -65,6 +64,7 @@ from pebs.tables import (
     table_records,
     tables_a_subset_fills,
 )
+from pebs.training.schedule import finished
 
 PHASES = ("train", "eval")
 FAILED_FILE = "failed.json"  # in a job's directory: its error, until a later try of it runs
@@ -387,7 +387,7 @@ def job_main(cfg: DictConfig) -> None:
     results = results_dir(planned)
     try:
         if phase == "train":
-            from pebs.trainer import run_training
+            from pebs.training import run_training
 
             train_cfg = compose(
                 config_name="train",

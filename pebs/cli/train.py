@@ -1,4 +1,4 @@
-"""``pebs-train``: self-play training; see :mod:`pebs.trainer` and ``conf/train.yaml``."""
+"""``pebs-train``: self-play training; see :mod:`pebs.training` and ``conf/train.yaml``."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, use
 @hydra.main(version_base=None, config_path=CONFIG_PATH, config_name="train")
 @user_errors_are_one_line
 def main(cfg: DictConfig) -> None:
-    from pebs.trainer import run_training
+    from pebs.training import run_training
 
     reuse_freed_image_buffers()
     directory = run_dir()

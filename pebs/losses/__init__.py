@@ -5,7 +5,7 @@ Importing the package registers every algorithm (``sac_pebs``, ``sac_mlp``,
 ``maddpg``) and stores their Hydra schemas.
 """
 
-from pebs.losses import maddpg, sac_baselines, sac_pebs, sac_pebs_rnn, sac_recurrent  # noqa: F401  (register the algorithms)
+from pebs.losses import ippo, maddpg, sac_baselines, sac_pebs, sac_pebs_rnn, sac_recurrent  # noqa: F401  (register the algorithms)
 from pebs.losses.base import ALGORITHMS, EnvInfo, Learner, make_learner, register_algorithm
 
 __all__ = ["ALGORITHMS", "EnvInfo", "Learner", "make_learner", "register_algorithm"]

@@ -1,7 +1,7 @@
 """The learner seam: what a training algorithm declares, and the registry of algorithms.
 
 A learner owns the networks, losses and optimisers of the side(s) it trains. The trainer
-(:mod:`pebs.trainer`) and the learned player (:mod:`pebs.baselines.learned`) call only what
+(:mod:`pebs.training`) and the learned player (:mod:`pebs.baselines.learned`) call only what
 :class:`Learner` declares:
 
 - ``agents``: the sides it plays (``("pursuer",)``, ``("evader",)``, or both);
@@ -9,9 +9,12 @@ A learner owns the networks, losses and optimisers of the side(s) it trains. The
 - :meth:`input_transform`: the transform that computes its inputs from the env's compact
   state (``"polygon_index"``, own position, bit-packed region), run on replay samples, and
   inside :meth:`policy` for inputs the env does not render itself (the env renders images);
-- :meth:`make_sampler`: its replay sampler (``None``: uniform) and :meth:`replay_batch_size`,
-  the transitions it samples for a requested batch (a sequence sampler takes whole slices);
-- :meth:`update`: one gradient step on a sampled batch -> scalars named ``"<agent>/<metric>"``;
+- ``on_policy``: where its batches come from (BenchMARL's ``on_policy()``): ``False``, a replay
+  buffer of everything it collected, with :meth:`make_sampler` (``None``: uniform) and
+  :meth:`replay_batch_size`, the transitions it samples for a requested batch (a sequence
+  sampler takes whole slices); ``True``, the last rollout ``[B', T]`` only, cut into
+  minibatches by :meth:`rollout_batches` (PPO: its advantages computed there, once);
+- :meth:`update`: one gradient step on a batch -> scalars named ``"<agent>/<metric>"``;
 - :meth:`policy`: the acting module of one side (reads the env's tensordict, writes
   ``(agent, "action")``), as evaluation plays it; :meth:`exploration_policy`, the one that
   collects its training data (SAC samples its policy: the same module; DDPG adds noise),
@@ -35,7 +38,7 @@ lists the schema first and documents each value.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import ClassVar
@@ -56,6 +59,7 @@ __all__ = [
     "register_algorithm",
     "algorithm_class",
     "make_learner",
+    "learner_key",
     "expert_action",
     "algorithm_config",
     "ComputeInputs",
@@ -130,6 +134,8 @@ class Learner(nn.Module):
 
     #: whether one instance must own both sides (``maddpg``); per-player learners are built once per side
     owns_both_sides: ClassVar[bool] = False
+    #: whether it learns from the last rollout only (PPO) instead of a replay buffer
+    on_policy: ClassVar[bool] = False
     #: whether its policy carries a state from one decision to the next (a GRU memory that steps
     #: once a decision): another decision interval feeds that memory a cadence it never learned
     recurrent: ClassVar[bool] = False
@@ -180,6 +186,12 @@ class Learner(nn.Module):
     def replay_batch_size(self, requested: int) -> int:
         """Transitions to sample when ``requested`` are asked for (a multiple of its slice length)."""
         return requested
+
+    def rollout_batches(self, rollout: TensorDictBase, batch_size: int) -> Iterator[TensorDictBase]:
+        """An on-policy learner's batches of ``batch_size`` from the last rollout ``[B', T]`` (the
+        sub-envs where its own policies acted, or with demonstrations all, in time order; its
+        inputs computed): as many as the trainer draws."""
+        raise NotImplementedError(f"{self.name} learns from a replay buffer (on_policy is False).")
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         """One gradient step on ``batch`` (its inputs computed); scalars ``"<agent>/<metric>"``."""
@@ -324,6 +336,12 @@ def _check_parameters(cls: type[Learner], name: str, keys) -> None:
         raise ValueError(
             f"unknown parameter(s) {', '.join(unknown)} for algorithm {name!r}; valid parameters: {', '.join(valid)}."
         )
+
+
+def learner_key(learner: Learner) -> str:
+    """A learner's name in buffers, counters and checkpoints: the sides it plays, joined by ``+``
+    (``"pursuer"``, ``"evader"``, or ``"pursuer+evader"`` for an algorithm that owns both)."""
+    return "+".join(learner.agents)
 
 
 def make_learner(

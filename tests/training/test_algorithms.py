@@ -11,14 +11,15 @@ import pytest
 import torch
 from training_helpers import assert_same_training_state
 
-from pebs.baselines.learned import LearnedPlayer, learner_from_checkpoint
+from pebs.baselines.learned import LearnedPlayer
 from pebs.baselines.scripted import make_player
+from pebs.checkpoints import learner_from_checkpoint
 from pebs.cli.common import CONFIG_PATH
 from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.losses import ALGORITHMS
 from pebs.players import add_player_transforms
-from pebs.trainer import Trainer, run_training
+from pebs.training import Trainer, run_training
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +63,9 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path, confi
     for agent in ("pursuer", "evader"):
         assert trainer.sides[agent].name == name
     history = trainer.history[-1]
-    assert all(torch.isfinite(torch.tensor(history[f"{a}/loss_qvalue"])) for a in ("pursuer", "evader"))
+    for agent in ("pursuer", "evader"):
+        losses = [key for key in history if key.startswith(f"{agent}/loss_")]
+        assert losses and all(torch.isfinite(torch.tensor(history[key])) for key in losses)
     # resume: parameters, optimiser states and counters survive the round trip
     fresh = Trainer(config(*overrides), run_dir)
     assert fresh.resume()

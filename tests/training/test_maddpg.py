@@ -12,7 +12,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from pebs.baselines.learned import LearnedPlayer
 from pebs.envs.pursuit_evasion import make_env
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
-from pebs.trainer import run_training
+from pebs.training import run_training
 
 AGENTS = ("pursuer", "evader")
 

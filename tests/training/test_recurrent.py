@@ -16,7 +16,7 @@ from pebs.evaluation import play_episodes
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
 from pebs.losses.sac_recurrent import SLICE_END_KEY, TRAJECTORY_KEY
 from pebs.players import add_player_transforms
-from pebs.trainer import Trainer, run_training
+from pebs.training import Trainer, run_training
 
 SMALL = [
     "algo=sac_cnn_rnn",

@@ -14,7 +14,7 @@ from pebs.baselines.learned import LearnedPlayer
 from pebs.envs.pursuit_evasion import make_env
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
 from pebs.losses.sac_recurrent import SLICE_END_KEY
-from pebs.trainer import Trainer, run_training
+from pebs.training import Trainer, run_training
 
 AGENT = "pursuer"
 PARAMS = {"encoder_channels": 8, "belief_dim": 16, "n_points": 8, "rnn_hidden": 16, "sequence_length": 6, "burn_in": 2}

@@ -8,9 +8,9 @@ from functools import partial
 import pytest
 import torch
 
-from pebs.baselines.learned import learner_from_checkpoint
-from pebs.schedule import stage_dirs
-from pebs.trainer import run_training
+from pebs.checkpoints import learner_from_checkpoint
+from pebs.training import run_training
+from pebs.training.schedule import stage_dirs
 
 
 @pytest.fixture(scope="module")

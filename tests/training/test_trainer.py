@@ -8,12 +8,14 @@ import pytest
 import torch
 from training_helpers import assert_same_training_state
 
-from pebs.baselines.learned import LearnedPlayer, load_learner_state
+from pebs.baselines.learned import LearnedPlayer
 from pebs.baselines.steering import GeodesicSteering
+from pebs.checkpoints import load_learner_state
 from pebs.envs.pursuit_evasion import make_env
 from pebs.losses.base import EnvInfo, make_learner
 from pebs.players import side_algorithm_config
-from pebs.trainer import Trainer, run_training, stage_reflex
+from pebs.training import Trainer, run_training
+from pebs.training.curriculum import stage_reflex
 
 
 @pytest.fixture(scope="module")
@@ -252,9 +254,10 @@ def test_a_checkpoint_plays_its_target_points_as_its_run_says(
 def test_the_evaluation_during_training_plays_the_run_s_steering(tmp_path, smoke_config):
     trainer = Trainer(smoke_config("train.play_steering=geodesic", "train.eval_episodes=4"), tmp_path)
     result = trainer.evaluate()
-    steered = trainer._eval_players["pursuer"]
+    steered = trainer._eval_players["pursuer"]  # played as pebs-eval plays a checkpoint of the run
     trainer.close()
-    assert isinstance(steered[-1], GeodesicSteering) and 0.0 <= result["eval/success_rate"] <= 1.0
+    assert isinstance(steered, LearnedPlayer) and steered.steering == "geodesic"
+    assert isinstance(steered._steer, GeodesicSteering) and 0.0 <= result["eval/success_rate"] <= 1.0
 
 
 def test_an_unknown_play_steering_is_a_clear_error(tmp_path, smoke_config):
@@ -292,7 +295,7 @@ def test_expert_mix_plays_its_rows_and_labels_the_policys():
     from tensordict import TensorDict
     from tensordict.nn import TensorDictModuleBase
 
-    from pebs.trainer import ExpertMix
+    from pebs.training.experts import ExpertMix
 
     class Constant(TensorDictModuleBase):
         """Target point ``value`` in its active rows, ``-1`` (a corner) elsewhere."""
