@@ -57,6 +57,17 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # methods=[sac_pebs_rnn]), table=all keeps only each table's TABLE_METHODS and leaves it out
     "sac_pebs_rnn": ["algo=sac_pebs_rnn"],
     "ippo": ["algo=ippo"],  # on-policy: independent PPO on the observation vector (issue 27's proof of the seam)
+    # the planner as a teacher every move (DAgger): the pursuer decides every move in training
+    # too, so the planner labels each of its states as it would decide there (SR vs rash 1.000
+    # that way, 0.875 every 6 moves); as many moves an epoch (6 x the decisions) and the same
+    # discount per move (0.99 per 6 moves) as the preset
+    "sac_pebs_dagger": [
+        "algo=sac_pebs",
+        "train.expert_labels=true",
+        "env.action_repeat=1",
+        "train.frames_per_epoch=6144",
+        "algo.gamma=0.99833",
+    ],
 }
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

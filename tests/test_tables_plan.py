@@ -5,7 +5,7 @@ from collections import Counter
 import pytest
 
 from pebs.statistics import improvement, rank_agreement, seed_intervals
-from pebs.tables import TABLE_METHODS, plan, tables_a_subset_fills
+from pebs.tables import METHODS, SCALES, TABLE_METHODS, method_overrides, plan, tables_a_subset_fills
 
 
 def test_table_all_shares_each_training_between_the_tables(tmp_path):
@@ -23,6 +23,24 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     # every learned side plays an exported player of a planned training
     players = {o.split("=", 1)[1] for j in evals for o in j.overrides if o.split("=")[0].endswith(".checkpoint")}
     assert players == {str(tmp_path.resolve() / "players" / j.name) for j in trains}
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_every_method_composes_with_every_scales_preset(method, compose_config):
+    """A method's overrides are valid keys of each scale's preset (a key only one algorithm has
+    fails here, not hours into a benchmark)."""
+    for scale in SCALES.values():
+        cfg = compose_config(*scale["train"], *method_overrides(method), config_name="train")
+        assert cfg.pursuer.name == "learned"
+
+
+def test_the_dagger_teacher_decides_every_move_with_the_presets_moves_and_discount(compose_config):
+    quick = compose_config(*SCALES["quick"]["train"], config_name="train")
+    dagger = compose_config(*SCALES["quick"]["train"], *method_overrides("sac_pebs_dagger"), config_name="train")
+    assert dagger.env.action_repeat == 1 and dagger.train.expert_labels and dagger.expert_pursuer.name == "planner"
+    moves = quick.train.frames_per_epoch * quick.env.action_repeat
+    assert dagger.train.frames_per_epoch * dagger.env.action_repeat == moves
+    assert dagger.algo.gamma**quick.env.action_repeat == pytest.approx(quick.algo.gamma, abs=1e-4)
 
 
 def test_a_subset_of_methods_says_which_tables_it_cannot_fill():

@@ -129,6 +129,10 @@ class ScriptedPlayer(TensorDictModuleBase):
         # None: act in every sub-env; a bool array (B,): act only there (others: stay put),
         # for a trainer that lets this player play some sub-envs of a batch
         self.active_rows: np.ndarray | None = None
+        # None, or a bool array (B,): rows where it only labels (its target is computed, another
+        # player's is played, train.expert_labels): no stuck inference there, since the moves
+        # it would read are that player's, not its own
+        self.labelling_rows: np.ndarray | None = None
 
     @property
     def label(self) -> str:
@@ -185,7 +189,8 @@ class ScriptedPlayer(TensorDictModuleBase):
                 memory.contaminated = regions[b]
             targets[b] = self.act(obs[b], memory)
             memory.last_position = own.copy()
-            memory.wanted_move = bool(np.hypot(*(targets[b] - own)) > 1e-6)
+            labelling = self.labelling_rows is not None and bool(self.labelling_rows[b])
+            memory.wanted_move = not labelling and bool(np.hypot(*(targets[b] - own)) > 1e-6)
             memory.step += 1
         action = np.clip(2.0 * targets - 1.0, -1.0, 1.0).astype(np.float32)
         action = torch.from_numpy(action).reshape(*batch_shape, 2).to(observation.device)

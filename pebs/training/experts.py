@@ -158,6 +158,8 @@ class ExpertMix(TensorDictModuleBase):
         self.expert = expert
         self.labels = label_rows is not None and bool(label_rows.any())
         expert.active_rows = rows | label_rows if self.labels else rows
+        if self.labels and hasattr(expert, "labelling_rows"):  # its stuck detection reads its own moves only
+            expert.labelling_rows = label_rows & ~rows
         self.register_buffer("rows", torch.from_numpy(rows).unsqueeze(-1), persistent=False)
         self.in_keys = list(dict.fromkeys([*policy.in_keys, *expert.in_keys]))
         self.out_keys = list(policy.out_keys) + ([(agent, "expert_action")] if self.labels else [])

@@ -199,3 +199,20 @@ def test_bad_planner_parameters_are_one_sentence(params, message):
     env = small_env(transform=False)
     with pytest.raises(ValueError, match=f"^planner pursuer: {message}"):
         make_player("pursuer", "planner", env.bank, env.config, **params)
+
+
+def test_labelling_the_learners_moves_infers_no_stuck_from_them():
+    """train.expert_labels: where the planner only labels, the moves it would judge are the
+    learner's; a learner that stays put must not make the planner think a wall stopped it."""
+    env = small_env(transform=False, batch_size=8, n_vertices=24, n_reflex=8, seed=5)
+    td = env.reset()
+    planner = make_player("pursuer", "planner", env.bank, env.config)
+    planner.labelling_rows = np.arange(8) < 4  # it labels rows 0-3 and plays rows 4-7
+    planner(td.clone())
+    td["is_init"] = torch.zeros_like(td["is_init"])  # the same episode, the pursuer where it was
+    planner(td.clone())
+    acted_twice = np.array([memory.step == 2 for memory in planner._memory])
+    stuck = np.array([memory.stuck for memory in planner._memory])
+    assert acted_twice.all()
+    assert not stuck[:4].any()  # labelling: its own moves were never played, so never stopped
+    assert stuck[4:].any()  # playing: it aimed away and did not move, so a wall stopped it
