@@ -32,21 +32,14 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
 from torch import nn
-from torchrl.modules import MLP, IndependentNormal, ProbabilisticActor, ValueOperator
+from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss, ValueEstimators
 
 from pebs.losses.base import EnvInfo, Learner, adam, expert_action, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM
-from pebs.modules.actor_critic import ACTION_DIM
+from pebs.modules.actor_critic import ACTION_DIM, mlp
 
 __all__ = ["IPPOLearner"]
-
-
-def _mlp(out_features: int, hidden: int) -> MLP:
-    """Two hidden ReLU layers of ``hidden`` units on the observation vector."""
-    return MLP(
-        in_features=OBSERVATION_DIM, out_features=out_features, num_cells=[hidden, hidden], activation_class=nn.ReLU
-    )
 
 
 @register_algorithm("ippo")
@@ -75,7 +68,7 @@ class IPPOLearner(Learner):
         p = self.params
         observation = [(agent, "observation")]
         head = TensorDictModule(
-            nn.Sequential(_mlp(2 * ACTION_DIM, p.hidden), NormalParamExtractor()),
+            nn.Sequential(mlp(OBSERVATION_DIM, 2 * ACTION_DIM, p.hidden, 3), NormalParamExtractor()),
             in_keys=observation,
             out_keys=[(agent, "loc"), (agent, "scale")],
         )
@@ -87,7 +80,9 @@ class IPPOLearner(Learner):
             return_log_prob=True,
             log_prob_key=(agent, "action_log_prob"),
         )
-        self.critic = ValueOperator(_mlp(1, p.hidden), in_keys=observation, out_keys=[(agent, "state_value")])
+        self.critic = ValueOperator(
+            mlp(OBSERVATION_DIM, 1, p.hidden, 3), in_keys=observation, out_keys=[(agent, "state_value")]
+        )
         self.ppo = ClipPPOLoss(
             self.actor,
             self.critic,

@@ -28,7 +28,7 @@ from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 ACTION_DIM = 2  # a target point (x, y)
 
 
-def _mlp(in_features: int | None, out_features: int, hidden: int, n_layers: int) -> MLP:
+def mlp(in_features: int | None, out_features: int, hidden: int, n_layers: int) -> MLP:
     """``n_layers`` linear layers (n_layers - 1 hidden ones of width ``hidden``), ReLU between.
 
     torchrl's MLP concatenates several inputs along the last dim; ``in_features=None`` makes
@@ -123,7 +123,7 @@ def make_actor(
     leaf = spec[(agent, "action")]
     action_dim = leaf.shape[-1]
     head = TensorDictModule(
-        _GaussianHead(_mlp(in_features, 2 * action_dim, hidden, n_layers), relative_to_self=relative_to_self),
+        _GaussianHead(mlp(in_features, 2 * action_dim, hidden, n_layers), relative_to_self=relative_to_self),
         in_keys=list(in_keys),
         out_keys=[(agent, "loc"), (agent, "scale")],
     )
@@ -158,7 +158,7 @@ def make_qvalue(
     """
     total = None if in_features is None else in_features + action_dim
     return ValueOperator(
-        _mlp(total, 1, hidden, n_layers),
+        mlp(total, 1, hidden, n_layers),
         in_keys=[*in_keys, (agent, "action")],
         out_keys=[(agent, "state_action_value")],
     )

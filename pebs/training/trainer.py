@@ -393,9 +393,7 @@ class Trainer:
                     )
                 else:
                     self._eval_players[agent] = build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k)
-            add_player_transforms(
-                self._eval_env, *(p for a, p in self._eval_players.items() if isinstance(p, LearnedPlayer))
-            )
+            add_player_transforms(self._eval_env, *self._eval_players.values())
         with set_exploration_type(ExplorationType.RANDOM), torch.no_grad():
             episodes, _ = play_episodes(
                 self._eval_env,

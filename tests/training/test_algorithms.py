@@ -9,13 +9,12 @@ from pathlib import Path
 
 import pytest
 import torch
-from training_helpers import assert_same_training_state
+from training_helpers import assert_same_training_state, small_test_env
 
 from pebs.baselines.learned import LearnedPlayer
 from pebs.baselines.scripted import make_player
 from pebs.checkpoints import learner_from_checkpoint
 from pebs.cli.common import CONFIG_PATH
-from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.losses import ALGORITHMS
 from pebs.players import add_player_transforms
@@ -74,16 +73,7 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path, confi
     fresh.close()
     # the learned player rebuilds it from the checkpoint alone (pebs-eval's path: no algo=; the
     # CLI's resolution from the checkpoint is tested in test_trainer) and plays
-    env = make_env(
-        batch_size=2,
-        pool_size=2,
-        resolution=64,
-        n_vertices=20,
-        n_reflex=5,
-        split="test",
-        polygon_order="sequential",
-        max_steps=20,
-    )
+    env = small_test_env()
     player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
     assert player.learner.name == name and player.label == f"{name}@{run_dir} (epoch 2)"
     trained = trainer.sides["pursuer"].state_dict()

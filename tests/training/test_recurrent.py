@@ -8,10 +8,10 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from training_helpers import small_test_env
 
 from pebs.baselines.learned import LearnedPlayer
 from pebs.baselines.scripted import make_player
-from pebs.envs.pursuit_evasion import make_env
 from pebs.evaluation import play_episodes
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
 from pebs.losses.sac_recurrent import SLICE_END_KEY, TRAJECTORY_KEY
@@ -180,16 +180,7 @@ def test_replay_memory_equals_the_memory_the_policy_acted_with():
 @pytest.mark.slow  # a training
 def test_pebs_eval_carries_the_hidden_state_and_resets_it_at_each_episode(tmp_path, config):
     run_training(config("train.epochs=2"), tmp_path / "run")
-    env = make_env(
-        batch_size=3,
-        pool_size=3,
-        resolution=64,
-        n_vertices=20,
-        n_reflex=5,
-        split="test",
-        polygon_order="sequential",
-        max_steps=20,
-    )
+    env = small_test_env(3)
     player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(tmp_path / "run"))
     evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
     add_player_transforms(env, player, evader)

@@ -9,9 +9,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from training_helpers import small_test_env
 
 from pebs.baselines.learned import LearnedPlayer
-from pebs.envs.pursuit_evasion import make_env
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
 from pebs.losses.sac_recurrent import SLICE_END_KEY
 from pebs.training import Trainer, run_training
@@ -207,16 +207,7 @@ def run(smoke_config, tmp_path_factory):
 
 @pytest.mark.slow  # a training
 def test_a_player_asked_for_another_interval_says_what_it_was_trained_at(run, capsys):
-    env = make_env(
-        batch_size=2,
-        pool_size=2,
-        resolution=64,
-        n_vertices=20,
-        n_reflex=5,
-        split="test",
-        polygon_order="sequential",
-        max_steps=20,
-    )
+    env = small_test_env()
     bank, config = env.base_env.bank, env.base_env.config
     LearnedPlayer(AGENT, bank, config, checkpoint=str(run))
     assert "note:" not in capsys.readouterr().out  # at the interval it was trained at: nothing to say

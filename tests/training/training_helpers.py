@@ -2,6 +2,22 @@
 
 import torch
 
+from pebs.envs.pursuit_evasion import make_env
+
+
+def small_test_env(batch_size: int = 2):
+    """A few unseen smoke-size test polygons in order (64x64, 20 moves), to play a trained player in."""
+    return make_env(
+        batch_size=batch_size,
+        pool_size=batch_size,
+        resolution=64,
+        n_vertices=20,
+        n_reflex=5,
+        split="test",
+        polygon_order="sequential",
+        max_steps=20,
+    )
+
 
 def assert_same_training_state(a, b):
     """Two trainers' learners hold equal parameters and Adam states (moments and steps)."""
