@@ -43,6 +43,17 @@ def test_the_dagger_teacher_decides_every_move_with_the_presets_moves_and_discou
     assert dagger.algo.gamma**quick.env.action_repeat == pytest.approx(quick.algo.gamma, abs=1e-4)
 
 
+def test_the_waypoint_method_is_the_preset_with_the_envs_geodesic_steering_only(compose_config):
+    from omegaconf import OmegaConf
+
+    quick = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
+    waypoint = compose_config(*SCALES["quick"]["train"], *method_overrides("sac_pebs_waypoint"), config_name="train")
+    assert waypoint.env.steering == "geodesic" and waypoint.train.play_steering == "geodesic"
+    waypoint = OmegaConf.to_container(waypoint)
+    waypoint["env"]["steering"] = quick["env"]["steering"]
+    assert waypoint == quick
+
+
 def test_a_subset_of_methods_says_which_tables_it_cannot_fill():
     filled, missing = tables_a_subset_fills(["sac_pebs_two_step"], "sac_mlp")
     assert filled == ["III"]

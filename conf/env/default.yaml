@@ -18,6 +18,7 @@ step_length: 0.025          # maximum step v per time step (units); calibrated o
 capture_radius: 0.03        # capture distance c (units), c >= v
 max_steps: 150              # episode timeout T (steps)
 action_repeat: 1            # moves per env.step, each action held that long (training: decision interval)
+steering: straight          # each move towards the target: straight (SPEC §2) | geodesic (along the shortest path in W; sac_pebs_waypoint)
 full_visibility: false      # each player always observes the other
 hidden_start: true          # players start out of each other's sight
 min_start_distance: 0.2     # minimum start distance (units; Euclidean, hence geodesic too)

@@ -10,9 +10,12 @@ own observation and the map (``"polygon_index"``), as the scripted players do; a
 in sight within a step is the env's action unchanged, so an expert's step (always in sight)
 means the same to both.
 
-``steering="straight"`` is the policy's target as the env's action, as in training.
-Steering is a way of playing, not of learning: it changes nothing in training
-(``train.play_steering`` says how the trained players play;
+``steering="straight"`` is the policy's target as the env's action. The env can walk the
+same way inside its own moves (``env.steering=geodesic``, SPEC §2's game unchanged: the
+controller reads only the player's observation and the map), so that a player trained there
+learns waypoints, not straight-line targets (``sac_pebs_waypoint``); both use one
+:class:`~pebs.world.navigation.GeodesicController`. Otherwise steering is a way of playing,
+not of learning (``train.play_steering`` says how the trained players play;
 docs/notes/2026-12-16-what-makes-the-pursuer-learn.md measured it).
 """
 
@@ -25,19 +28,9 @@ from tensordict.nn import TensorDictModuleBase
 
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.world.navigation import STUCK_TOLERANCE, PolygonCache, geodesic_step
+from pebs.world.navigation import STEERINGS, GeodesicController, PolygonCache, check_steering
 
 __all__ = ["STEERINGS", "GeodesicSteering", "check_steering"]
-
-#: the ways a learned player's target point is played (see the module docstring)
-STEERINGS = ("straight", "geodesic")
-
-
-def check_steering(value, key: str) -> str:
-    """``value`` if it names a steering, else a one-sentence error naming ``key``."""
-    if value not in STEERINGS:
-        raise ValueError(f"{key}={value!r} is not a steering; use {' or '.join(STEERINGS)}.")
-    return value
 
 
 class GeodesicSteering(TensorDictModuleBase):
@@ -54,13 +47,11 @@ class GeodesicSteering(TensorDictModuleBase):
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig):
         super().__init__()
         self.agent = agent
-        self.cache = PolygonCache.for_bank(bank)
         # one env.step moves env.action_repeat steps towards the same target: plan that far
-        self.step_length = float(env_config.step_length) * int(env_config.action_repeat)
+        step_length = float(env_config.step_length) * int(env_config.action_repeat)
+        self.controller = GeodesicController(PolygonCache.for_bank(bank), step_length)
         self.in_keys = [(agent, "action"), (agent, "observation"), "polygon_index", "is_init"]
         self.out_keys = [(agent, "action")]
-        self._last_position: np.ndarray | None = None  # (B, 2)
-        self._wanted_move: np.ndarray | None = None  # (B,) bool
 
     def forward(self, td: TensorDictBase) -> TensorDictBase:
         action = td.get((self.agent, "action"))
@@ -68,20 +59,7 @@ class GeodesicSteering(TensorDictModuleBase):
         own = td.get((self.agent, "observation")).detach().cpu().numpy().astype(np.float64).reshape(-1, 5)[:, 0:2]
         index = td.get("polygon_index").cpu().numpy().reshape(-1)
         fresh = td.get("is_init").cpu().numpy().reshape(-1).astype(bool)
-        n = targets.shape[0]
-        if self._last_position is None or self._last_position.shape[0] != n:
-            self._last_position, self._wanted_move = own.copy(), np.zeros(n, bool)
-        stuck = self._wanted_move & ~fresh & (np.hypot(*(own - self._last_position).T) < STUCK_TOLERANCE)
-        steps = targets.copy()
-        for b in range(n):
-            if np.hypot(*(targets[b] - own[b])) > 1e-6:
-                steps[b] = geodesic_step(
-                    self.cache.get(int(index[b])), own[b], targets[b], self.step_length, stuck=bool(stuck[b])
-                )
-        self._last_position = own
-        # the waypoint, not the step: a step that goes nowhere (a corner the path starts on) is
-        # stuck too, and the next move aims back into W
-        self._wanted_move = np.hypot(*(targets - own).T) > 1e-6
+        steps = self.controller.steps(targets, own, index, fresh)
         out = np.clip(2.0 * steps - 1.0, -1.0, 1.0).astype(np.float32)
         td.set((self.agent, "action"), torch.from_numpy(out).reshape(action.shape).to(action.device))
         return td

@@ -22,6 +22,11 @@ Keys (B = batch size, R = resolution, W = ceil(R / 64)); ``agent`` is ``"pursuer
   full SPEC §2 time step: sight, capture, regions), stopping early at capture or timeout;
   the reward is the sum over those moves and T still counts moves. Learned players decide
   every k moves (their decision interval); k = 1 is the game of the SPEC.
+- ``steering="geodesic"``: each move walks a player towards its target point along the shortest
+  path in W (:class:`~pebs.world.navigation.GeodesicController`, the controller a learned
+  player's ``steering="geodesic"`` plays with, reading only its observed float32 position and
+  the map) instead of straight at it; the target is then a waypoint. The rules of a move are
+  unchanged: a target in sight within a step is the move itself. ``"straight"`` is SPEC §2.
 - ``(agent, "done" | "terminated" | "truncated")`` bool ``[B, 1]``, equal for both agents and
   the root: terminated on capture, truncated at ``max_steps``.
 - ``"polygon_index"`` int64 ``[B]``: the sub-env's polygon in :attr:`PursuitEvasionEnv.bank`.
@@ -49,6 +54,7 @@ from torchrl.envs import EnvBase
 from pebs.config import EnvConfig
 from pebs.envs.dynamics import observation_kernel, reset_kernel, step_kernel
 from pebs.envs.polygon_bank import PolygonBank
+from pebs.world.navigation import GeodesicController, PolygonCache, check_steering
 from pebs.world.raster import n_words
 
 AGENTS = ("pursuer", "evader")
@@ -104,6 +110,7 @@ class PursuitEvasionEnv(EnvBase):
             raise ValueError("the polygon bank's resolution differs from env.resolution")
         if config.action_repeat < 1:
             raise ValueError(f"env.action_repeat={config.action_repeat} must be at least 1 (moves per env.step).")
+        check_steering(config.steering, "env.steering")
         self.resolution = config.resolution
         b = config.batch_size
         self._rng = np.random.default_rng(config.seed)
@@ -114,6 +121,13 @@ class PursuitEvasionEnv(EnvBase):
         self._explored = np.zeros((b, self.resolution, n_words(self.resolution)), dtype=np.uint64)
         self._steps = np.zeros(b, dtype=np.int64)
         self._polygon_index = np.zeros(b, dtype=np.int64)
+        # env.steering=geodesic: one controller per player, and the rows whose next move is an episode's first
+        self._controllers = (
+            [GeodesicController(PolygonCache.for_bank(self.bank), config.step_length) for _ in AGENTS]
+            if config.steering == "geodesic"
+            else None
+        )
+        self._first_move = np.ones(b, dtype=np.bool_)
         self._next_sequential = 0
         self.growth_steps = growth_steps(config, self.resolution)
         self.pool: np.ndarray = np.zeros(0, dtype=np.int64)
@@ -316,6 +330,7 @@ class PursuitEvasionEnv(EnvBase):
                 self._sight,
             )
             self._steps[mask] = 0
+            self._first_move[mask] = True
             if self.config.exploration_reward:
                 self._explored[mask] = bank.free[self._polygon_index[mask]] & ~self._contaminated[mask, 0]
         done = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
@@ -353,6 +368,7 @@ class PursuitEvasionEnv(EnvBase):
             if cfg.clearing_reward:
                 region_before = region_pixels(self._contaminated[:, 0])
             captured_now[:] = False
+            moves = actions if self._controllers is None else self._steered(actions, active)
             step_kernel(
                 bank.vertices,
                 bank.n_vertices,
@@ -362,7 +378,7 @@ class PursuitEvasionEnv(EnvBase):
                 bank.y_range,
                 self._polygon_index,
                 self._positions,
-                actions,
+                moves,
                 self._contaminated,
                 cfg.step_length,
                 cfg.capture_radius,
@@ -393,6 +409,19 @@ class PursuitEvasionEnv(EnvBase):
         pursuer_reward = pursuer_reward.astype(np.float32)
         is_init = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
         return self._observation_td(terminated | truncated, terminated, truncated, pursuer_reward, is_init)
+
+    def _steered(self, actions: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """``env.steering=geodesic``: the straight moves ``(B, 2, 2)`` (in ``[-1, 1]``) that walk each
+        active sub-env's players one step along the geodesic towards their targets ``actions``."""
+        moves = actions.copy()
+        for k, controller in enumerate(self._controllers):
+            own = self._positions[:, k].astype(np.float32).astype(np.float64)  # what the player observes
+            targets = (actions[:, k] + 1.0) / 2.0
+            steps = controller.steps(targets, own, self._polygon_index, self._first_move, rows=active)
+            # sent as a player's float32 action is, so that play with steering="geodesic" takes the same steps
+            moves[:, k] = np.clip(2.0 * steps - 1.0, -1.0, 1.0).astype(np.float32)
+        self._first_move &= ~active
+        return moves
 
     def _observation_td(self, done, terminated, truncated, rewards, is_init) -> TensorDictBase:
         b, n_players, r, w = self._contaminated.shape

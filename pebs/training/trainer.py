@@ -373,13 +373,14 @@ class Trainer:
         (:data:`pebs.config.TEST_SET`), played as ``pebs-eval`` plays a checkpoint
         (:class:`~pebs.baselines.learned.LearnedPlayer`): sampling their policies, deciding every
         ``train.play_action_repeat`` moves (an env whose step is that many moves), their
-        targets played by ``train.play_steering``."""
+        targets played by ``train.play_steering`` (the env's own ``env.steering`` is training's)."""
         cfg = self.cfg
         if self._eval_env is None:
             self._eval_env = make_env(
                 cfg.env,
                 batch_size=min(cfg.train.eval_episodes, 50),
                 action_repeat=self.play_action_repeat,
+                steering="straight",  # the players walk to their targets themselves, by train.play_steering
                 pool_size=cfg.train.eval_episodes,
                 seed=0,
                 **TEST_SET,

@@ -34,6 +34,9 @@ __all__ = [
     "heading_targets",
     "fan_targets",
     "geodesic_step",
+    "STEERINGS",
+    "check_steering",
+    "GeodesicController",
     "reach_point",
     "farthest_point_within",
 ]
@@ -281,6 +284,71 @@ def geodesic_step(
     if not blocked.all():
         remaining[blocked] = np.inf
     return candidates[int(np.argmin(remaining))]
+
+
+#: the ways a player's target point becomes its move: ``"straight"`` towards it (the env's rule,
+#: SPEC §2) or ``"geodesic"`` along the shortest path in W (:class:`GeodesicController`)
+STEERINGS = ("straight", "geodesic")
+
+
+def check_steering(value, key: str) -> str:
+    """``value`` if it names a steering, else a one-sentence error naming ``key``."""
+    if value not in STEERINGS:
+        raise ValueError(f"{key}={value!r} is not a steering; use {' or '.join(STEERINGS)}.")
+    return value
+
+
+class GeodesicController:
+    """Walks a batch of players towards their target points along the geodesic, one call per
+    move: the controller of a learned player's ``steering="geodesic"`` in play
+    (:class:`pebs.baselines.steering.GeodesicSteering`) and of the env's ``env.steering=geodesic``
+    in training, so both take the same steps.
+
+    Per row it keeps the own position at the previous call and whether its target lay away from
+    it: a position that did not change since is *stuck* (against a wall, or on a corner the path
+    starts on), and :func:`geodesic_step` then aims back into W. It reads only what the player
+    observes (its float32 position) and the map.
+    """
+
+    def __init__(self, cache: PolygonCache, step_length: float):
+        self.cache = cache
+        self.step_length = float(step_length)  # distance planned per call (unit-square units)
+        self._last_position: np.ndarray | None = None  # (B, 2)
+        self._wanted_move: np.ndarray | None = None  # (B,) bool
+
+    def steps(
+        self,
+        targets: np.ndarray,
+        own: np.ndarray,
+        polygon_index: np.ndarray,
+        fresh: np.ndarray,
+        rows: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Target points ``(B, 2)`` whose straight step walks each player along the geodesic
+        towards ``targets`` ``(B, 2)`` (clipped to the unit square, as the env clips actions).
+
+        ``own`` ``(B, 2)``: the observed own positions; ``polygon_index`` ``(B,)``; ``fresh``
+        ``(B,)`` bool: an episode's first move (never stuck); ``rows`` ``(B,)`` bool: the rows
+        that move now (others keep their target and state; default all).
+        """
+        targets = np.clip(np.asarray(targets, dtype=np.float64), 0.0, 1.0)
+        own = np.asarray(own, dtype=np.float64)
+        n = targets.shape[0]
+        rows = np.ones(n, dtype=np.bool_) if rows is None else np.asarray(rows, dtype=np.bool_)
+        if self._last_position is None or self._last_position.shape[0] != n:
+            self._last_position, self._wanted_move = own.copy(), np.zeros(n, np.bool_)
+        stuck = self._wanted_move & ~fresh & (np.hypot(*(own - self._last_position).T) < STUCK_TOLERANCE)
+        steps = targets.copy()
+        away = np.hypot(*(targets - own).T) > 1e-6
+        for b in np.flatnonzero(rows & away):
+            steps[b] = geodesic_step(
+                self.cache.get(int(polygon_index[b])), own[b], targets[b], self.step_length, stuck=bool(stuck[b])
+            )
+        self._last_position[rows] = own[rows]
+        # the target, not the step: a step that goes nowhere (a corner the path starts on) is
+        # stuck too, and the next move aims back into W
+        self._wanted_move[rows] = away[rows]
+        return steps
 
 
 def reach_point(
