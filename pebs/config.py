@@ -34,9 +34,7 @@ class EnvConfig:
     capture_radius: float = 0.03  # capture distance c (unit-square units), c >= v
     max_steps: int = 150  # episode timeout T (steps)
     action_repeat: int = 1  # moves per env.step: each action (a target point) is held this many moves
-    steering: str = (
-        "straight"  # how a target point is walked to each move: "straight" (SPEC §2) or "geodesic" (shortest path in W)
-    )
+    steering: str = "straight"  # each move towards the target: straight (SPEC §2) or geodesic (in W)
     full_visibility: bool = False  # each player always observes the other (Table I rows 2, 4)
     hidden_start: bool = True  # players start out of each other's sight
     min_start_distance: float = 0.2  # minimum start distance (Euclidean, so geodesic too), units

@@ -33,6 +33,11 @@ _RUN_ONLY_TRAIN_KEYS = (
 )
 
 
+#: config keys added after runs were trained, with the value those runs had: a run that has the
+#: old value is the same setup as one from before the key (their training seeds pool)
+_ADDED_KEYS = {("env", "steering"): "straight"}
+
+
 def training_setup(run: Path) -> tuple[int | None, str | None]:
     """``(train.seed, what the run trained without its seed)`` from a pebs-train run dir's
     saved config (``config.yaml``, written by the training; ``.hydra/config.yaml`` for runs
@@ -62,6 +67,9 @@ def training_setup(run: Path) -> tuple[int | None, str | None]:
         train.pop(key, None)
     setup = {k: v for k, v in config.items() if k not in _RUN_ONLY_KEYS and k != "train"}
     setup["train"] = train
+    for (group, key), old in _ADDED_KEYS.items():
+        if isinstance(setup.get(group), dict) and setup[group].get(key, old) == old:
+            setup[group] = {k: v for k, v in setup[group].items() if k != key}
     if isinstance(setup.get("algo"), dict):  # algo.compile (before train.compile): how fast, not what
         setup["algo"] = {k: v for k, v in setup["algo"].items() if k != "compile"}
     return (None if seed is None else int(seed)), json.dumps(setup, sort_keys=True, default=str)

@@ -61,10 +61,6 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # too, so the planner labels each of its states as it would decide there (SR vs rash 1.000
     # that way, 0.875 every 6 moves); as many moves an epoch (6 x the decisions) and the same
     # discount per move (0.99 per 6 moves) as the preset
-    # waypoint actions in training: the env walks each player's target along the shortest path
-    # in W every move, with the controller the players play with (train.play_steering=geodesic),
-    # so the policy learns waypoints rather than straight-line targets
-    "sac_pebs_waypoint": ["algo=sac_pebs", "env.steering=geodesic"],
     "sac_pebs_dagger": [
         "algo=sac_pebs",
         "train.expert_labels=true",
@@ -72,6 +68,10 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
         "train.frames_per_epoch=6144",
         "algo.gamma=0.99833",
     ],
+    # waypoint actions in training: the env walks each player's target along the shortest path
+    # in W every move, with the controller the players then play with, so the policy learns
+    # waypoints rather than straight-line targets and plays as it was trained
+    "sac_pebs_waypoint": ["algo=sac_pebs", "env.steering=geodesic", "train.play_steering=geodesic"],
 }
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

@@ -43,15 +43,17 @@ def test_the_dagger_teacher_decides_every_move_with_the_presets_moves_and_discou
     assert dagger.algo.gamma**quick.env.action_repeat == pytest.approx(quick.algo.gamma, abs=1e-4)
 
 
-def test_the_waypoint_method_is_the_preset_with_the_envs_geodesic_steering_only(compose_config):
+@pytest.mark.parametrize("scale", sorted(SCALES))
+def test_the_waypoint_method_trains_and_plays_with_geodesic_steering_and_changes_nothing_else(scale, compose_config):
     from omegaconf import OmegaConf
 
-    quick = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
-    waypoint = compose_config(*SCALES["quick"]["train"], *method_overrides("sac_pebs_waypoint"), config_name="train")
+    preset = OmegaConf.to_container(compose_config(*SCALES[scale]["train"], config_name="train"))
+    waypoint = compose_config(*SCALES[scale]["train"], *method_overrides("sac_pebs_waypoint"), config_name="train")
     assert waypoint.env.steering == "geodesic" and waypoint.train.play_steering == "geodesic"
     waypoint = OmegaConf.to_container(waypoint)
-    waypoint["env"]["steering"] = quick["env"]["steering"]
-    assert waypoint == quick
+    waypoint["env"]["steering"] = preset["env"]["steering"]
+    waypoint["train"]["play_steering"] = preset["train"]["play_steering"]
+    assert waypoint == preset
 
 
 def test_a_subset_of_methods_says_which_tables_it_cannot_fill():

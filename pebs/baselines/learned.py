@@ -42,12 +42,13 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
-from pebs.baselines.steering import GeodesicSteering, check_steering
+from pebs.baselines.steering import GeodesicSteering
 from pebs.checkpoints import checkpoint_metadata, learner_from_checkpoint, resolve_checkpoint, run_of
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.losses.base import Learner
 from pebs.runs import player_training_setup
+from pebs.world.navigation import check_steering
 
 __all__ = ["LearnedPlayer", "recurrent_interval_note"]
 
@@ -126,21 +127,34 @@ class LearnedPlayer(TensorDictModuleBase):
             print(f"note: {note}")
         # the run's train.play_steering (older checkpoints: straight, as trained)
         steering = steering or meta.get("play_steering") or "straight"
+        self.trained_steering = str(meta["env"].get("steering", "straight"))  # how the env walked its targets
+        if self.trained_steering == "geodesic" and steering != "geodesic":
+            print(
+                f"note: the {agent} of '{path}' was trained with env.steering=geodesic (its targets are "
+                f"waypoints) but plays with {agent}.steering={steering}; set {agent}.steering=geodesic "
+                f"to play it as it was trained."
+            )
         self._play(agent, learner, bank, env_config, deterministic, action_repeat, steering, metrics)
 
     @classmethod
     def from_learner(
-        cls, agent: str, learner: Learner, bank: PolygonBank, env_config: EnvConfig, steering: str = "straight"
+        cls,
+        agent: str,
+        learner: Learner,
+        bank: PolygonBank,
+        env_config: EnvConfig,
+        steering: str = "straight",
+        action_repeat: int = 1,
     ) -> LearnedPlayer:
         """The player of a learner in training (the trainer's evaluations): it samples its policy
-        at every step of the env it plays in (whose ``action_repeat`` is then its decision
-        interval), its target played by ``steering``, without acting metrics."""
+        every ``action_repeat`` moves of the env it plays in, as ``pebs-eval`` plays a checkpoint,
+        its target played by ``steering``, without acting metrics."""
         player = cls.__new__(cls)
         TensorDictModuleBase.__init__(player)
         player.train_seed, player.training_setup, player.step, player.checkpoint = None, None, None, None
         player.label = learner.name
         player.trained_action_repeat = learner.env_info.action_repeat
-        player._play(agent, learner, bank, env_config, False, 1, steering, metrics=False)
+        player._play(agent, learner, bank, env_config, False, action_repeat, steering, metrics=False)
         return player
 
     def _play(self, agent, learner, bank, env_config, deterministic, action_repeat, steering, metrics) -> None:

@@ -28,20 +28,20 @@ from tensordict.nn import TensorDictModuleBase
 
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
-from pebs.world.navigation import STEERINGS, GeodesicController, PolygonCache, check_steering
+from pebs.world.navigation import GeodesicController, PolygonCache
 
-__all__ = ["STEERINGS", "GeodesicSteering", "check_steering"]
+__all__ = ["GeodesicSteering"]
 
 
 class GeodesicSteering(TensorDictModuleBase):
     """Rewrites ``(agent, "action")`` ``[B, 2]`` (a target point ``p`` as ``2 p - 1``) into the
-    step along the geodesic towards ``p`` (same form), for each sub-env of a batch.
+    step along the geodesic towards ``p`` (same form), for each sub-env of a batch, with a
+    :class:`~pebs.world.navigation.GeodesicController` (which keeps, per sub-env, what tells a
+    stuck player).
 
     Reads ``(agent, "observation")`` (own position, unit-square units), ``"polygon_index"``
-    and ``"is_init"``; keeps, per sub-env, the own position at the previous call and whether
-    its waypoint lay away from it (then a position that did not change is stuck: against a
-    wall, or on a corner the path starts on).
-    Call it once per move, after the policy (and after any holding of the target).
+    and ``"is_init"`` (an episode's first move). Call it once per move, after the policy (and
+    after any holding of the target).
     """
 
     def __init__(self, agent: str, bank: PolygonBank, env_config: EnvConfig):
@@ -58,8 +58,8 @@ class GeodesicSteering(TensorDictModuleBase):
         targets = (action.detach().cpu().numpy().astype(np.float64).reshape(-1, 2) + 1.0) / 2.0
         own = td.get((self.agent, "observation")).detach().cpu().numpy().astype(np.float64).reshape(-1, 5)[:, 0:2]
         index = td.get("polygon_index").cpu().numpy().reshape(-1)
-        fresh = td.get("is_init").cpu().numpy().reshape(-1).astype(bool)
-        steps = self.controller.steps(targets, own, index, fresh)
+        episode_start = td.get("is_init").cpu().numpy().reshape(-1).astype(bool)
+        steps = self.controller.steps(targets, own, index, episode_start)
         out = np.clip(2.0 * steps - 1.0, -1.0, 1.0).astype(np.float32)
         td.set((self.agent, "action"), torch.from_numpy(out).reshape(action.shape).to(action.device))
         return td

@@ -121,13 +121,14 @@ class PursuitEvasionEnv(EnvBase):
         self._explored = np.zeros((b, self.resolution, n_words(self.resolution)), dtype=np.uint64)
         self._steps = np.zeros(b, dtype=np.int64)
         self._polygon_index = np.zeros(b, dtype=np.int64)
-        # env.steering=geodesic: one controller per player, and the rows whose next move is an episode's first
-        self._controllers = (
-            [GeodesicController(PolygonCache.for_bank(self.bank), config.step_length) for _ in AGENTS]
-            if config.steering == "geodesic"
-            else None
-        )
-        self._first_move = np.ones(b, dtype=np.bool_)
+        # env.steering=geodesic: one controller per player, and the rows whose next move is an
+        # episode's first (the "is_init" a steered player in play reads)
+        self._controllers: list[GeodesicController] | None = None
+        if config.steering == "geodesic":
+            self._controllers = [
+                GeodesicController(PolygonCache.for_bank(self.bank), config.step_length) for _ in AGENTS
+            ]
+            self._episode_start = np.ones(b, dtype=np.bool_)
         self._next_sequential = 0
         self.growth_steps = growth_steps(config, self.resolution)
         self.pool: np.ndarray = np.zeros(0, dtype=np.int64)
@@ -330,7 +331,8 @@ class PursuitEvasionEnv(EnvBase):
                 self._sight,
             )
             self._steps[mask] = 0
-            self._first_move[mask] = True
+            if self._controllers is not None:
+                self._episode_start[mask] = True
             if self.config.exploration_reward:
                 self._explored[mask] = bank.free[self._polygon_index[mask]] & ~self._contaminated[mask, 0]
         done = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
@@ -368,7 +370,7 @@ class PursuitEvasionEnv(EnvBase):
             if cfg.clearing_reward:
                 region_before = region_pixels(self._contaminated[:, 0])
             captured_now[:] = False
-            moves = actions if self._controllers is None else self._steered(actions, active)
+            move_actions = actions if self._controllers is None else self._steered_actions(actions, active)
             step_kernel(
                 bank.vertices,
                 bank.n_vertices,
@@ -378,7 +380,7 @@ class PursuitEvasionEnv(EnvBase):
                 bank.y_range,
                 self._polygon_index,
                 self._positions,
-                moves,
+                move_actions,
                 self._contaminated,
                 cfg.step_length,
                 cfg.capture_radius,
@@ -410,18 +412,19 @@ class PursuitEvasionEnv(EnvBase):
         is_init = torch.zeros((*self.batch_size, 1), dtype=torch.bool)
         return self._observation_td(terminated | truncated, terminated, truncated, pursuer_reward, is_init)
 
-    def _steered(self, actions: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """``env.steering=geodesic``: the straight moves ``(B, 2, 2)`` (in ``[-1, 1]``) that walk each
-        active sub-env's players one step along the geodesic towards their targets ``actions``."""
-        moves = actions.copy()
+    def _steered_actions(self, actions: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """``env.steering=geodesic``: the actions ``(B, 2, 2)`` (target points as ``2 p - 1``;
+        ``[sub-env, player, (x, y)]``) whose straight move takes each active sub-env's players one
+        step along the geodesic towards their held targets ``actions`` (same form)."""
+        steered = actions.copy()
         for k, controller in enumerate(self._controllers):
             own = self._positions[:, k].astype(np.float32).astype(np.float64)  # what the player observes
             targets = (actions[:, k] + 1.0) / 2.0
-            steps = controller.steps(targets, own, self._polygon_index, self._first_move, rows=active)
+            steps = controller.steps(targets, own, self._polygon_index, self._episode_start, rows=active)
             # sent as a player's float32 action is, so that play with steering="geodesic" takes the same steps
-            moves[:, k] = np.clip(2.0 * steps - 1.0, -1.0, 1.0).astype(np.float32)
-        self._first_move &= ~active
-        return moves
+            steered[:, k] = np.clip(2.0 * steps - 1.0, -1.0, 1.0).astype(np.float32)
+        self._episode_start &= ~active
+        return steered
 
     def _observation_td(self, done, terminated, truncated, rewards, is_init) -> TensorDictBase:
         b, n_players, r, w = self._contaminated.shape

@@ -77,6 +77,7 @@ class EnvInfo:
     action_repeat: int = 1  # moves per decision the policy was trained with
     self_radius_px: float = 2.0  # own-position disk in the images (pixels)
     max_steps: int = 150  # episode timeout T (moves)
+    steering: str = "straight"  # how the env walked the policy's targets in training (env.steering)
 
     @classmethod
     def from_env_config(cls, env_config) -> EnvInfo:
@@ -85,6 +86,7 @@ class EnvInfo:
             int(env_config.action_repeat),
             float(env_config.self_radius_px),
             int(env_config.max_steps),
+            str(env_config.steering),
         )
 
     @classmethod

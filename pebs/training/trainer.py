@@ -53,7 +53,6 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 from tqdm import tqdm
 
 from pebs.baselines.learned import LearnedPlayer
-from pebs.baselines.steering import check_steering
 from pebs.checkpoints import checkpoint_rotation, load_learner_state, training_checkpoint, training_metadata
 from pebs.config import TEST_SET
 from pebs.envs.pursuit_evasion import AGENTS, make_env
@@ -64,6 +63,7 @@ from pebs.players import add_player_transforms, build_player, is_learned, side_a
 from pebs.training.curriculum import enter_stage, stage_reflex
 from pebs.training.experts import ExpertRows
 from pebs.training.logs import ReturnTracker, close_loggers, log_scalars, make_loggers, write_progress
+from pebs.world.navigation import check_steering
 
 
 @dataclass
@@ -371,16 +371,16 @@ class Trainer:
     def evaluate(self) -> dict:
         """SR / CT of the current players against each other on the unseen test polygons
         (:data:`pebs.config.TEST_SET`), played as ``pebs-eval`` plays a checkpoint
-        (:class:`~pebs.baselines.learned.LearnedPlayer`): sampling their policies, deciding every
-        ``train.play_action_repeat`` moves (an env whose step is that many moves), their
-        targets played by ``train.play_steering`` (the env's own ``env.steering`` is training's)."""
+        (:class:`~pebs.baselines.learned.LearnedPlayer`): sampling their policies, in an env
+        whose step is one move, deciding every ``train.play_action_repeat`` moves, their targets
+        played by ``train.play_steering`` every move (the env's own ``env.steering`` is training's)."""
         cfg = self.cfg
         if self._eval_env is None:
             self._eval_env = make_env(
                 cfg.env,
                 batch_size=min(cfg.train.eval_episodes, 50),
-                action_repeat=self.play_action_repeat,
-                steering="straight",  # the players walk to their targets themselves, by train.play_steering
+                action_repeat=1,  # the players hold their targets themselves, as in pebs-eval
+                steering="straight",  # ... and walk to them themselves, by train.play_steering
                 pool_size=cfg.train.eval_episodes,
                 seed=0,
                 **TEST_SET,
@@ -390,7 +390,12 @@ class Trainer:
             for k, agent in enumerate(AGENTS):
                 if agent in self.sides:
                     self._eval_players[agent] = LearnedPlayer.from_learner(
-                        agent, self.sides[agent], base.bank, base.config, steering=self.play_steering
+                        agent,
+                        self.sides[agent],
+                        base.bank,
+                        base.config,
+                        steering=self.play_steering,
+                        action_repeat=self.play_action_repeat,
                     )
                 else:
                     self._eval_players[agent] = build_player(cfg[agent], agent, self._eval_env, cfg.train.seed + k)

@@ -321,23 +321,25 @@ class GeodesicController:
         targets: np.ndarray,
         own: np.ndarray,
         polygon_index: np.ndarray,
-        fresh: np.ndarray,
+        episode_start: np.ndarray,
         rows: np.ndarray | None = None,
     ) -> np.ndarray:
         """Target points ``(B, 2)`` whose straight step walks each player along the geodesic
         towards ``targets`` ``(B, 2)`` (clipped to the unit square, as the env clips actions).
 
-        ``own`` ``(B, 2)``: the observed own positions; ``polygon_index`` ``(B,)``; ``fresh``
-        ``(B,)`` bool: an episode's first move (never stuck); ``rows`` ``(B,)`` bool: the rows
-        that move now (others keep their target and state; default all).
+        ``own`` ``(B, 2)``: the observed own positions; ``polygon_index`` ``(B,)``;
+        ``episode_start`` ``(B,)`` bool: an episode's first move (never stuck; the env's
+        ``"is_init"``); ``rows`` ``(B,)`` bool: the rows that move now (the others are returned
+        as their clipped targets and keep their state; default all).
         """
         targets = np.clip(np.asarray(targets, dtype=np.float64), 0.0, 1.0)
         own = np.asarray(own, dtype=np.float64)
         n = targets.shape[0]
         rows = np.ones(n, dtype=np.bool_) if rows is None else np.asarray(rows, dtype=np.bool_)
+        episode_start = np.asarray(episode_start, dtype=np.bool_)
         if self._last_position is None or self._last_position.shape[0] != n:
             self._last_position, self._wanted_move = own.copy(), np.zeros(n, np.bool_)
-        stuck = self._wanted_move & ~fresh & (np.hypot(*(own - self._last_position).T) < STUCK_TOLERANCE)
+        stuck = self._wanted_move & ~episode_start & (np.hypot(*(own - self._last_position).T) < STUCK_TOLERANCE)
         steps = targets.copy()
         away = np.hypot(*(targets - own).T) > 1e-6
         for b in np.flatnonzero(rows & away):

@@ -5,9 +5,9 @@ import pytest
 import torch
 from player_helpers import COMB, V, env_move, hand_bank, observe
 
-from pebs.baselines.steering import GeodesicSteering, check_steering
+from pebs.baselines.steering import GeodesicSteering
 from pebs.config import EnvConfig
-from pebs.world.navigation import PolygonCache, geodesic_step
+from pebs.world.navigation import GeodesicController, PolygonCache, check_steering, geodesic_step
 
 
 def steer(steering, own, waypoint, index, first):
@@ -51,6 +51,20 @@ def test_a_player_that_did_not_move_towards_its_waypoint_aims_back_into_w():
     assert not np.allclose(first, again)
     # a new episode in the same spot is not stuck
     np.testing.assert_allclose(steer(steering, own, waypoint, comb, True), first, atol=1e-6)
+
+
+def test_a_row_that_does_not_move_now_keeps_its_target_and_what_tells_it_stuck():
+    bank, (comb,) = hand_bank(COMB)
+    polygon = PolygonCache.for_bank(bank).get(comb)
+    controller = GeodesicController(PolygonCache.for_bank(bank), V)
+    own, waypoint, index = np.array([[0.5, 0.2]]), np.array([[0.9, 0.8]]), np.array([comb])
+    yes, no = np.array([True]), np.array([False])
+    controller.steps(waypoint, own, index, episode_start=yes)
+    held = controller.steps(waypoint, own, index, episode_start=no, rows=no)  # an ended row: not stepped
+    np.testing.assert_array_equal(held, waypoint)
+    stuck = controller.steps(waypoint, own, index, episode_start=no)  # still where it was: stuck
+    np.testing.assert_allclose(stuck[0], geodesic_step(polygon, own[0], waypoint[0], V, stuck=True))
+    assert not np.allclose(stuck[0], geodesic_step(polygon, own[0], waypoint[0], V))
 
 
 def test_the_step_covers_the_envs_moves_per_step():

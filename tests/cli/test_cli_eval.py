@@ -137,6 +137,20 @@ def _job(directory, overrides, seed, train_seed, setup, captured):
     (directory / "eval.json").write_text(json.dumps(result))
 
 
+def test_a_key_added_later_at_the_value_older_runs_had_keeps_their_setup(tmp_path):
+    from omegaconf import OmegaConf
+
+    from pebs.runs import training_setup
+
+    setups = {}
+    for name, env in (("before", {}), ("straight", {"steering": "straight"}), ("waypoints", {"steering": "geodesic"})):
+        (tmp_path / name).mkdir()
+        config = {"algo": {"name": "sac_pebs"}, "env": {"resolution": 64, **env}, "train": {"seed": 0}}
+        OmegaConf.save(OmegaConf.create(config), tmp_path / name / "config.yaml")
+        setups[name] = training_setup(tmp_path / name)[1]
+    assert setups["before"] == setups["straight"] != setups["waypoints"]
+
+
 def test_runs_that_differ_only_in_their_training_seed_pool_into_one_row(tmp_path):
     from omegaconf import OmegaConf
 

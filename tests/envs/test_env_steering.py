@@ -7,7 +7,6 @@ import torch
 
 from pebs.baselines.steering import GeodesicSteering
 from pebs.envs.pursuit_evasion import AGENTS, make_env
-from pebs.world.navigation import GeodesicController, PolygonCache
 
 GAME = dict(batch_size=8, pool_size=4, resolution=64, n_reflex=8, max_steps=40, capture_radius=0.03, seed=3)
 
@@ -65,16 +64,51 @@ def test_a_target_held_for_k_moves_is_k_steered_moves():
         np.testing.assert_array_equal(repeated.base_env.positions, single.base_env.positions)
 
 
-def test_a_target_outside_the_unit_square_is_clipped_as_the_env_clips_it():
-    env = make_env(**GAME)
-    bank = env.base_env.bank
-    index = env.base_env.polygon_indices[:2]
-    own = env.base_env.positions[:2, 0].astype(np.float32).astype(np.float64)
-    outside = np.array([[1.7, -0.4], [-3.0, 0.5]])
-    fresh = np.ones(2, dtype=bool)
-    clipped = GeodesicController(PolygonCache.for_bank(bank), 0.025).steps(np.clip(outside, 0, 1), own, index, fresh)
-    steps = GeodesicController(PolygonCache.for_bank(bank), 0.025).steps(outside, own, index, fresh)
-    np.testing.assert_array_equal(steps, clipped)
+def test_a_player_deciding_every_k_moves_in_a_steering_env_takes_the_steps_it_takes_holding_its_target_in_play():
+    """Training's game (a k-move env that steers) against pebs-eval's (a one-move env, the player
+    holding its target k moves and steering itself every move), up to each sub-env's first end,
+    timeouts inside the k moves included (40 = 6 x 6 + 4)."""
+    k, b = 6, GAME["batch_size"]
+    trained, played = make_env(steering="geodesic", action_repeat=k, **GAME), make_env(**GAME)
+    steering = {agent: GeodesicSteering(agent, played.base_env.bank, played.base_env.config) for agent in AGENTS}
+    td_t, td_p = trained.reset(), played.reset()
+    generator = torch.Generator().manual_seed(2)
+    history, ended_at = [], np.full(b, -1)  # the played positions after each move; the move each row ended at
+    while (ended_at < 0).any():
+        alive = (ended_at < 0).copy()  # rows whose first episode goes on into this step
+        targets = {agent: torch.rand(b, 2, generator=generator) * 2 - 1 for agent in AGENTS}
+        for agent in AGENTS:
+            td_t[agent, "action"] = targets[agent]
+        for _ in range(k):
+            for agent in AGENTS:
+                td_p[agent, "action"] = targets[agent].clone()
+                steering[agent](td_p)
+            td_p = played.step(td_p)["next"]
+            history.append(played.base_env.positions)
+            ended = td_p["done"].reshape(-1).numpy() & (ended_at < 0)
+            ended_at[ended] = len(history) - 1
+        td_t = trained.step(td_t)["next"]
+        last_move = np.where(ended_at >= 0, np.minimum(ended_at, len(history) - 1), len(history) - 1)
+        expected = np.stack([history[m][r] for r, m in enumerate(last_move)])
+        np.testing.assert_array_equal(trained.base_env.positions[alive], expected[alive])
+        assert torch.equal(td_t["done"].reshape(-1)[torch.from_numpy(alive)], torch.from_numpy(ended_at[alive] >= 0))
+    assert ((ended_at + 1) % k != 0).any()  # some sub-env ended inside an env step's k moves
+
+
+def test_a_target_outside_the_unit_square_is_walked_to_as_the_clipped_target():
+    envs = make_env(**GAME), make_env(**GAME)
+    steerings = [GeodesicSteering("pursuer", env.base_env.bank, env.base_env.config) for env in envs]
+    tds = [env.reset() for env in envs]
+    generator = torch.Generator().manual_seed(4)
+    for _ in range(20):
+        outside = torch.rand(GAME["batch_size"], 2, generator=generator) * 6 - 3  # mostly outside [-1, 1]
+        for td, steering, action in zip(tds, steerings, (outside, outside.clamp(-1, 1))):
+            td["pursuer", "action"] = action.clone()
+            td["evader", "action"] = torch.zeros(GAME["batch_size"], 2)
+            steering(td)
+        assert torch.equal(tds[0]["pursuer", "action"], tds[1]["pursuer", "action"])
+        tds = [env.step(td)["next"] for env, td in zip(envs, tds)]
+    np.testing.assert_array_equal(envs[0].base_env.positions, envs[1].base_env.positions)
 
 
 def test_an_unknown_steering_is_a_clear_error():
