@@ -18,7 +18,7 @@ eval_seed: 7                # evaluation seed of every row: the same episodes fo
 episodes: null              # episodes per evaluation job (null: smoke 4, quick/paper 200, Table IV one per map)
 map_set: runs/maps/gibson   # Table IV: the maps imported by pebs-maps source=gibson out=runs/maps/gibson
 launcher: joblib            # the jobs' Hydra launcher: joblib | basic | submitit_slurm | submitit_local
-parallel_jobs: 1            # joblib: jobs at once (keep 1 on 2 cores: two trainings at once are ~5x slower each)
+parallel_jobs: 1            # joblib: jobs at once (each gets cores / parallel_jobs numba and torch threads)
 launcher_overrides: []      # passed to every job sweep, e.g. "launcher_overrides=['hydra.launcher.timeout_min=600']" (quoted: each holds an =)
 phases: [train, eval]       # the phases to run; [] only writes the tables (and publishes) from what is finished
 results: null               # a folder to publish into as jobs finish, e.g. results/quick (players, curves, eval.json, tables, manifest.json, report.html); what it holds counts as finished

@@ -188,7 +188,7 @@ class TablesAppConfig:
     episodes: int | None = None  # episodes per evaluation job (null: the scale's, 186 Gibson maps for IV)
     map_set: str = "runs/maps/gibson"  # Table IV's imported maps (pebs-maps source=gibson out=...)
     launcher: str = "joblib"  # Hydra launcher of the jobs: joblib | basic | submitit_slurm | submitit_local
-    parallel_jobs: int = 1  # joblib: jobs at once (1 on 2 cores: two trainings at once are ~5x slower each)
+    parallel_jobs: int = 1  # joblib: jobs at once (each gets cores / parallel_jobs numba and torch threads)
     launcher_overrides: list[str] = field(
         default_factory=list
     )  # e.g. "launcher_overrides=['hydra.launcher.partition=gpu']" (quoted: each holds an =)

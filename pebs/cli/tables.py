@@ -122,6 +122,26 @@ def export_finished(run: Path, planned: dict) -> None:
             print(f"train {name}: published in {results}", flush=True)
 
 
+#: the thread pools of a job: numba's parallel env kernels (its OpenMP layer) and torch's
+THREAD_VARIABLES = ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS")
+
+
+def job_environment(parallel_jobs: int, environ: dict | None = None, cores: int | None = None) -> dict:
+    """The environment of ``parallel_jobs`` jobs that share this machine's cores: each gets
+    ``cores // parallel_jobs`` threads (at least 1) in every pool the user did not size.
+
+    OpenMP workers spin after each parallel region, and the env runs many short ones: two
+    processes with a thread per core each starve one another (docs/notes/2026-12-18-benchmark-and-waypoints.md:
+    a training beside an evaluation made 0.27–0.66 updates/s instead of 5.3, and 4.6–4.8 once the
+    evaluation ran numba on one thread)."""
+    environ = dict(os.environ if environ is None else environ)
+    if parallel_jobs > 1:
+        threads = str(max(1, (cores or os.cpu_count() or 1) // parallel_jobs))
+        for variable in THREAD_VARIABLES:
+            environ.setdefault(variable, threads)
+    return environ
+
+
 def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> list[str]:
     """One Hydra multirun of ``pebs-tables-job`` over ``jobs`` through ``cfg.launcher``;
     returns the names of the jobs that failed (each recorded its error in ``FAILED_FILE``)."""
@@ -140,7 +160,8 @@ def launch(cfg: DictConfig, run: Path, phase: str, jobs: list[dict]) -> list[str
     for job in jobs:  # an earlier try's failure; a job that does not start this time must not report it
         (run / phase / job["name"] / FAILED_FILE).unlink(missing_ok=True)
     print(f"{phase}: launching {len(jobs)} job(s) ({cfg.launcher}): {', '.join(j['name'] for j in jobs)}", flush=True)
-    done = subprocess.run(command)
+    parallel = cfg.parallel_jobs if cfg.launcher == "joblib" else 1
+    done = subprocess.run(command, env=job_environment(parallel))
     failed = [j["name"] for j in jobs if (run / phase / j["name"] / FAILED_FILE).exists()]
     if done.returncode != 0:  # the launcher itself stopped: the jobs after the one it stopped at did not run
         recorded = f" ({len(failed)} recorded a failure: {', '.join(failed)})" if failed else ""

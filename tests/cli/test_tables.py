@@ -228,3 +228,11 @@ def test_the_runner_submits_its_jobs_through_submitit(tmp_path, run_cli):
     for phase, jobs in (("train", 1), ("eval", 3)):
         logs = list((directory / phase / ".submitit").rglob("*_log.out"))
         assert len(logs) == jobs and list((directory / phase / ".submitit").rglob("*_submitted.pkl"))
+
+
+def test_parallel_jobs_share_the_cores_between_their_thread_pools():
+    from pebs.cli.tables import job_environment
+
+    assert job_environment(2, {}, cores=2) == {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    assert job_environment(3, {"OMP_NUM_THREADS": "4"}, cores=16) == {"NUMBA_NUM_THREADS": "5", "OMP_NUM_THREADS": "4"}
+    assert job_environment(1, {"PATH": "/bin"}, cores=2) == {"PATH": "/bin"}  # one job keeps every core
