@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import base64
 import html
+import io
 import json
 import re
 from collections import defaultdict
@@ -36,16 +37,26 @@ CURVE_KEYS = ("pursuer/average_return", "evader/average_return", "eval/success_r
 MAX_GIFS = 6  # recorded games shown as animations (the strips show every one)
 
 
-def _data_uri(path: Path) -> str:
+def _data_uri(path: Path, palette: bool = False) -> str:
+    """``path`` as a ``data:`` URI; ``palette``: a PNG re-encoded with 256 colours (a recorded
+    game's strip: 58 % smaller, and one strip per evaluation kept the page above 5 MB)."""
     kind = {"png": "image/png", "gif": "image/gif", "jpg": "image/jpeg"}[path.suffix.lower().lstrip(".")]
-    return f"data:{kind};base64,{base64.b64encode(path.read_bytes()).decode()}"
+    data = path.read_bytes()
+    if palette and kind == "image/png":
+        from PIL import Image  # matplotlib's dependency
+
+        out = io.BytesIO()
+        Image.open(path).convert("RGB").quantize(256).save(out, "PNG", optimize=True)
+        data = out.getvalue()
+    return f"data:{kind};base64,{base64.b64encode(data).decode()}"
 
 
-def figure_html(path: Path, caption: str, width: int | None = None) -> str:
-    """A captioned image, inline (a ``data:`` URI), at most ``width`` pixels wide."""
+def figure_html(path: Path, caption: str, width: int | None = None, palette: bool = False) -> str:
+    """A captioned image, inline (a ``data:`` URI), at most ``width`` pixels wide
+    (``palette``: see :func:`_data_uri`)."""
     style = f' style="max-width:{width}px"' if width else ""
     return (
-        f'<figure><img src="{_data_uri(path)}" alt="{html.escape(caption)}"{style}>'
+        f'<figure><img src="{_data_uri(path, palette)}" alt="{html.escape(caption)}"{style}>'
         f"<figcaption>{html.escape(caption)}</figcaption></figure>"
     )
 
@@ -275,7 +286,7 @@ def build_report(root: Path, out: Path | None = None) -> Path:
     strips = find_files(root, "episode_*_strip.png")
     gifs = find_files(root, "episode_*.gif")[:MAX_GIFS]
     if strips or gifs:
-        figures = [figure_html(p, f"recorded game ({p.parent.relative_to(root)})", 900) for p in strips]
+        figures = [figure_html(p, f"recorded game ({p.parent.relative_to(root)})", 900, palette=True) for p in strips]
         figures += [figure_html(p, f"animation ({p.parent.relative_to(root)})", 320) for p in gifs]
         sections.append("<h2>Recorded games (the paper's Fig. 5)</h2>" + "\n".join(figures))
     beliefs = [p for p in find_files(root, "belief_*.png") if "stages" not in p.relative_to(root).parts]
