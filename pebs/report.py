@@ -46,7 +46,7 @@ def _data_uri(path: Path, palette: bool = False) -> str:
         from PIL import Image  # matplotlib's dependency
 
         out = io.BytesIO()
-        Image.open(path).convert("RGB").quantize(256).save(out, "PNG", optimize=True)
+        Image.open(io.BytesIO(data)).convert("RGB").quantize(256).save(out, "PNG", optimize=True)
         data = out.getvalue()
     return f"data:{kind};base64,{base64.b64encode(data).decode()}"
 
