@@ -58,6 +58,19 @@ def atomic_write_json(path: str | os.PathLike, data: Any) -> Path:
     return atomic_write_text(path, json.dumps(data, indent=2) + "\n")
 
 
+def repository_root(path: Path) -> Path | None:
+    """The nearest folder at or above ``path`` holding a ``.git`` (a checkout or a worktree),
+    or None; published files name their paths relative to it, not this machine's."""
+    path = Path(path).resolve()
+    return next((p for p in [path, *path.parents] if (p / ".git").exists()), None)
+
+
+def display_path(path: Path) -> str:
+    """``path`` as a reader of the repository names it (``results/quick``), absolute outside one."""
+    path, root = Path(path).resolve(), repository_root(path)
+    return str(path.relative_to(root)) if root is not None and root != path else str(path)
+
+
 def code_commit() -> str | None:
     """The git commit of the code being run (``+dirty`` with uncommitted changes), or None
     outside a git checkout; recorded in checkpoints and results."""

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pebs.io import atomic_write_text
+from pebs.io import atomic_write_text, display_path
 
 SEED_SUFFIX = re.compile(r"^(?P<method>.+)_seed(?P<seed>\d+)$")
 CURVE_KEYS = ("pursuer/average_return", "evader/average_return", "eval/success_rate", "pursuer/loss_qvalue")
@@ -300,7 +300,7 @@ def build_report(root: Path, out: Path | None = None) -> Path:
     page = (
         f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>pebs report: {html.escape(root.name)}"
         f"</title><style>{STYLE}</style></head><body><h1>pebs report: {html.escape(root.name)}</h1>"
-        f"<p>From <code>{html.escape(str(root))}</code>, written {stamp}.</p>"
+        f"<p>From <code>{html.escape(display_path(root))}</code>, written {stamp}.</p>"
         + "\n".join(sections)
         + LOADED_SCRIPT
         + "</body></html>"

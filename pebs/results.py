@@ -190,7 +190,7 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
     for job in planned["train"]:
         player = results / "players" / job["name"]
         if not is_export(player):
-            trainings[job["name"]] = {"status": "not trained yet", "overrides": job["overrides"]}
+            trainings[job["name"]] = {"status": "not trained yet", "overrides": [portable(o) for o in job["overrides"]]}
             continue
         meta = read_player(player)
         record = _read_json(results / "train" / job["name"] / JOB_FILE)
@@ -209,7 +209,10 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
         exploit_file = results / "eval" / job["name"] / "exploit.json"
         if job["kind"] == "exploit":
             if not exploit_file.exists():
-                evaluations[job["name"]] = {"status": "not run yet", "overrides": job["overrides"]}
+                evaluations[job["name"]] = {
+                    "status": "not run yet",
+                    "overrides": [portable(o) for o in job["overrides"]],
+                }
                 continue
             summary = json.loads(exploit_file.read_text())
             evaluations[job["name"]] = {
@@ -224,7 +227,10 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
             continue
         result_file = results / "eval" / job["name"] / "eval.json"
         if not result_file.exists():
-            evaluations[job["name"]] = {"status": "not evaluated yet", "overrides": job["overrides"]}
+            evaluations[job["name"]] = {
+                "status": "not evaluated yet",
+                "overrides": [portable(o) for o in job["overrides"]],
+            }
             continue
         result = json.loads(result_file.read_text())
         players = result.get("players", {})

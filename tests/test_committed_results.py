@@ -45,3 +45,15 @@ def test_every_committed_player_is_whole(name):
         assert read_weights(RESULTS / "players" / name, component)  # sha256 checked
     manifest = json.loads((RESULTS / "manifest.json").read_text())
     assert manifest["trainings"][name]["train_commit"] == meta["commit"]
+
+
+def test_the_manifest_names_paths_a_clone_has_not_the_machine_that_ran_it():
+    """Every command and pending job in the manifest names its players and folders relative
+    to the repository (``results/quick/players/...``), so a reader can paste it into a clone."""
+    manifest = json.loads((RESULTS / "manifest.json").read_text())
+    texts = [manifest["command"]] + [
+        entry.get("command") or " ".join(entry["overrides"])
+        for group in ("trainings", "evaluations")
+        for entry in manifest[group].values()
+    ]
+    assert [t for t in texts if "=/" in t] == []

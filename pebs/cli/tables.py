@@ -34,7 +34,7 @@ from pebs.checkpoints import is_export
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.cli.exploit import HEADER as EXPLOIT_HEADER
 from pebs.export import export_run
-from pebs.io import atomic_write_json, atomic_write_text
+from pebs.io import atomic_write_json, atomic_write_text, repository_root
 from pebs.results import (
     adopt,
     copy_atomically,
@@ -341,13 +341,12 @@ def check_results_folder(results: Path, run: Path, cfg: DictConfig) -> None:
 
 def portable(text: str, run: Path, results: Path) -> str:
     """``text`` with the paths of this machine made relative: the run's exported players as the
-    results folder's (``results/quick/players/...``, from the folder's repository root), the rest
-    relative to where the runner was started."""
-    root = next((p for p in [results, *results.parents] if (p / ".git").exists()), Path.cwd())
-    players = results / "players"
-    text = text.replace(
-        str(run / "players"), str(players.relative_to(root)) if root in players.parents else str(players)
-    )
+    results folder's (``results/quick/players/...``), then every path inside the results folder's
+    repository relative to its root, the rest relative to where the runner was started."""
+    root = repository_root(results)
+    text = text.replace(str(run / "players"), str(results / "players"))
+    if root is not None:
+        text = text.replace(f"{root}/", "")
     return text.replace(f"{Path.cwd()}/", "")
 
 
@@ -367,7 +366,7 @@ def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
         for file in run.glob(pattern):
             copy_atomically(file, results / file.name)
     atomic_write_text(results / "jobs.json", portable((run / "jobs.json").read_text(), run, results))
-    write_manifest(run, results, planned, command, lambda text: portable(text, run, results))
+    write_manifest(run, results, planned, portable(command, run, results), lambda text: portable(text, run, results))
     from pebs.report import build_report
 
     build_report(results)
