@@ -9,11 +9,14 @@ the probability that a run of one method scores higher than a run of another, P(
 IQM of 3 scores trims nothing (it is their mean): that is what they say, not a defect.
 A scripted player's row is one run (its numbers do not depend on a training seed).
 
-Every bootstrap draws from a generator seeded with ``seed``, so a table repeats exactly.
+Every bootstrap draws from numpy's global generator seeded with ``seed`` for the call and
+restored after it (rliable 1.2's resamplers call ``np.random.choice`` and ignore the
+``random_state`` they are handed), so a table repeats exactly whatever ran before it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
 import numpy as np
@@ -21,6 +24,17 @@ import numpy as np
 __all__ = ["seed_intervals", "improvement", "rank_agreement", "BOOTSTRAP_REPS"]
 
 BOOTSTRAP_REPS = 2000  # stratified-bootstrap resamples (rliable's default is 50,000; 2,000 keeps a table to seconds)
+
+
+@contextlib.contextmanager
+def _seeded_global_rng(seed: int):
+    """numpy's global generator seeded with ``seed`` inside, its caller's state restored after."""
+    state = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield
+    finally:
+        np.random.set_state(state)
 
 
 def _scores(values) -> np.ndarray:
@@ -35,7 +49,7 @@ def seed_intervals(values, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> dict[st
     def aggregates(scores):
         return np.array([metrics.aggregate_mean(scores), metrics.aggregate_iqm(scores)])
 
-    with warnings.catch_warnings():  # arch deprecates random_state, which rliable passes on
+    with warnings.catch_warnings(), _seeded_global_rng(seed):  # arch deprecates random_state, which rliable passes on
         warnings.simplefilter("ignore", FutureWarning)
         point, interval = library.get_interval_estimates(
             {"row": _scores(values)}, aggregates, reps=reps, random_state=np.random.RandomState(seed)
@@ -53,7 +67,7 @@ def improvement(better, worse, reps: int = BOOTSTRAP_REPS, seed: int = 0) -> tup
     """P(a run of ``better`` scores above a run of ``worse``) and its 95 % CI."""
     from rliable import library, metrics
 
-    with warnings.catch_warnings():  # as in seed_intervals
+    with warnings.catch_warnings(), _seeded_global_rng(seed):  # as in seed_intervals
         warnings.simplefilter("ignore", FutureWarning)
         point, interval = library.get_interval_estimates(
             {"pair": (_scores(better), _scores(worse))},

@@ -80,6 +80,22 @@ def test_rliable_intervals_over_seeds_repeat_and_bracket_the_point():
     assert p == pytest.approx(0.5) and low < p < high  # 3 of 6 pairs above
 
 
+@pytest.mark.slow  # bootstrap intervals
+def test_bootstrap_intervals_do_not_depend_on_what_drew_from_numpy_before():
+    """rliable's resamplers draw from ``np.random`` (not the ``random_state`` handed to them):
+    the same scores give the same intervals whatever state the global generator is in, and the
+    caller's state is left as it was (a table published twice repeats exactly)."""
+    import numpy as np
+
+    scores, others = [0.7244, 0.6674, 0.6720], [0.69, 0.695]
+    np.random.seed(1)
+    first = seed_intervals(scores), improvement(scores, others)
+    np.random.rand(17)  # another consumer of the global generator
+    state = np.random.get_state()
+    assert (seed_intervals(scores), improvement(scores, others)) == first
+    assert np.random.rand() == (np.random.set_state(state), np.random.rand())[1]
+
+
 def test_rank_agreement_is_kendalls_tau_over_shared_names():
     agreement = rank_agreement({"a": 0.1, "b": 0.5, "c": 0.9, "ours_only": 0.3}, {"a": 0.2, "b": 0.4, "c": 0.6, "d": 1})
     assert agreement["methods"] == ["a", "b", "c"] and agreement["tau"] == pytest.approx(1.0)
