@@ -186,11 +186,15 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
     wall time, and for every table row the evaluations its numbers pool; ``portable`` makes a
     command's paths of this machine relative."""
     run, results = Path(run), Path(results)
+
+    def pending(status: str, job: dict) -> dict:
+        return {"status": status, "overrides": [portable(o) for o in job["overrides"]]}
+
     trainings = {}
     for job in planned["train"]:
         player = results / "players" / job["name"]
         if not is_export(player):
-            trainings[job["name"]] = {"status": "not trained yet", "overrides": [portable(o) for o in job["overrides"]]}
+            trainings[job["name"]] = pending("not trained yet", job)
             continue
         meta = read_player(player)
         record = _read_json(results / "train" / job["name"] / JOB_FILE)
@@ -209,10 +213,7 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
         exploit_file = results / "eval" / job["name"] / "exploit.json"
         if job["kind"] == "exploit":
             if not exploit_file.exists():
-                evaluations[job["name"]] = {
-                    "status": "not run yet",
-                    "overrides": [portable(o) for o in job["overrides"]],
-                }
+                evaluations[job["name"]] = pending("not run yet", job)
                 continue
             summary = json.loads(exploit_file.read_text())
             evaluations[job["name"]] = {
@@ -227,10 +228,7 @@ def write_manifest(run: Path, results: Path, planned: dict, command: str, portab
             continue
         result_file = results / "eval" / job["name"] / "eval.json"
         if not result_file.exists():
-            evaluations[job["name"]] = {
-                "status": "not evaluated yet",
-                "overrides": [portable(o) for o in job["overrides"]],
-            }
+            evaluations[job["name"]] = pending("not evaluated yet", job)
             continue
         result = json.loads(result_file.read_text())
         players = result.get("players", {})
