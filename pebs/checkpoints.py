@@ -200,6 +200,17 @@ def checkpoint_metadata(path: Path) -> dict:
     return meta
 
 
+def play_settings(meta: dict, action_repeat: int | None = None, steering: str | None = None) -> tuple[int, str]:
+    """How the player described by ``meta`` (:func:`checkpoint_metadata`) plays, unless told:
+    its decision interval in moves (the run's ``train.play_action_repeat``; older checkpoints:
+    the ``env.action_repeat`` it was trained at) and its steering (the run's
+    ``train.play_steering``; older checkpoints: straight, as trained). ``pebs-eval`` plays it so,
+    and ``pebs-exploit`` trains its best response in that game."""
+    trained = int(meta["env"].get("action_repeat", 1))
+    repeat = int(action_repeat if action_repeat is not None else (meta.get("play_action_repeat") or trained))
+    return repeat, str(steering or meta.get("play_steering") or "straight")
+
+
 def read_modules(path: Path, component: str) -> dict[str, torch.Tensor]:
     """The networks' state dict saved as ``component`` of the checkpoint dir ``path``."""
     holder = {}

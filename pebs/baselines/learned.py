@@ -43,7 +43,7 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from pebs.baselines.steering import GeodesicSteering
-from pebs.checkpoints import checkpoint_metadata, learner_from_checkpoint, resolve_checkpoint, run_of
+from pebs.checkpoints import checkpoint_metadata, learner_from_checkpoint, play_settings, resolve_checkpoint, run_of
 from pebs.config import EnvConfig
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.losses.base import Learner
@@ -117,16 +117,12 @@ class LearnedPlayer(TensorDictModuleBase):
         self.label = f"{learner.name}@{run}" + (f" (epoch {self.step})" if self.step is not None else "")
         self.checkpoint = str(path)
         self.trained_action_repeat = int(meta["env"].get("action_repeat", 1))
-        # the run's train.play_action_repeat (older checkpoints: the interval it was trained at)
-        saved_repeat = int(meta.get("play_action_repeat") or self.trained_action_repeat)
-        action_repeat = int(saved_repeat if action_repeat is None else action_repeat)
+        action_repeat, steering = play_settings(meta, action_repeat, steering)
         if action_repeat < 1:
             raise ValueError(f"{agent}.action_repeat={action_repeat} must be at least 1.")
         if learner.recurrent and action_repeat != self.trained_action_repeat:
             note = recurrent_interval_note(agent, learner.name, path, action_repeat, self.trained_action_repeat)
             print(f"note: {note}")
-        # the run's train.play_steering (older checkpoints: straight, as trained)
-        steering = steering or meta.get("play_steering") or "straight"
         self.trained_steering = str(meta["env"].get("steering", "straight"))  # how the env walked its targets
         if self.trained_steering == "geodesic" and steering != "geodesic":
             print(
