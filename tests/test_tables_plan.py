@@ -129,3 +129,27 @@ def test_pebs_probability_of_improvement_waits_for_two_of_its_seeds():
     assert one[0]["P(PEBS better SR)"] is None
     two = table_records("III", rows, [summary([0.78]), summary([0.70, 0.80])])
     assert two[0]["P(PEBS better SR)"] == 0.5  # one of PEBS's two seeds above RLS's
+
+
+def test_an_exploit_line_names_a_learned_pursuer_by_its_player_not_a_path(tmp_path):
+    import json
+
+    from pebs.cli.tables import exploit_line
+
+    def job(name, *overrides):
+        return {"name": name, "kind": "exploit", "overrides": list(overrides)}
+
+    learned = job("exploit__sac_pebs", "pursuer=learned", "pursuer.checkpoint=/machine/run/players/sac_pebs_seed0")
+    scripted = job("exploit__rls", "pursuer=rls")
+    for name, pursuer in (
+        ("exploit__sac_pebs", "sac_pebs@/machine/run/players/sac_pebs_seed0"),
+        ("exploit__rls", "rls"),
+    ):
+        folder = tmp_path / "eval" / name
+        folder.mkdir(parents=True)
+        summary = {"results": {"rash": {"success_rate": 0.7}}, "lowest": {"evader": "rash", "success_rate": 0.7}}
+        (folder / "exploit.json").write_text(json.dumps(summary))
+        (folder / "exploit.md").write_text(f"| header |\n|---|\n| {pursuer} | 0.700 | 0.700 (rash) | 200 |\n")
+    assert exploit_line(tmp_path, learned) == "| sac_pebs_seed0 | 0.700 | 0.700 (rash) | 200 |"
+    assert exploit_line(tmp_path, scripted) == "| rls | 0.700 | 0.700 (rash) | 200 |"
+    assert exploit_line(tmp_path, job("exploit__planner", "pursuer=planner")) == "| exploit__planner | not run yet |"

@@ -186,7 +186,7 @@ def write_tables(cfg: DictConfig, run: Path, planned: dict) -> str:
             texts.append(f"Table {table}:\n\n" + write_table(run, table, own, planned))
     exploits = [j for j in planned["eval"] if j["kind"] == "exploit"]
     if exploits:
-        lines = [read_exploit_line(run / "eval" / j["name"]) or f"| {j['name']} | not run yet |" for j in exploits]
+        lines = [exploit_line(run, j) for j in exploits]
         text = f"{EXPLOIT_HEADER}\n" + "\n".join(lines) + "\n"
         atomic_write_text(run / "exploit.md", text)
         texts.append("Exploitability (pebs-exploit):\n\n" + text)
@@ -202,11 +202,18 @@ def read_exploit(directory: Path) -> dict | None:
         return None
 
 
-def read_exploit_line(directory: Path) -> str | None:
-    """The table line of a finished exploit run (the second line of its exploit.md)."""
+def exploit_line(run: Path, job: dict) -> str:
+    """The table line of an exploit job of ``run`` (the last line of its exploit.md), its
+    learned pursuer named by its player's folder (``sac_pebs_seed0``, as in ``players/``)
+    rather than by this machine's path to it; a line saying so if the job is not finished."""
+    directory = run / "eval" / job["name"]
     if read_exploit(directory) is None:
-        return None
-    return (Path(directory) / "exploit.md").read_text().splitlines()[-1]
+        return f"| {job['name']} | not run yet |"
+    line = (directory / "exploit.md").read_text().splitlines()[-1]
+    checkpoint = [o.split("=", 1)[1] for o in job["overrides"] if o.startswith("pursuer.checkpoint=")]
+    if checkpoint:
+        line = f"| {Path(checkpoint[0]).name} | " + line.split(" | ", 1)[1]
+    return line
 
 
 def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
