@@ -141,13 +141,17 @@ def test_an_exploit_line_names_a_learned_pursuer_by_its_player_not_a_path(tmp_pa
 
     learned = job("exploit__sac_pebs", "pursuer=learned", "pursuer.checkpoint=/machine/run/players/sac_pebs_seed0")
     scripted = job("exploit__rls", "pursuer=rls")
-    for name, pursuer in (
-        ("exploit__sac_pebs", "sac_pebs@/machine/run/players/sac_pebs_seed0"),
-        ("exploit__rls", "rls"),
+    for name, pursuer, checkpoint in (
+        ("exploit__sac_pebs", "sac_pebs@/machine/run/players/sac_pebs_seed0", "/machine/run/players/sac_pebs_seed0"),
+        ("exploit__rls", "rls", None),
     ):
         folder = tmp_path / "eval" / name
         folder.mkdir(parents=True)
-        summary = {"results": {"rash": {"success_rate": 0.7}}, "lowest": {"evader": "rash", "success_rate": 0.7}}
+        summary = {
+            "pursuer_config": {"checkpoint": checkpoint},
+            "results": {"rash": {"success_rate": 0.7}},
+            "lowest": {"evader": "rash", "success_rate": 0.7},
+        }
         (folder / "exploit.json").write_text(json.dumps(summary))
         (folder / "exploit.md").write_text(f"| header |\n|---|\n| {pursuer} | 0.700 | 0.700 (rash) | 200 |\n")
     assert exploit_line(tmp_path, learned) == "| sac_pebs_seed0 | 0.700 | 0.700 (rash) | 200 |"

@@ -207,12 +207,13 @@ def exploit_line(run: Path, job: dict) -> str:
     learned pursuer named by its player's folder (``sac_pebs_seed0``, as in ``players/``)
     rather than by this machine's path to it; a line saying so if the job is not finished."""
     directory = run / "eval" / job["name"]
-    if read_exploit(directory) is None:
+    summary = read_exploit(directory)
+    if summary is None:
         return f"| {job['name']} | not run yet |"
     line = (directory / "exploit.md").read_text().splitlines()[-1]
-    checkpoint = [o.split("=", 1)[1] for o in job["overrides"] if o.startswith("pursuer.checkpoint=")]
+    checkpoint = summary["pursuer_config"].get("checkpoint")
     if checkpoint:
-        line = f"| {Path(checkpoint[0]).name} | " + line.split(" | ", 1)[1]
+        line = f"| {Path(checkpoint).name} | " + line.split(" | ", 1)[1]
     return line
 
 
