@@ -25,7 +25,8 @@ The directory is written beside its place and renamed into place when complete, 
 export never leaves a half-written player; a weight file that is missing or does not match
 its sha256 is refused when read (:func:`read_weights`), and a player file builds only
 registered algorithm classes (its ``_target_`` must be the registered one). A path to a
-player is accepted wherever a run dir is (:func:`resolve_checkpoint`).
+player is accepted wherever a run dir is (:func:`resolve_checkpoint`). :func:`copy_player`
+copies one keeping only some of its sides (a results folder keeps the sides its tables play).
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ __all__ = [
     "read_player",
     "read_weights",
     "write_player",
+    "copy_player",
 ]
 
 
@@ -444,3 +446,23 @@ def write_player(out: str | os.PathLike, weights: dict[str, dict[str, torch.Tens
         shutil.rmtree(staging, ignore_errors=True)
         raise
     return out
+
+
+def copy_player(source: str | os.PathLike, out: str | os.PathLike, sides: Iterable[str]) -> Path:
+    """Copy the exported player ``source`` to ``out`` with only the networks of ``sides``
+    (``pursuer`` and/or ``evader``): their ``players`` entries and their learners' weight files,
+    the tensors unchanged (they play as the source does); the rest of ``player.json`` is kept."""
+    meta = read_player(source)
+    sides = sorted(set(sides))
+    missing = [side for side in sides if side not in meta["players"]]
+    if missing or not sides:
+        raise ValueError(
+            f"exported player '{source}' has the sides {sorted(meta['players'])}, not {sides}; "
+            f"keep some of the sides it has."
+        )
+    players = {side: meta["players"][side] for side in sides}
+    weights = {p["learner"]: read_weights(source, p["learner"]) for p in players.values()}
+    rest = {k: v for k, v in meta.items() if k not in ("format", "version", "weights")}
+    rest["players"] = players
+    rest["agents"] = [agent for agent in meta.get("agents", sides) if agent in players]
+    return write_player(out, weights, rest)

@@ -5,7 +5,9 @@ The run dir (``runs/tables/<T>_<scale>``) is the working area: checkpoints, repl
 resumable trainings, every evaluation's files. The results folder is what lasts, small
 enough to commit (no checkpoints, buffers or optimiser states):
 
-- ``players/<method>_seed<k>/``: each training exported (:mod:`pebs.export`) as it finishes;
+- ``players/<method>_seed<k>/``: each training exported (:mod:`pebs.export`) as it finishes,
+  with only the sides some job of the run plays (:func:`played_sides`: Table III plays only
+  a two-step run's pursuer, so its evader is not kept);
 - ``train/<method>_seed<k>/``: its ``progress.json``, ``job.json`` (wall time, commit) and the
   CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too), for the report;
 - ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and recorded game strip (and
@@ -26,7 +28,7 @@ import shutil
 import time
 from pathlib import Path
 
-from pebs.checkpoints import is_export, read_player
+from pebs.checkpoints import copy_player, is_export, read_player
 from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
 
 __all__ = [
@@ -34,6 +36,7 @@ __all__ = [
     "record_job",
     "read_job",
     "player_dir",
+    "played_sides",
     "publish_training",
     "publish_evaluation",
     "adopt",
@@ -114,8 +117,21 @@ def _training_wall(train_dir: Path) -> dict:
     return record
 
 
-def publish_training(run: Path, results: Path, name: str) -> None:
-    """Copy training ``name``'s exported player, curves and job record into ``results``."""
+def played_sides(planned: dict, name: str) -> set[str]:
+    """The sides (``pursuer``, ``evader``) of training ``name``'s player that some
+    evaluation-phase job of the plan ``planned`` (``jobs.json``) plays."""
+    sides = set()
+    for job in planned["eval"]:
+        for override in job["overrides"]:
+            key, _, value = override.partition("=")
+            if key.endswith(".checkpoint") and Path(value).name == name:
+                sides.add(key.split(".")[0])
+    return sides
+
+
+def publish_training(run: Path, results: Path, name: str, sides: set[str] | None = None) -> None:
+    """Copy training ``name``'s exported player, curves and job record into ``results``;
+    ``sides``: keep only those sides' networks (:func:`played_sides`; ``None`` or empty: all)."""
     run, results = Path(run), Path(results)
     player = player_dir(run, name)
     if not is_export(player):
@@ -123,7 +139,10 @@ def publish_training(run: Path, results: Path, name: str) -> None:
             f"training {name} of {run} has no exported player at {player}; run the same pebs-tables "
             f"command again to export it."
         )
-    copy_atomically(player, results / "players" / name)
+    if sides and set(sides) != set(read_player(player)["players"]):
+        copy_player(player, results / "players" / name, sides)
+    else:
+        copy_atomically(player, results / "players" / name)
     train_dir = run / "train" / name
     target = results / "train" / name
     if train_dir.is_dir():

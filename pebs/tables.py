@@ -53,8 +53,8 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     "sac_mlp_lidar": ["algo=sac_mlp_lidar"],
     "sac_mlp_sampling": ["algo=sac_mlp_sampling"],
     "maddpg": ["algo=maddpg"],
-    # beyond the paper: in no table's default rows; one table's methods=[...] adds it (table=III
-    # methods=[sac_pebs_rnn]), table=all keeps only each table's TABLE_METHODS and leaves it out
+    # beyond the paper (BEYOND_PAPER: rows of Tables III and IV; ippo in no table's rows, which
+    # methods=[...] adds, e.g. table=III methods=[ippo]); a memory before the PEBS policy
     "sac_pebs_rnn": ["algo=sac_pebs_rnn"],
     "ippo": ["algo=ippo"],  # on-policy: independent PPO on the observation vector (issue 27's proof of the seam)
     # the planner as a teacher every move (DAgger): the pursuer decides every move in training
@@ -73,6 +73,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # waypoints rather than straight-line targets and plays as it was trained
     "sac_pebs_waypoint": ["algo=sac_pebs", "env.steering=geodesic", "train.play_steering=geodesic"],
 }
+#: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
+#: rows of Tables III and IV after the paper's, trained after them within each seed
+BEYOND_PAPER = ["sac_pebs_waypoint", "sac_pebs_rnn", "sac_pebs_dagger"]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
     "III": [
@@ -84,11 +87,13 @@ TABLE_METHODS = {  # the default rows of each table (table=all fills each with i
         "maddpg",
         "sac_pebs",
         "sac_pebs_two_step",
+        *BEYOND_PAPER,
     ],
-    "IV": ["maddpg", "sac_cnn", "sac_pebs"],
+    "IV": ["maddpg", "sac_cnn", "sac_pebs", *BEYOND_PAPER],
     "crossplay": ["sac_mlp", "sac_cnn", "sac_pebs"],
 }
-EXPLOITED = ("rls", "planner", "sac_pebs", "sac_pebs_two_step")  # table=all: pebs-exploit of these pursuers (seed 0's)
+#: table=all: pebs-exploit of these pursuers (a method's: its seed-0 player)
+EXPLOITED = ("rls", "planner", "sac_pebs", "sac_pebs_two_step", *BEYOND_PAPER)
 FULL = "_full"  # method suffix: trained with env.full_visibility=true (Table I's rows 2 and 4)
 GIBSON_IMPORT = "pebs-maps source=gibson out={map_set}"
 
@@ -247,7 +252,8 @@ def plan(
 
 def training_order(trains: list[Job]) -> list[Job]:
     """Seed-major: every method's seed 0 before any seed 1, so a run stopped part-way has one
-    seed of every row; within a seed, Table III's order with PEBS first (then the others)."""
+    seed of every row; within a seed, Table III's order with PEBS first, the paper's methods
+    before those beyond it (then the others)."""
     priority = ["sac_pebs", "sac_pebs_two_step", *TABLE_METHODS["III"]]
 
     def key(job: Job):
@@ -694,6 +700,7 @@ def load_plan(run: Path) -> dict:
 __all__ = [
     "TABLES",
     "ALL",
+    "BEYOND_PAPER",
     "EXPLOITED",
     "SCALES",
     "METHODS",

@@ -92,6 +92,30 @@ def test_an_export_holds_only_what_acts_and_describes_itself(run_and_export):
     assert not list(player.parent.glob(".player.*"))  # no staging directory left behind
 
 
+def test_a_pursuer_only_copy_keeps_the_pursuers_networks_and_names_what_it_lacks(run_and_export, tmp_path):
+    """What a results folder keeps of a player whose evader no table plays (two-step PEBS)."""
+    from pebs.checkpoints import copy_player, read_weights
+
+    _, _, player = run_and_export
+    meta = read_player(player)
+    copy = copy_player(player, tmp_path / "pursuer_only", ["pursuer"])
+    kept = read_player(copy)
+    assert list(kept["players"]) == ["pursuer"] and kept["agents"] == ["pursuer"]
+    learner = meta["players"]["pursuer"]["learner"]
+    assert list(kept["weights"]) == [learner]
+    assert kept["weights"][learner]["sha256"] == meta["weights"][learner]["sha256"]  # the same bytes
+    assert {k: v for k, v in kept.items() if k not in ("players", "agents", "weights")} == {
+        k: v for k, v in meta.items() if k not in ("players", "agents", "weights")
+    }
+    for name, tensor in read_weights(player, learner).items():
+        assert torch.equal(read_weights(copy, learner)[name], tensor)
+    env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5, max_steps=20, split="test")
+    with pytest.raises(ValueError, match=r"holds no evader \(it has \['pursuer'\]\)"):
+        LearnedPlayer("evader", env.base_env.bank, env.base_env.config, seed=3, checkpoint=str(copy))
+    with pytest.raises(ValueError, match="keep some of the sides it has"):
+        copy_player(copy, tmp_path / "again", ["evader"])
+
+
 @pytest.fixture(scope="module")
 def pebs_export(tmp_path_factory, saved_run):
     root = tmp_path_factory.mktemp("pebs")

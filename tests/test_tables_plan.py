@@ -5,7 +5,16 @@ from collections import Counter
 import pytest
 
 from pebs.statistics import improvement, rank_agreement, seed_intervals
-from pebs.tables import METHODS, SCALES, TABLE_METHODS, method_overrides, plan, tables_a_subset_fills
+from pebs.tables import (
+    BEYOND_PAPER,
+    EXPLOITED,
+    METHODS,
+    SCALES,
+    TABLE_METHODS,
+    method_overrides,
+    plan,
+    tables_a_subset_fills,
+)
 
 
 def test_table_all_shares_each_training_between_the_tables(tmp_path):
@@ -18,7 +27,11 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     # seed-major, PEBS first: a run stopped part-way has one seed of every method
     assert [j.name for j in trains[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name.rsplit("_seed", 1)[1] for j in trains] == sorted(j.name.rsplit("_seed", 1)[1] for j in trains)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 10, "IV": 5, "crossplay": 6 * 6}
+    # the methods beyond the paper after the paper's, within each seed
+    seed0 = [j.name.rsplit("_seed", 1)[0] for j in trains if j.name.endswith("_seed0")]
+    assert seed0[-len(BEYOND_PAPER) :] == BEYOND_PAPER
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 13, "IV": 8, "crossplay": 6 * 6}
+    assert [j.name for j in evals if j.kind == "exploit"] == [f"exploit__{p}" for p in EXPLOITED]
     assert len({j.name for j in evals}) == len(evals)
     # every learned side plays an exported player of a planned training
     players = {o.split("=", 1)[1] for j in evals for o in j.overrides if o.split("=")[0].endswith(".checkpoint")}

@@ -30,7 +30,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import pebs.config  # noqa: F401  (schemas)
 import pebs.players  # noqa: F401  (player and algorithm schemas)
-from pebs.checkpoints import is_export
+from pebs.checkpoints import copy_player, is_export, read_player
 from pebs.cli.common import CONFIG_PATH, reuse_freed_image_buffers, run_dir, user_errors_are_one_line
 from pebs.cli.exploit import HEADER as EXPLOIT_HEADER
 from pebs.export import export_run
@@ -38,6 +38,7 @@ from pebs.io import atomic_write_json, atomic_write_text, repository_root
 from pebs.results import (
     adopt,
     copy_atomically,
+    played_sides,
     player_dir,
     publish_evaluation,
     publish_training,
@@ -110,16 +111,27 @@ def results_dir(planned: dict) -> Path | None:
 
 def export_finished(run: Path, planned: dict) -> None:
     """Export every finished training that has no player yet (trained by an older runner, or
-    killed between its last epoch and its export), and publish it if the run publishes."""
+    killed between its last epoch and its export), and publish it if the run publishes; a
+    published player holding a side no job plays (published by an older runner) keeps only
+    the sides played."""
     results = results_dir(planned)
     for job in planned["train"]:
         name, player = job["name"], player_dir(run, job["name"])
         if not is_export(player) and finished(run / "train" / name):
             export_run(run / "train" / name, player)
             print(f"train {name}: exported its players to {player}", flush=True)
-        if results is not None and is_export(player) and not is_export(results / "players" / name):
-            publish_training(run, results, name)
+        if results is None or not is_export(player):
+            continue
+        published, sides = results / "players" / name, played_sides(planned, name)
+        if not is_export(published):
+            publish_training(run, results, name, sides)
             print(f"train {name}: published in {results}", flush=True)
+        elif sides and set(read_player(published)["players"]) - sides:
+            copy_player(published, published, sides)
+            print(
+                f"train {name}: its published player keeps only the sides played ({', '.join(sorted(sides))})",
+                flush=True,
+            )
 
 
 #: the thread pools of a job: numba's parallel env kernels (its OpenMP layer) and torch's
@@ -425,7 +437,7 @@ def job_main(cfg: DictConfig) -> None:
             record_job(directory, started, time.perf_counter() - start)
             export_run(directory, player_dir(run, job["name"]))
             if results is not None:
-                publish_training(run, results, job["name"])
+                publish_training(run, results, job["name"], played_sides(planned, job["name"]))
             summary = f"; players exported to {player_dir(run, job['name'])}"
         elif job["kind"] == "exploit":
             from pebs.cli.exploit import run_exploit

@@ -18,6 +18,8 @@ METHODS = [
     "sac_pebs",
     "sac_pebs_two_step",
 ]
+# the runs below train the paper's methods only (those beyond it have their own tests)
+PAPERS_METHODS = "methods=[" + ",".join(METHODS) + "]"
 TABLE_TIMEOUT_S = 900  # seconds a smoke table may take (it trains every method)
 
 
@@ -28,6 +30,7 @@ def table_run(tmp_path_factory, run_cli):
         "pebs-tables",
         "table=III",
         "scale=smoke",
+        PAPERS_METHODS,
         "launcher=basic",
         f"hydra.run.dir={directory}",
         f"results={directory.parent / 'results'}",
@@ -64,6 +67,11 @@ def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_ru
     for method in METHODS:
         meta = json.loads((results / "players" / f"{method}_seed0" / "player.json").read_text())
         assert meta["format"] == "pebs-player" and meta["train_seed"] == 0
+        # Table III plays only each method's pursuer: the results keep it, the run dir both sides
+        assert list(meta["players"]) == ["pursuer"]
+        assert len(list((results / "players" / f"{method}_seed0").glob("*.safetensors"))) == 1
+        run_meta = json.loads((directory / "players" / f"{method}_seed0" / "player.json").read_text())
+        assert set(run_meta["players"]) == {"pursuer", "evader"}
         assert list((results / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
     manifest = json.loads((results / "manifest.json").read_text())
     assert manifest["command"].startswith("pebs-tables table=III scale=smoke")
@@ -89,10 +97,15 @@ def test_a_fresh_run_dir_takes_the_published_work_and_trains_nothing(table_run, 
     evaluations, so the same command in a new run dir retrains and re-evaluates nothing."""
     directory, _ = table_run
     fresh = tmp_path / "III_smoke"
+    # a player published whole by an older runner: the run keeps only the side its tables play
+    published = directory.parent / "results" / "players" / "sac_mlp_seed0"
+    shutil.rmtree(published)
+    shutil.copytree(directory / "players" / "sac_mlp_seed0", published)
     out = run_cli(
         "pebs-tables",
         "table=III",
         "scale=smoke",
+        PAPERS_METHODS,
         "launcher=basic",
         f"hydra.run.dir={fresh}",
         f"results={directory.parent / 'results'}",
@@ -103,6 +116,8 @@ def test_a_fresh_run_dir_takes_the_published_work_and_trains_nothing(table_run, 
     assert "launching" not in out.stdout and not (fresh / "train").exists()
     assert all(f"{m}_seed0: taken from" in out.stdout for m in METHODS)
     assert (fresh / "table_III.md").read_text() == (directory / "table_III.md").read_text()
+    assert "train sac_mlp_seed0: its published player keeps only the sides played (pursuer)" in out.stdout
+    assert list(json.loads((published / "player.json").read_text())["players"]) == ["pursuer"]
 
 
 @pytest.mark.slow  # an app that trains, in a subprocess
@@ -114,6 +129,7 @@ def test_a_second_run_skips_finished_work_and_redoes_a_corrupt_evaluation(table_
         "pebs-tables",
         "table=III",
         "scale=smoke",
+        PAPERS_METHODS,
         "launcher=basic",
         f"hydra.run.dir={directory}",
         cwd=directory.parent,
@@ -139,7 +155,7 @@ def test_a_failed_job_does_not_stop_the_others_and_is_named(table_run, tmp_path,
     weights.write_bytes(intact + b"altered")  # its sha256 no longer matches: the evaluation refuses it
     for name in (failing, after):
         (copy / "eval" / name / "eval.json").unlink()
-    args = ["pebs-tables", "table=III", "scale=smoke", "launcher=joblib", f"hydra.run.dir={copy}"]
+    args = ["pebs-tables", "table=III", "scale=smoke", PAPERS_METHODS, "launcher=joblib", f"hydra.run.dir={copy}"]
     out = run_cli(*args, cwd=tmp_path, timeout=TABLE_TIMEOUT_S)
     assert out.returncode != 0 and "Traceback" not in out.stderr
     assert (
