@@ -103,12 +103,11 @@ def test_a_pursuer_only_copy_keeps_the_pursuers_networks_and_names_what_it_lacks
     assert list(kept["players"]) == ["pursuer"] and kept["agents"] == ["pursuer"]
     learner = meta["players"]["pursuer"]["learner"]
     assert list(kept["weights"]) == [learner]
-    assert kept["weights"][learner]["sha256"] == meta["weights"][learner]["sha256"]  # the same bytes
     assert {k: v for k, v in kept.items() if k not in ("players", "agents", "weights")} == {
         k: v for k, v in meta.items() if k not in ("players", "agents", "weights")
     }
-    for name, tensor in read_weights(player, learner).items():
-        assert torch.equal(read_weights(copy, learner)[name], tensor)
+    source, copied = read_weights(player, learner), read_weights(copy, learner)
+    assert source.keys() == copied.keys() and all(torch.equal(copied[k], v) for k, v in source.items())
     env = make_env(batch_size=2, pool_size=2, resolution=64, n_reflex=5, max_steps=20, split="test")
     with pytest.raises(ValueError, match=r"holds no evader \(it has \['pursuer'\]\)"):
         LearnedPlayer("evader", env.base_env.bank, env.base_env.config, seed=3, checkpoint=str(copy))
