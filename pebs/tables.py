@@ -74,7 +74,7 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     "sac_pebs_waypoint": ["algo=sac_pebs", "env.steering=geodesic", "train.play_steering=geodesic"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
-#: rows of Tables III and IV after the paper's, trained after them within each seed
+#: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
 BEYOND_PAPER = ["sac_pebs_waypoint", "sac_pebs_rnn", "sac_pebs_dagger"]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
@@ -251,15 +251,17 @@ def plan(
 
 
 def training_order(trains: list[Job]) -> list[Job]:
-    """Seed-major: every method's seed 0 before any seed 1, so a run stopped part-way has one
-    seed of every row; within a seed, Table III's order with PEBS first, the paper's methods
-    before those beyond it (then the others)."""
+    """The paper's methods, then those beyond it (:data:`BEYOND_PAPER`, new rows that build on
+    the finished paper's tables); each seed-major: every method's seed 0 before any seed 1, so a
+    run stopped part-way has one seed of every row; within a seed, Table III's order with PEBS
+    first (then the others)."""
     priority = ["sac_pebs", "sac_pebs_two_step", *TABLE_METHODS["III"]]
 
     def key(job: Job):
         method, _, seed = job.name.rpartition("_seed")
         base = base_method(method)
-        return int(seed), priority.index(base) if base in priority else len(priority), method.endswith(FULL)
+        rank = priority.index(base) if base in priority else len(priority)
+        return base in BEYOND_PAPER, int(seed), rank, method.endswith(FULL)
 
     return sorted(trains, key=key)
 

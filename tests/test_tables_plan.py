@@ -24,12 +24,13 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     trains, evals, rows = plan("all", "quick", 3, tmp_path, map_set=str(maps))
     methods = {*TABLE_METHODS["III"], "sac_mlp_full"}
     assert sorted(j.name for j in trains) == sorted(f"{m}_seed{k}" for m in methods for k in range(3))
-    # seed-major, PEBS first: a run stopped part-way has one seed of every method
-    assert [j.name for j in trains[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
-    assert [j.name.rsplit("_seed", 1)[1] for j in trains] == sorted(j.name.rsplit("_seed", 1)[1] for j in trains)
-    # the methods beyond the paper after the paper's, within each seed
-    seed0 = [j.name.rsplit("_seed", 1)[0] for j in trains if j.name.endswith("_seed0")]
-    assert seed0[-len(BEYOND_PAPER) :] == BEYOND_PAPER
+    # the paper's methods, then those beyond it, each seed-major with PEBS first: a run stopped
+    # part-way has one seed of every method of the paper
+    beyond = len(BEYOND_PAPER) * 3
+    paper, after = trains[:-beyond], trains[-beyond:]
+    assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
+    assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
+    assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
     assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 13, "IV": 8, "crossplay": 6 * 6}
     assert [j.name for j in evals if j.kind == "exploit"] == [f"exploit__{p}" for p in EXPLOITED]
     assert len({j.name for j in evals}) == len(evals)
