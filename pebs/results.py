@@ -30,6 +30,7 @@ from pathlib import Path
 
 from pebs.checkpoints import copy_player, is_export, read_player
 from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
+from pebs.tables import learned_players
 
 __all__ = [
     "JOB_FILE",
@@ -120,13 +121,9 @@ def _training_wall(train_dir: Path) -> dict:
 def played_sides(planned: dict, name: str) -> set[str]:
     """The sides (``pursuer``, ``evader``) of training ``name``'s player that some
     evaluation-phase job of the plan ``planned`` (``jobs.json``) plays."""
-    sides = set()
-    for job in planned["eval"]:
-        for override in job["overrides"]:
-            key, _, value = override.partition("=")
-            if key.endswith(".checkpoint") and Path(value).name == name:
-                sides.add(key.split(".")[0])
-    return sides
+    return {
+        side for job in planned["eval"] for side, player in learned_players(job).items() if Path(player).name == name
+    }
 
 
 def publish_training(run: Path, results: Path, name: str, sides: set[str] | None = None) -> None:

@@ -250,6 +250,14 @@ def plan(
     return trains, evals, rows
 
 
+def learned_players(job: dict) -> dict[str, str]:
+    """The exported players a planned evaluation-phase job (as in ``jobs.json``) plays, by side
+    (``{"pursuer": "RUN/players/<training>"}``, from its ``<side>.checkpoint=`` overrides; a
+    scripted side is not in it)."""
+    overrides = (o.partition("=") for o in job["overrides"])
+    return {key.split(".")[0]: value for key, _, value in overrides if key.endswith(".checkpoint")}
+
+
 def training_order(trains: list[Job]) -> list[Job]:
     """The paper's methods, then those beyond it (:data:`BEYOND_PAPER`, new rows that build on
     the finished paper's tables); each seed-major: every method's seed 0 before any seed 1, so a
@@ -711,6 +719,7 @@ __all__ = [
     "Row",
     "plan",
     "plan_all",
+    "learned_players",
     "training_order",
     "tables_a_subset_fills",
     "base_method",

@@ -55,6 +55,7 @@ from pebs.tables import (
     crossplay_matrices,
     csv_text,
     latex,
+    learned_players,
     load_plan,
     markdown,
     plan,
@@ -94,8 +95,7 @@ def job_complete(directory: Path, job: dict) -> bool:
 
 def unplayable(job: dict) -> bool:
     """An evaluation-phase job one of whose learned players is not exported yet."""
-    players = [o.split("=", 1)[1] for o in job["overrides"] if o.split("=", 1)[0].endswith(".checkpoint")]
-    return job["kind"] != "train" and any(not is_export(p) for p in players)
+    return job["kind"] != "train" and any(not is_export(p) for p in learned_players(job).values())
 
 
 def result_file(directory: Path, job: dict) -> Path:
