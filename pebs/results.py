@@ -9,7 +9,8 @@ enough to commit (no checkpoints, buffers or optimiser states):
   with only the sides some job of the run plays (:func:`played_sides`: Table III plays only
   a two-step run's pursuer, so its evader is not kept);
 - ``train/<method>_seed<k>/``: its ``progress.json``, ``job.json`` (wall time, commit) and the
-  CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too), for the report;
+  CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too, each value to
+  :data:`CURVE_DIGITS` significant digits), for the report;
 - ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and recorded game strip (and
   GIF for Table III's RLS, planner and PEBS rows);
 - ``jobs.json``, the tables (``table_<T>.md/.csv/.tex``, ``crossplay.*``), ``manifest.json``
@@ -43,11 +44,15 @@ __all__ = [
     "adopt",
     "write_manifest",
     "copy_atomically",
+    "round_curve",
 ]
 
 JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a resumed training has several)
 # the rows whose recorded game keeps its GIF in the results (a GIF is ~0.6 MB; every row keeps its strip)
 GIF_ROWS = {("III", "rls"), ("III", "planner"), ("III", "sac_pebs"), ("III", "sac_pebs_two_step")}
+# significant digits of a published learning curve's values: the CSVLogger writes 16-17, which
+# doubles the curves' size in the repository and shows nothing a plot or a table can use
+CURVE_DIGITS = 6
 
 
 def player_dir(run: Path, name: str) -> Path:
@@ -105,6 +110,20 @@ def copy_atomically(source: Path, target: Path) -> None:
     replace_dir(staging, target)
 
 
+def round_curve(text: str) -> str:
+    """A TorchRL CSVLogger scalar file's text (``step,value`` lines) with each value kept to
+    :data:`CURVE_DIGITS` significant digits; steps and any other line unchanged; rounding a
+    rounded curve changes nothing."""
+    lines = []
+    for line in text.splitlines():
+        step, comma, value = line.partition(",")
+        try:
+            lines.append(f"{step},{float(value):.{CURVE_DIGITS}g}" if comma and "," not in value else line)
+        except ValueError:
+            lines.append(line)
+    return "".join(f"{line}\n" for line in lines)
+
+
 def _training_wall(train_dir: Path) -> dict:
     """A training's job record; for one run by a runner that kept none, its span from its
     config to its last progress (pauses included), marked as such."""
@@ -147,7 +166,7 @@ def publish_training(run: Path, results: Path, name: str, sides: set[str] | None
         for csv_file in train_dir.rglob("scalars/**/*.csv"):
             relative = csv_file.relative_to(train_dir)
             (staging / relative.parent).mkdir(parents=True, exist_ok=True)
-            shutil.copy2(csv_file, staging / relative)
+            (staging / relative).write_text(round_curve(csv_file.read_text()))
         if (train_dir / "progress.json").exists():  # no learning_curves.png: the report draws the CSVs
             shutil.copy2(train_dir / "progress.json", staging / "progress.json")
         atomic_write_json(staging / JOB_FILE, _training_wall(train_dir))

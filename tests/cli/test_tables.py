@@ -8,6 +8,8 @@ import subprocess
 
 import pytest
 
+from pebs.results import CURVE_DIGITS, round_curve
+
 METHODS = [
     "sac_mlp",
     "sac_mlp_lidar",
@@ -60,6 +62,14 @@ def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
     assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
 
 
+def test_a_published_curve_keeps_its_steps_and_six_digits_of_each_value():
+    text = "1024,6.622894349316296\n2048,845.8706808398034\n3072,-1.2345678e-09\n"
+    rounded = round_curve(text)
+    assert rounded == "1024,6.62289\n2048,845.871\n3072,-1.23457e-09\n" and CURVE_DIGITS == 6
+    assert round_curve(rounded) == rounded  # publishing a published curve again changes nothing
+    assert round_curve("step,value\n5,nan\n") == "step,value\n5,nan\n"  # lines that are not numbers pass through
+
+
 @pytest.mark.slow  # an app that trains, in a subprocess
 def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_run):
     directory, _ = table_run
@@ -72,7 +82,11 @@ def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_ru
         assert len(list((results / "players" / f"{method}_seed0").glob("*.safetensors"))) == 1
         run_meta = json.loads((directory / "players" / f"{method}_seed0" / "player.json").read_text())
         assert set(run_meta["players"]) == {"pursuer", "evader"}
-        assert list((results / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
+        curves = sorted((results / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
+        assert curves
+        for curve in curves:  # the run's curve, each value to CURVE_DIGITS significant digits
+            relative = curve.relative_to(results / "train" / f"{method}_seed0")
+            assert curve.read_text() == round_curve((directory / "train" / f"{method}_seed0" / relative).read_text())
     manifest = json.loads((results / "manifest.json").read_text())
     assert manifest["command"].startswith("pebs-tables table=III scale=smoke")
     training = manifest["trainings"]["sac_pebs_seed0"]
