@@ -116,9 +116,9 @@ def round_curve(text: str) -> str:
     rounded curve changes nothing."""
     lines = []
     for line in text.splitlines():
-        step, comma, value = line.partition(",")
-        try:
-            lines.append(f"{step},{float(value):.{CURVE_DIGITS}g}" if comma and "," not in value else line)
+        step, _, value = line.partition(",")
+        try:  # a line without a comma, or with a second one, has no float after its first comma
+            lines.append(f"{step},{float(value):.{CURVE_DIGITS}g}")
         except ValueError:
             lines.append(line)
     return "".join(f"{line}\n" for line in lines)
