@@ -54,8 +54,28 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> Path:
     return atomic_write(path, write)
 
 
+def json_text(data: Any, indent: int = 2, _level: int = 0) -> str:
+    """``data`` as JSON, nested objects and lists indented, and each object or list that holds
+    no other on one line: an evaluation's 200 episode records are 200 lines, not 1400 (a
+    fifth of the committed results' JSON was indentation). ``json.loads`` reads it back equal."""
+    children = data.values() if isinstance(data, dict) else data if isinstance(data, (list, tuple)) else ()
+    if not any(isinstance(child, (dict, list, tuple)) for child in children):
+        return json.dumps(data)
+    inner = " " * indent * (_level + 1)
+    if isinstance(data, dict):
+        # a key that is not a string gets json's own text of it (1, 2.5, true, null)
+        keys = [json.dumps(k if isinstance(k, str) else json.dumps(k)) for k in data]
+        items = [f"{inner}{key}: {json_text(v, indent, _level + 1)}" for key, v in zip(keys, data.values())]
+        opening, closing = "{", "}"
+    else:
+        items = [f"{inner}{json_text(v, indent, _level + 1)}" for v in data]
+        opening, closing = "[", "]"
+    return opening + "\n" + ",\n".join(items) + "\n" + " " * indent * _level + closing
+
+
 def atomic_write_json(path: str | os.PathLike, data: Any) -> Path:
-    return atomic_write_text(path, json.dumps(data, indent=2) + "\n")
+    """Write ``data`` as :func:`json_text` (and a final newline), atomically."""
+    return atomic_write_text(path, json_text(data) + "\n")
 
 
 def repository_root(path: Path) -> Path | None:

@@ -8,8 +8,8 @@ folder:
   the cross-play matrix and heatmap (``crossplay.md``, ``crossplay.png``);
 - learning curves of every method with bands over its training seeds (the paper's Fig. 4):
   runs named ``<method>_seed<k>`` are one method, any other training run is its own;
-- recorded games (``episode_*_strip.png``: the paper's Fig. 5, and their GIFs) and belief
-  figures (``belief_*.png``);
+- recorded games (``episode_*_strip.png``: the paper's Fig. 5, and their GIFs; of a tables
+  run, Tables III and IV's, the others listed) and belief figures (``belief_*.png``);
 - the provenance of every number: for each evaluation its players, seed, episodes, the
   commit of the code that evaluated it and of the checkpoints it played, and its config.
 
@@ -34,12 +34,17 @@ from pebs.io import atomic_write_text, display_path
 
 SEED_SUFFIX = re.compile(r"^(?P<method>.+)_seed(?P<seed>\d+)$")
 CURVE_KEYS = ("pursuer/average_return", "evader/average_return", "eval/success_rate", "pursuer/loss_qvalue")
-MAX_GIFS = 6  # recorded games shown as animations (the strips show every one)
+MAX_GIFS = 6  # recorded games shown as animations
+# A tables run's report shows the strips of the tables that compare pursuers on the same games
+# (the paper's Fig. 5), its evaluation folders named ``<table>__...``; the other tables' strips
+# (Tables I and II: 16 more, 0.7 MB of page) are listed by path. Any other folder shows every strip.
+GAME_TABLES = ("III", "IV")
 
 
 def _data_uri(path: Path, palette: bool = False) -> str:
     """``path`` as a ``data:`` URI; ``palette``: a PNG re-encoded with 256 colours (a recorded
-    game's strip: 58 % smaller, and one strip per evaluation kept the page above 5 MB)."""
+    game's strip: 58 % smaller, and one strip per evaluation kept the page above 5 MB; the
+    learning curves' figure: 66 % smaller)."""
     kind = {"png": "image/png", "gif": "image/gif", "jpg": "image/jpeg"}[path.suffix.lower().lstrip(".")]
     data = path.read_bytes()
     if palette and kind == "image/png":
@@ -242,6 +247,15 @@ window.addEventListener('load', function () {
 </script>"""
 
 
+def shown_strips(strips: list[Path]) -> tuple[list[Path], list[Path]]:
+    """``strips`` split into those the page shows and those it lists by path: a tables run's
+    :data:`GAME_TABLES` games shown, the rest listed; every strip shown when none is of those."""
+    shown = [p for p in strips if p.parent.name.startswith(tuple(f"{table}__" for table in GAME_TABLES))]
+    if not shown:
+        return strips, []
+    return shown, [p for p in strips if p not in shown]
+
+
 def build_report(root: Path, out: Path | None = None) -> Path:
     """Write the report of ``root`` (default ``root/report.html``); returns its path."""
     root = Path(root).resolve()
@@ -274,7 +288,9 @@ def build_report(root: Path, out: Path | None = None) -> Path:
         with tempfile.TemporaryDirectory() as tmp:
             figure = curves_over_seeds(groups, Path(tmp) / "curves.png")
             curves = (
-                figure_html(figure, "learning curves: mean over training seeds, band ± std (the paper's Fig. 4)")
+                figure_html(
+                    figure, "learning curves: mean over training seeds, band ± std (the paper's Fig. 4)", palette=True
+                )
                 if figure
                 else "<p>No logged scalars yet.</p>"
             )
@@ -283,11 +299,14 @@ def build_report(root: Path, out: Path | None = None) -> Path:
             for m, runs in sorted(groups.items())
         )
         sections.append(f"<h2>Training</h2>{curves}<ul>{listing}</ul>")
-    strips = find_files(root, "episode_*_strip.png")
+    strips, listed = shown_strips(find_files(root, "episode_*_strip.png"))
     gifs = find_files(root, "episode_*.gif")[:MAX_GIFS]
     if strips or gifs:
         figures = [figure_html(p, f"recorded game ({p.parent.relative_to(root)})", 900, palette=True) for p in strips]
         figures += [figure_html(p, f"animation ({p.parent.relative_to(root)})", 320) for p in gifs]
+        if listed:
+            names = ", ".join(f"<code>{html.escape(str(p.relative_to(root)))}</code>" for p in listed)
+            figures.append(f"<p>The other tables' recorded games: {names}.</p>")
         sections.append("<h2>Recorded games (the paper's Fig. 5)</h2>" + "\n".join(figures))
     beliefs = [p for p in find_files(root, "belief_*.png") if "stages" not in p.relative_to(root).parts]
     if beliefs:
@@ -311,6 +330,7 @@ def build_report(root: Path, out: Path | None = None) -> Path:
 
 __all__ = [
     "build_report",
+    "shown_strips",
     "figure_html",
     "markdown_table_html",
     "training_runs",

@@ -1,5 +1,5 @@
 """The committed benchmark (results/quick) is reproducible from a fresh clone: a committed
-player replays its committed games exactly, with no training."""
+player replays its committed games exactly, with no training; and it fits in the repository."""
 
 import json
 from pathlib import Path
@@ -8,6 +8,7 @@ import pytest
 
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "quick"
 REPLAYED = "III__sac_pebs__vs__rash__seed0"  # Table III's PEBS row, training seed 0
+RESULTS_LIMIT_BYTES = 60_000_000  # issue 26: the committed results, at most 60 MB in all
 
 
 @pytest.mark.slow  # pebs-eval plays 32 games
@@ -57,3 +58,9 @@ def test_the_manifest_names_paths_a_clone_has_not_the_machine_that_ran_it():
         for entry in manifest[group].values()
     ]
     assert [t for t in texts if "=/" in t] == []
+
+
+def test_the_committed_results_fit_in_60_mb():
+    files = [p for p in RESULTS.parent.rglob("*") if p.is_file()]
+    assert files, "no committed results"
+    assert sum(p.stat().st_size for p in files) <= RESULTS_LIMIT_BYTES

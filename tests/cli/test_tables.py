@@ -5,9 +5,11 @@ import csv
 import json
 import shutil
 import subprocess
+from pathlib import Path
 
 import pytest
 
+from pebs.report import shown_strips
 from pebs.results import CURVE_DIGITS, round_curve
 
 METHODS = [
@@ -229,6 +231,19 @@ def test_report_renders_the_tables_curves_and_games_in_a_browser(table_run, tmp_
     assert dom.count("<tr>") >= 1 + 10  # Table III: header and ten rows
     assert "sac_pebs_two_step" in dom and "0.433" in dom and "learning curves" in dom
     assert "evaluated at commit" in dom
+
+
+def test_a_tables_report_shows_tables_iii_and_iv_games_and_lists_the_others():
+    strips = [
+        Path(f"run/eval/{name}/episode_0000_strip.png")
+        for name in ("I__rls__vs__static__seed0", "III__rls__vs__rash__seed0", "II__sac_pebs__vs__learned__seed0")
+        + ("IV__planner__vs__rash__seed0", "IIIx__odd__seed0", "crossplay__a__vs__b__seed0")
+    ]
+    shown, listed = shown_strips(strips)
+    assert [p.parent.name for p in shown] == ["III__rls__vs__rash__seed0", "IV__planner__vs__rash__seed0"]
+    assert listed == [p for p in strips if p not in shown]
+    plain = [Path("runs/eval/my_run/episode_0000_strip.png"), Path("runs/eval/I__x/episode_0001_strip.png")]
+    assert shown_strips(plain) == (plain, [])  # not a tables run's Tables III or IV: every game shown
 
 
 def test_report_of_a_missing_folder_is_one_sentence(tmp_path, run_cli):
