@@ -1,5 +1,6 @@
-# SAC on PEBS's 4-layer CNN features of the 3-channel image, no belief supervision: the SAC
-# losses train the encoder (schema: pebs.losses.sac_baselines.SACCNNLearner.Params).
+# SAC on PEBS's 4-layer CNN features of the 3-channel image, no belief supervision: the
+# critic's loss (and the cloning loss) train the encoder, not the actor's: with it, the critic
+# diverged (schema: pebs.losses.sac_baselines.SACCNNLearner.Params; why: its docstring).
 defaults:
   - sac_cnn_schema
   - _self_

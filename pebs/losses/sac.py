@@ -43,8 +43,20 @@ class Detach(nn.Module):
         return x.detach()
 
 
+class ActorFromCriticSACLoss(SACLoss):
+    """TorchRL's ``SACLoss`` whose actor loss reads the batch detached: it trains the actor's
+    weights alone, and inputs computed with a graph (an encoder's features) learn from the
+    critic's loss only, as SAC-AE and DrQ train their encoders. Through the critic's input,
+    the actor's loss would otherwise move the features to where the critics over-estimate."""
+
+    def actor_loss(self, tensordict: TensorDictBase):
+        return super().actor_loss(tensordict.detach())
+
+
 class SACLearner(Learner):
     """SAC on ``(agent, "observation")`` plus the subclass's input keys (see the module docstring)."""
+
+    loss_class: type[SACLoss] = SACLoss  # the SAC loss module (ActorFromCriticSACLoss: encoders from the critic alone)
 
     @dataclass
     class Params:
@@ -71,7 +83,9 @@ class SACLearner(Learner):
             agent, actor_keys, in_features=in_features, hidden=p.hidden, relative_to_self=p.actor_relative
         )
         self.qvalue = make_qvalue(agent, critic_keys, in_features=in_features, hidden=p.hidden)
-        self.sac = SACLoss(self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=p.alpha_init, fixed_alpha=False)
+        self.sac = self.loss_class(
+            self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=p.alpha_init, fixed_alpha=False
+        )
         self.sac.set_keys(**sac_loss_keys(agent))
         self.sac.make_value_estimator(gamma=p.gamma)
         _ = self.sac.target_entropy  # created lazily otherwise; a checkpoint must find it
@@ -198,4 +212,4 @@ def detached(agent: str, key: str) -> TensorDictModule:
     return TensorDictModule(Detach(), in_keys=[(agent, key)], out_keys=[(agent, f"{key}_sg")])
 
 
-__all__ = ["SACLearner", "Detach", "detached", "OBSERVATION_DIM"]
+__all__ = ["SACLearner", "ActorFromCriticSACLoss", "Detach", "detached", "OBSERVATION_DIM"]

@@ -7,7 +7,12 @@
 - ``sac_mlp_sampling``: the observation plus M points drawn from the player's contaminated
   region (:class:`~pebs.envs.observations.RegionPoints`), redrawn at every replay sample;
 - ``sac_cnn``: PEBS's 4-layer CNN on the 3-channel image straight into SAC: no decoder,
-  renderer or belief loss; the SAC losses train the encoder.
+  renderer or belief loss; the critic's loss (and the cloning loss) train the encoder, not the
+  actor's (:class:`~pebs.losses.sac.ActorFromCriticSACLoss`, as SAC-AE and DrQ do). With the
+  actor's loss in too, the actor drove the unbounded features to where the critics
+  over-estimate: in the benchmark's first three ``sac_cnn`` trainings (d1e7f14, 1ce6a95) the
+  actor's Q reached about 160 (a game's return is at most about 2) and the critic's loss
+  21-27, where every other learner's stayed below 0.08.
 """
 
 from __future__ import annotations
@@ -22,7 +27,7 @@ from torch import nn
 from pebs.envs.observations import LidarRanges, RegionPoints
 from pebs.envs.transforms import BeliefImages
 from pebs.losses.base import adam, register_algorithm
-from pebs.losses.sac import OBSERVATION_DIM, SACLearner
+from pebs.losses.sac import OBSERVATION_DIM, ActorFromCriticSACLoss, SACLearner
 from pebs.modules.belief import BeliefEncoder
 
 
@@ -102,7 +107,9 @@ class SACMLPSamplingLearner(SACLearner):
 @register_algorithm("sac_cnn")
 class SACCNNLearner(SACLearner):
     """SAC on the observation and CNN features of ``(agent, "pixels")``, the encoder trained
-    by the SAC losses (no belief supervision)."""
+    by the critic's loss (no belief supervision; see the module docstring)."""
+
+    loss_class = ActorFromCriticSACLoss
 
     @dataclass
     class Params(SACLearner.Params):

@@ -49,6 +49,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 from torchrl.data import SliceSampler
 from torchrl.modules import GRUModule, set_recurrent_mode
+from torchrl.objectives import SACLoss
 
 from pebs.losses.base import EnvInfo, adam, register_algorithm
 from pebs.losses.sac import OBSERVATION_DIM, SACLearner
@@ -227,6 +228,11 @@ class RecurrentSACLearner(SACLearner):
 class SACCNNRNNLearner(RecurrentSACLearner, SACCNNLearner):
     """SAC on a GRU memory of the CNN features and observations (see the module docstring);
     the SAC losses train the CNN and the GRU."""
+
+    # the actor's loss trains the CNN too: unlike sac_cnn's features, the GRU's memory is
+    # bounded (tanh), and its critic stayed fitted (loss below 0.03 in all three pebs_quick
+    # trainings; sac_cnn's reached 21-27)
+    loss_class = SACLoss
 
     @dataclass
     class Params(RecurrentParams, SACCNNLearner.Params):

@@ -224,3 +224,50 @@ def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path, config, ru
     )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.startswith("error: algorithm 'sac_gone': cannot import its class 'nowhere.Gone'")
+
+
+def _cnn_gradients(learner_class, loss_of):
+    """Whether sac_cnn's encoder and actor get a gradient from ``loss_of(learner, batch)``, on a
+    batch of one env step (six sub-envs, half of them flagged as the expert's)."""
+    from pebs.envs.pursuit_evasion import make_env
+    from pebs.losses.base import EnvInfo
+
+    torch.manual_seed(0)
+    learner = learner_class(
+        ("pursuer",), EnvInfo(64), imitation_weight=1.0, feature_dim=16, encoder_channels=8, hidden=32
+    )
+    env = make_env(batch_size=6, pool_size=2, resolution=64, n_reflex=5)
+    batch = env.reset()
+    for agent in ("pursuer", "evader"):
+        batch[agent, "action"] = torch.rand(6, 2) * 2 - 1
+    batch = env.step(batch)
+    batch["pursuer", "expert"] = torch.tensor([True, False, True, True, False, False]).unsqueeze(-1)
+    loss_of(learner, learner.prepare(batch)).backward()
+
+    def reached(module):
+        return any(p.grad is not None and bool(p.grad.abs().sum() > 0) for p in module.parameters())
+
+    return reached(learner.encoder), reached(learner.actor)
+
+
+def test_sac_cnn_trains_its_encoder_from_the_critic_and_the_cloning_not_the_actor():
+    """The actor's loss reaches its encoder through the critic's input unless the loss reads the
+    batch detached (ActorFromCriticSACLoss): with it, the features diverged (sac_cnn's docstring)."""
+    from torchrl.objectives import SACLoss
+
+    from pebs.losses.sac_baselines import SACCNNLearner
+
+    def actor(learner, batch):
+        return learner.sac(batch)["loss_actor"]
+
+    def critic(learner, batch):
+        return learner.sac(batch)["loss_qvalue"]
+
+    def cloning(learner, batch):
+        return learner.imitation_loss(batch)
+
+    assert _cnn_gradients(SACCNNLearner, actor) == (False, True)
+    assert _cnn_gradients(SACCNNLearner, critic) == (True, False)
+    assert _cnn_gradients(SACCNNLearner, cloning) == (True, True)
+    both = type("SACCNNActorIntoEncoder", (SACCNNLearner,), {"loss_class": SACLoss})
+    assert _cnn_gradients(both, actor) == (True, True)  # what it trained with before
