@@ -11,7 +11,9 @@ Per player (``agent`` = ``"pursuer"`` or ``"evader"``), separate models, no weig
 Design choice: SAC reads the belief *detached*: the encoder learns only from the image
 loss, as a supervised state estimate, and the RL losses train the MLPs on top of it.
 This keeps the critic's bootstrapped targets from reshaping the belief (``rl_into_belief``
-switches the critic's gradient into the encoder on).
+switches the critic's gradient into the encoder on; the actor's loss never reaches it:
+:class:`~pebs.losses.sac.ActorFromCriticSACLoss`, which with the belief detached computes
+exactly what ``SACLoss`` does).
 
 With ``imitation_into_belief`` (default) the cloning gradient of the imitation loss also
 reaches the belief encoder: the image loss alone teaches the belief the contaminated region
@@ -29,13 +31,15 @@ from tensordict import TensorDictBase
 
 from pebs.envs.transforms import BeliefImages
 from pebs.losses.base import adam, register_algorithm
-from pebs.losses.sac import OBSERVATION_DIM, SACLearner, detached
+from pebs.losses.sac import OBSERVATION_DIM, ActorFromCriticSACLoss, SACLearner, detached
 from pebs.modules.belief import belief_image_loss, belief_iou, make_belief_module
 
 
 @register_algorithm("sac_pebs")
 class SACPEBSLearner(SACLearner):
     """SAC on the PEBS belief (see the module docstring)."""
+
+    loss_class = ActorFromCriticSACLoss
 
     @dataclass
     class Params(SACLearner.Params):

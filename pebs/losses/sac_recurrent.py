@@ -83,6 +83,10 @@ class RecurrentSACLearner(SACLearner):
     """
 
     recurrent = True
+    # every SAC loss trains the memory and what it reads with a graph (the CNN of sac_cnn_rnn):
+    # unlike sac_cnn's features the GRU's memory is bounded (tanh), and the critics stayed
+    # fitted (sac_cnn_rnn's loss below 0.03 in all three pebs_quick trainings, sac_cnn's 21-27)
+    loss_class = SACLoss
 
     def __init__(self, agents, env_info: EnvInfo, seed: int = 0, acting_only: bool = False, **params):
         p = self.Params(**params)
@@ -228,11 +232,6 @@ class RecurrentSACLearner(SACLearner):
 class SACCNNRNNLearner(RecurrentSACLearner, SACCNNLearner):
     """SAC on a GRU memory of the CNN features and observations (see the module docstring);
     the SAC losses train the CNN and the GRU."""
-
-    # the actor's loss trains the CNN too: unlike sac_cnn's features, the GRU's memory is
-    # bounded (tanh), and its critic stayed fitted (loss below 0.03 in all three pebs_quick
-    # trainings; sac_cnn's reached 21-27)
-    loss_class = SACLoss
 
     @dataclass
     class Params(RecurrentParams, SACCNNLearner.Params):

@@ -226,23 +226,35 @@ def test_checkpoints_bad_or_old_are_handled_through_the_cli(tmp_path, config, ru
     assert out.stderr.startswith("error: algorithm 'sac_gone': cannot import its class 'nowhere.Gone'")
 
 
-def _cnn_gradients(learner_class, loss_of):
-    """Whether sac_cnn's encoder and actor get a gradient from ``loss_of(learner, batch)``, on a
-    batch of one env step (six sub-envs, half of them flagged as the expert's)."""
+def _one_step_batch():
+    """One env step of six sub-envs, half of them flagged as the pursuer expert's."""
     from pebs.envs.pursuit_evasion import make_env
-    from pebs.losses.base import EnvInfo
 
     torch.manual_seed(0)
-    learner = learner_class(
-        ("pursuer",), EnvInfo(64), imitation_weight=1.0, feature_dim=16, encoder_channels=8, hidden=32
-    )
     env = make_env(batch_size=6, pool_size=2, resolution=64, n_reflex=5)
     batch = env.reset()
     for agent in ("pursuer", "evader"):
         batch[agent, "action"] = torch.rand(6, 2) * 2 - 1
     batch = env.step(batch)
     batch["pursuer", "expert"] = torch.tensor([True, False, True, True, False, False]).unsqueeze(-1)
-    loss_of(learner, learner.prepare(batch)).backward()
+    return batch
+
+
+def _small_learner(learner_class, **params):
+    from pebs.losses.base import EnvInfo
+    from pebs.losses.sac_pebs import SACPEBSLearner
+
+    sizes = {"belief_dim": 16, "n_points": 8} if issubclass(learner_class, SACPEBSLearner) else {"feature_dim": 16}
+    torch.manual_seed(0)
+    return learner_class(
+        ("pursuer",), EnvInfo(64), imitation_weight=1.0, encoder_channels=8, hidden=32, **sizes, **params
+    )
+
+
+def _cnn_gradients(learner_class, loss_of, **params):
+    """Whether a learner's encoder and actor get a gradient from ``loss_of(learner, batch)``."""
+    learner = _small_learner(learner_class, **params)
+    loss_of(learner, learner.prepare(_one_step_batch())).backward()
 
     def reached(module):
         return any(p.grad is not None and bool(p.grad.abs().sum() > 0) for p in module.parameters())
@@ -271,3 +283,50 @@ def test_sac_cnn_trains_its_encoder_from_the_critic_and_the_cloning_not_the_acto
     assert _cnn_gradients(SACCNNLearner, cloning) == (True, True)
     both = type("SACCNNActorIntoEncoder", (SACCNNLearner,), {"loss_class": SACLoss})
     assert _cnn_gradients(both, actor) == (True, True)  # what it trained with before
+
+
+def test_sac_pebs_loss_is_sacloss_with_a_detached_belief_and_the_critics_alone_with_rl_into_belief():
+    """PEBS's actor loss on the detached batch computes what SACLoss did (one update, bit for bit:
+    the committed PEBS trainings stand); with rl_into_belief the critic's gradient reaches the
+    belief encoder and the actor's does not, as its docs say."""
+    from torchrl.objectives import SACLoss
+
+    from pebs.losses.sac_pebs import SACPEBSLearner
+
+    before = type("SACPEBSWithSACLoss", (SACPEBSLearner,), {"loss_class": SACLoss})
+    states = []
+    for learner_class in (SACPEBSLearner, before):
+        learner = _small_learner(learner_class)
+        torch.manual_seed(1)
+        learner.update(_one_step_batch())
+        states.append(learner.state_dict())
+    assert states[0].keys() == states[1].keys()
+    assert all(torch.equal(states[0][k], states[1][k]) for k in states[0] if torch.is_tensor(states[0][k]))
+
+    def actor(learner, batch):
+        return learner.sac(batch)["loss_actor"]
+
+    def critic(learner, batch):
+        return learner.sac(batch)["loss_qvalue"]
+
+    assert _cnn_gradients(SACPEBSLearner, actor, rl_into_belief=True) == (False, True)
+    assert _cnn_gradients(SACPEBSLearner, critic, rl_into_belief=True) == (True, False)
+    assert _cnn_gradients(SACPEBSLearner, actor) == (False, True)
+    assert _cnn_gradients(SACPEBSLearner, critic) == (False, False)  # the belief detached: its loss alone
+
+
+def test_each_sac_learner_declares_its_loss():
+    from torchrl.objectives import SACLoss
+
+    from pebs.losses.sac import ActorFromCriticSACLoss
+
+    declared = {name: ALGORITHMS[name].loss_class for name in ALGORITHMS if hasattr(ALGORITHMS[name], "loss_class")}
+    assert declared == {
+        "sac_mlp": SACLoss,
+        "sac_mlp_lidar": SACLoss,
+        "sac_mlp_sampling": SACLoss,
+        "sac_cnn": ActorFromCriticSACLoss,
+        "sac_pebs": ActorFromCriticSACLoss,
+        "sac_cnn_rnn": SACLoss,  # the recurrent learners: every SAC loss trains the memory
+        "sac_pebs_rnn": SACLoss,
+    }
