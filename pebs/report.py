@@ -250,7 +250,8 @@ window.addEventListener('load', function () {
 def shown_strips(strips: list[Path]) -> tuple[list[Path], list[Path]]:
     """``strips`` split into those the page shows and those it lists by path: a tables run's
     :data:`GAME_TABLES` games shown, the rest listed; every strip shown when none is of those."""
-    shown = [p for p in strips if p.parent.name.startswith(tuple(f"{table}__" for table in GAME_TABLES))]
+    prefixes = tuple(f"{table}__" for table in GAME_TABLES)
+    shown = [p for p in strips if p.parent.name.startswith(prefixes)]
     if not shown:
         return strips, []
     return shown, [p for p in strips if p not in shown]

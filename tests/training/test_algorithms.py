@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from training_helpers import assert_same_training_state, small_test_env
+from training_helpers import assert_same_training_state, got_gradient, small_test_env
 
 from pebs.baselines.learned import LearnedPlayer
 from pebs.baselines.scripted import make_player
@@ -251,15 +251,19 @@ def _small_learner(learner_class, **params):
     )
 
 
-def _cnn_gradients(learner_class, loss_of, **params):
+def _gradients(learner_class, loss_of, **params):
     """Whether a learner's encoder and actor get a gradient from ``loss_of(learner, batch)``."""
     learner = _small_learner(learner_class, **params)
     loss_of(learner, learner.prepare(_one_step_batch())).backward()
+    return got_gradient(learner.encoder), got_gradient(learner.actor)
 
-    def reached(module):
-        return any(p.grad is not None and bool(p.grad.abs().sum() > 0) for p in module.parameters())
 
-    return reached(learner.encoder), reached(learner.actor)
+def _actor_loss(learner, batch):
+    return learner.sac(batch)["loss_actor"]
+
+
+def _critic_loss(learner, batch):
+    return learner.sac(batch)["loss_qvalue"]
 
 
 def test_sac_cnn_trains_its_encoder_from_the_critic_and_the_cloning_not_the_actor():
@@ -269,20 +273,14 @@ def test_sac_cnn_trains_its_encoder_from_the_critic_and_the_cloning_not_the_acto
 
     from pebs.losses.sac_baselines import SACCNNLearner
 
-    def actor(learner, batch):
-        return learner.sac(batch)["loss_actor"]
-
-    def critic(learner, batch):
-        return learner.sac(batch)["loss_qvalue"]
-
     def cloning(learner, batch):
         return learner.imitation_loss(batch)
 
-    assert _cnn_gradients(SACCNNLearner, actor) == (False, True)
-    assert _cnn_gradients(SACCNNLearner, critic) == (True, False)
-    assert _cnn_gradients(SACCNNLearner, cloning) == (True, True)
+    assert _gradients(SACCNNLearner, _actor_loss) == (False, True)
+    assert _gradients(SACCNNLearner, _critic_loss) == (True, False)
+    assert _gradients(SACCNNLearner, cloning) == (True, True)
     both = type("SACCNNActorIntoEncoder", (SACCNNLearner,), {"loss_class": SACLoss})
-    assert _cnn_gradients(both, actor) == (True, True)  # what it trained with before
+    assert _gradients(both, _actor_loss) == (True, True)  # what it trained with before
 
 
 def test_sac_pebs_loss_is_sacloss_with_a_detached_belief_and_the_critics_alone_with_rl_into_belief():
@@ -303,16 +301,10 @@ def test_sac_pebs_loss_is_sacloss_with_a_detached_belief_and_the_critics_alone_w
     assert states[0].keys() == states[1].keys()
     assert all(torch.equal(states[0][k], states[1][k]) for k in states[0] if torch.is_tensor(states[0][k]))
 
-    def actor(learner, batch):
-        return learner.sac(batch)["loss_actor"]
-
-    def critic(learner, batch):
-        return learner.sac(batch)["loss_qvalue"]
-
-    assert _cnn_gradients(SACPEBSLearner, actor, rl_into_belief=True) == (False, True)
-    assert _cnn_gradients(SACPEBSLearner, critic, rl_into_belief=True) == (True, False)
-    assert _cnn_gradients(SACPEBSLearner, actor) == (False, True)
-    assert _cnn_gradients(SACPEBSLearner, critic) == (False, False)  # the belief detached: its loss alone
+    assert _gradients(SACPEBSLearner, _actor_loss, rl_into_belief=True) == (False, True)
+    assert _gradients(SACPEBSLearner, _critic_loss, rl_into_belief=True) == (True, False)
+    assert _gradients(SACPEBSLearner, _actor_loss) == (False, True)
+    assert _gradients(SACPEBSLearner, _critic_loss) == (False, False)  # the belief detached: its loss alone
 
 
 def test_each_sac_learner_declares_its_loss():

@@ -9,7 +9,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.envs.utils import ExplorationType, set_exploration_type
-from training_helpers import small_test_env
+from training_helpers import got_gradient, small_test_env
 
 from pebs.baselines.learned import LearnedPlayer
 from pebs.losses.base import EnvInfo, algorithm_config, make_learner
@@ -163,11 +163,7 @@ def _gradients(rnn, loss_of):
     pixels, observation = _episode(10)
     rnn.zero_grad(set_to_none=True)
     loss_of(rnn.prepare(_slices(pixels, observation, demonstrations=True))).backward()
-
-    def reached(module):
-        return any(p.grad is not None and bool(p.grad.abs().sum() > 0) for p in module.parameters())
-
-    return reached(rnn.encoder), reached(rnn.gru)
+    return got_gradient(rnn.encoder), got_gradient(rnn.gru)
 
 
 def test_the_sac_losses_train_the_gru_and_not_the_belief():

@@ -5,6 +5,11 @@ import torch
 from pebs.envs.pursuit_evasion import make_env
 
 
+def got_gradient(module: torch.nn.Module) -> bool:
+    """Whether a backward pass left a non-zero gradient on some parameter of ``module``."""
+    return any(p.grad is not None and bool(p.grad.abs().sum() > 0) for p in module.parameters())
+
+
 def small_test_env(batch_size: int = 2):
     """A few unseen smoke-size test polygons in order (64x64, 20 moves), to play a trained player in."""
     return make_env(
