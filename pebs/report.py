@@ -4,8 +4,9 @@ Everything is inside the page (images as ``data:`` URIs, no scripts or styles fr
 network), so it reads offline and can be mailed. It shows, from what it finds under the
 folder:
 
-- the tables (``table_*.md`` written by ``pebs-tables``, the paper's columns included) and
-  the cross-play matrix and heatmap (``crossplay.md``, ``crossplay.png``);
+- the tables (``table_*.md`` written by ``pebs-tables``, the paper's columns included), each
+  with its rows against RLS game by game where written (``games_*.md``), and the cross-play
+  matrix and heatmap (``crossplay.md``, ``crossplay.png``);
 - learning curves of every method with bands over its training seeds (the paper's Fig. 4):
   runs named ``<method>_seed<k>`` are one method, any other training run is its own;
 - recorded games (``episode_*_strip.png``: the paper's Fig. 5, and their GIFs; of a tables
@@ -273,6 +274,13 @@ def build_report(root: Path, out: Path | None = None) -> Path:
                 f"<h3>{html.escape(name)} <small>({html.escape(str(table.relative_to(root)))})</small></h3>"
                 + markdown_table_html(table.read_text())
             )
+            # its rows against RLS game by game (pebs.tables.games_records), where written
+            games = table.with_name(table.name.replace("table_", "games_"))
+            if games.is_file():
+                parts.append(
+                    f"<h4>{html.escape(name)}, game by game <small>({html.escape(str(games.relative_to(root)))})</small></h4>"
+                    + markdown_table_html(games.read_text())
+                )
         sections.append("<h2>Tables</h2>" + "\n".join(parts))
     crossplay = find_files(root, "crossplay.md")
     if crossplay:

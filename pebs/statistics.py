@@ -21,7 +21,7 @@ import warnings
 
 import numpy as np
 
-__all__ = ["seed_intervals", "improvement", "rank_agreement", "BOOTSTRAP_REPS"]
+__all__ = ["seed_intervals", "improvement", "rank_agreement", "mcnemar_exact", "BOOTSTRAP_REPS"]
 
 BOOTSTRAP_REPS = 2000  # stratified-bootstrap resamples (rliable's default is 50,000; 2,000 keeps a table to seconds)
 
@@ -89,3 +89,16 @@ def rank_agreement(ours: dict[str, float], paper: dict[str, float]) -> dict | No
         return None
     result = kendalltau([ours[n] for n in shared], [paper[n] for n in shared])
     return {"tau": float(result.statistic), "p_value": float(result.pvalue), "methods": shared}
+
+
+def mcnemar_exact(only_a: int, only_b: int) -> float:
+    """McNemar's exact test of two players on the same games: the two-sided p-value that the
+    games only one of them wins (``only_a`` won by the first, ``only_b`` by the second) split
+    as unevenly as they do if each were as likely to win such a game (a binomial test with
+    p = 1/2; 1.0 when no game is won by just one of them)."""
+    from scipy.stats import binomtest
+
+    discordant = only_a + only_b
+    if discordant == 0:
+        return 1.0
+    return float(binomtest(only_a, discordant, 0.5).pvalue)

@@ -593,9 +593,10 @@ def markdown(table: str, records: list[dict], note: str = "") -> str:
     return "\n".join(lines) + "\n" + (f"\n{note}" if note else "")
 
 
-def csv_text(records: list[dict]) -> str:
+def csv_text(records: list[dict], columns: list[str] = COLUMNS) -> str:
+    """``records`` as CSV with a header of ``columns`` (default: a table's :data:`COLUMNS`)."""
     out = io.StringIO()
-    writer = csv.DictWriter(out, fieldnames=COLUMNS)
+    writer = csv.DictWriter(out, fieldnames=columns)
     writer.writeheader()
     writer.writerows(records)
     return out.getvalue()
@@ -621,6 +622,119 @@ def latex(table: str, records: list[dict]) -> str:
         )
     lines += [r"\bottomrule", r"\end{tabular}"]
     return f"% Table {table}: written by pebs-tables\n" + "\n".join(lines) + "\n"
+
+
+#: tables whose rows all play the same games, compared game by game with this scripted pursuer
+GAMES_TABLES = ("III", "IV")
+GAMES_REFERENCE = "rls"
+GAMES_COLUMNS = [
+    "pursuer",
+    "seed",
+    "SR",
+    f"{GAMES_REFERENCE} SR",
+    "both",
+    "only it",
+    f"only {GAMES_REFERENCE}",
+    "neither",
+    "McNemar p",
+]
+
+
+def _captures(result: dict) -> list[tuple[str, bool]]:
+    """(polygon, captured) of each episode of an ``eval.json``, in episode order."""
+    return [(e["polygon"], bool(e["captured"])) for e in sorted(result["episodes_detail"], key=lambda e: e["episode"])]
+
+
+def _seed_of(job_name: str) -> str:
+    """The training seed a job's name ends with (``III__sac_pebs__vs__rash__seed2`` -> ``2``)."""
+    return job_name.rsplit("__seed", 1)[-1]
+
+
+def games_records(rows: list[Row], results: list[list[tuple[str, dict | None]]]) -> tuple[list[dict], dict | None]:
+    """Each learned pursuer's training seed against :data:`GAMES_REFERENCE`, game by game.
+
+    ``results`` holds, per row, ``(job name, eval.json or None)`` of each of its jobs. A record
+    per finished learned job: the games both capture, only it, only the reference, neither, and
+    McNemar's exact p on the games just one of the two captures (:func:`pebs.statistics.mcnemar_exact`).
+    With them, the games no learned player captures: ``{"games", "players", "episodes",
+    "reference_captures"}`` (episode indices; ``None`` if there are none to compare). Raises ``ValueError`` where a job
+    played other games than the reference did (another polygon in an episode), which the runner
+    never does: the comparison would be meaningless.
+    """
+    from pebs.statistics import mcnemar_exact
+
+    reference = next(
+        (r for row, jobs in zip(rows, results) if row.pursuer == GAMES_REFERENCE for _, r in jobs if r is not None),
+        None,
+    )
+    if reference is None:
+        return [], None
+    ours = _captures(reference)
+    records, players = [], []
+    for row, jobs in zip(rows, results):
+        if not is_method(row.pursuer):
+            continue
+        for name, result in jobs:
+            if result is None:
+                continue
+            theirs = _captures(result)
+            if [p for p, _ in theirs] != [p for p, _ in ours]:
+                raise ValueError(
+                    f"evaluation {name} played other games than {GAMES_REFERENCE}'s (its polygons differ); "
+                    f"evaluate both with the same eval.seed and env settings."
+                )
+            won = [c for _, c in theirs]
+            players.append(won)
+            pairs = list(zip(won, (c for _, c in ours)))
+            only_it, only_ref = pairs.count((True, False)), pairs.count((False, True))
+            records.append(
+                {
+                    "pursuer": row.pursuer,
+                    "seed": _seed_of(name),
+                    "SR": sum(won) / len(won),
+                    f"{GAMES_REFERENCE} SR": sum(c for _, c in ours) / len(ours),
+                    "both": pairs.count((True, True)),
+                    "only it": only_it,
+                    f"only {GAMES_REFERENCE}": only_ref,
+                    "neither": pairs.count((False, False)),
+                    "McNemar p": mcnemar_exact(only_it, only_ref),
+                }
+            )
+    if not players:
+        return records, None
+    lost = [k for k in range(len(ours)) if not any(won[k] for won in players)]
+    hard = {
+        "games": len(ours),
+        "players": len(players),
+        "episodes": lost,
+        "reference_captures": [k for k in lost if ours[k][1]],
+    }
+    return records, hard
+
+
+def games_markdown(table: str, records: list[dict], hard: dict | None) -> str:
+    """The game-by-game comparison of :func:`games_records` as markdown."""
+    games = f" {hard['games']}" if hard else ""
+    lines = [
+        f"Table {table}, game by game against {GAMES_REFERENCE} (every row plays the same{games} games): for each "
+        f"learned pursuer's training seed, the games both capture, only it, only {GAMES_REFERENCE}, neither, and "
+        "McNemar's exact p (two-sided, on the games just one of the two captures).",
+        "",
+        "| " + " | ".join(GAMES_COLUMNS) + " |",
+        "|" + "---|" * len(GAMES_COLUMNS),
+    ]
+    for r in records:
+        cells = [r["pursuer"], r["seed"], f"{r['SR']:.3f}", f"{r[GAMES_COLUMNS[3]]:.3f}"]
+        cells += [str(r[c]) for c in GAMES_COLUMNS[4:8]] + [f"{r['McNemar p']:.3g}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    if hard is not None:
+        episodes = ", ".join(map(str, hard["episodes"])) or "none"
+        lines += [
+            "",
+            f"Games no learned player captures (of {hard['players']}): {len(hard['episodes'])} (episodes {episodes}); "
+            f"{GAMES_REFERENCE} captures {len(hard['reference_captures'])} of them.",
+        ]
+    return "\n".join(lines) + "\n"
 
 
 def crossplay_matrices(rows: list[Row], summaries: list[dict | None]):

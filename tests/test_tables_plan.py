@@ -1,10 +1,11 @@
 """pebs-tables' planning of table=all and the statistics over training seeds (no training)."""
 
 from collections import Counter
+from math import comb
 
 import pytest
 
-from pebs.statistics import improvement, rank_agreement, seed_intervals
+from pebs.statistics import improvement, mcnemar_exact, rank_agreement, seed_intervals
 from pebs.tables import (
     BEYOND_PAPER,
     EXPLOITED,
@@ -114,6 +115,49 @@ def test_rank_agreement_is_kendalls_tau_over_shared_names():
     agreement = rank_agreement({"a": 0.1, "b": 0.5, "c": 0.9, "ours_only": 0.3}, {"a": 0.2, "b": 0.4, "c": 0.6, "d": 1})
     assert agreement["methods"] == ["a", "b", "c"] and agreement["tau"] == pytest.approx(1.0)
     assert rank_agreement({"a": 0.1, "b": 0.2}, {"a": 0.1, "b": 0.2}) is None
+
+
+def test_mcnemar_is_the_binomial_test_on_the_games_one_player_alone_wins():
+    assert mcnemar_exact(5, 0) == pytest.approx(2 * 0.5**5)  # all 5 discordant games one way
+    assert mcnemar_exact(3, 7) == mcnemar_exact(7, 3) == pytest.approx(2 * sum(comb(10, k) for k in range(4)) / 2**10)
+    assert mcnemar_exact(4, 4) == 1.0 and mcnemar_exact(0, 0) == 1.0
+
+
+def test_game_by_game_counts_each_learned_seed_against_rls_and_finds_the_games_none_captures():
+    from pebs.tables import Row, games_markdown, games_records
+
+    def result(captured, polygons="abcd"):
+        return {
+            "episodes_detail": [
+                {"episode": k, "polygon": p, "captured": c} for k, (p, c) in enumerate(zip(polygons, captured))
+            ]
+        }
+
+    rows = [Row("rls", "rash", False), Row("planner", "rash", False), Row("sac_pebs", "rash", False)]
+    results = [
+        [("III__rls__vs__rash__seed0", result([True, True, False, False]))],
+        [("III__planner__vs__rash__seed0", result([True] * 4))],  # scripted: no row of its own here
+        [
+            ("III__sac_pebs__vs__rash__seed0", result([True, False, True, False])),
+            ("III__sac_pebs__vs__rash__seed1", None),  # not evaluated yet
+            ("III__sac_pebs__vs__rash__seed2", result([False, False, True, False])),
+        ],
+    ]
+    records, hard = games_records(rows, results)
+    assert [(r["pursuer"], r["seed"]) for r in records] == [("sac_pebs", "0"), ("sac_pebs", "2")]
+    first = records[0]
+    assert (first["both"], first["only it"], first["only rls"], first["neither"]) == (1, 1, 1, 1)
+    assert first["SR"] == 0.5 and first["rls SR"] == 0.5 and first["McNemar p"] == 1.0
+    assert (records[1]["only it"], records[1]["only rls"]) == (1, 2)
+    # episodes 1 and 3 no learned seed captures; RLS captures episode 1
+    assert hard == {"games": 4, "players": 2, "episodes": [1, 3], "reference_captures": [1]}
+    text = games_markdown("III", records, hard)
+    assert "same 4 games" in text and "| sac_pebs | 2 | 0.250 | 0.500 | 0 | 1 | 2 | 1 | 1 |" in text
+    assert text.endswith("Games no learned player captures (of 2): 2 (episodes 1, 3); rls captures 1 of them.\n")
+    assert games_records(rows[1:], results[1:]) == ([], None)  # no RLS row: nothing to compare with
+    results[2][0] = ("III__sac_pebs__vs__rash__seed0", result([True] * 4, polygons="abce"))
+    with pytest.raises(ValueError, match="III__sac_pebs__vs__rash__seed0 played other games than rls's"):
+        games_records(rows, results)
 
 
 def test_pebs_probability_of_improvement_waits_for_two_of_its_seeds():

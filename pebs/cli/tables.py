@@ -47,6 +47,8 @@ from pebs.results import (
 )
 from pebs.tables import (
     ALL,
+    GAMES_COLUMNS,
+    GAMES_TABLES,
     GIBSON_IMPORT,
     TABLES,
     Row,
@@ -54,6 +56,8 @@ from pebs.tables import (
     crossplay_markdown,
     crossplay_matrices,
     csv_text,
+    games_markdown,
+    games_records,
     latex,
     learned_players,
     load_plan,
@@ -232,12 +236,11 @@ def exploit_line(run: Path, job: dict) -> str:
 def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
     """One table's files from its rows' evaluations; returns its markdown."""
     jobs = {j["name"]: j for j in planned["eval"]}
-    summaries = [
-        row_summary(
-            row, [read_result(run / "eval" / name / "eval.json", eval_episodes(jobs[name])) for name in row.jobs]
-        )
+    results = [
+        [(name, read_result(run / "eval" / name / "eval.json", eval_episodes(jobs[name]))) for name in row.jobs]
         for row in rows
     ]
+    summaries = [row_summary(row, [r for _, r in row_results]) for row, row_results in zip(rows, results)]
     if table == "crossplay":
         pursuers, evaders, sr, ct = crossplay_matrices(rows, summaries)
         text = crossplay_markdown(pursuers, evaders, sr, ct)
@@ -250,6 +253,11 @@ def write_table(run: Path, table: str, rows: list[Row], planned: dict) -> str:
     atomic_write_text(run / f"table_{table}.md", text)
     atomic_write_text(run / f"table_{table}.csv", csv_text(records))
     atomic_write_text(run / f"table_{table}.tex", latex(table, records))
+    if table in GAMES_TABLES:
+        games, hard = games_records(rows, results)
+        if games:
+            atomic_write_text(run / f"games_{table}.md", games_markdown(table, games, hard))
+            atomic_write_text(run / f"games_{table}.csv", csv_text(games, GAMES_COLUMNS))
     return text
 
 
@@ -382,7 +390,7 @@ def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
             not published.exists() or published.read_bytes() != source.read_bytes()
         ):
             publish_evaluation(run, results, job["name"], rows.get(job["name"], ("", "")))
-    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "crossplay.*", "exploit.md"):
+    for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "games_*", "crossplay.*", "exploit.md"):
         for file in run.glob(pattern):
             copy_atomically(file, results / file.name)
     atomic_write_text(results / "jobs.json", portable((run / "jobs.json").read_text(), run, results))

@@ -62,6 +62,8 @@ def test_table_III_smoke_trains_every_method_and_writes_the_tables(table_run):
     assert text in out.stdout and table.count("\n") == 1 + len(rows)
     assert note.startswith("Rank agreement with the paper's SR ordering over the 8 rows both report (rls, ")
     assert "\\begin{tabular}" in (directory / "table_III.tex").read_text()
+    games = (directory / "games_III.md").read_text()  # each learned seed against RLS, game by game
+    assert all(f"| {method} | 0 |" in games for method in METHODS) and "same 4 games" in games
 
 
 def test_a_published_curve_keeps_its_steps_and_six_digits_of_each_value():
