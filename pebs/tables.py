@@ -18,7 +18,8 @@ Rows (SPEC §6):
 - **III**: each method's pursuer, and RLS and the planner (beyond the paper), against the rash evader;
 - **IV**: Table III's pursuers (trained on polygons) against rash on the imported Gibson maps;
 - **crossplay**: every pursuer (RLS, the planner, random, each method's) against every evader (static,
-  rash, random, each method's), as an SR / CT matrix and a heatmap.
+  rash, random, each method's), as an SR / CT matrix and a heatmap; a method's cells pool its
+  training seeds (two methods' players meet seed k against seed k).
 """
 
 from __future__ import annotations
@@ -161,8 +162,6 @@ def plan(
         raise ValueError(f"seeds={seeds} must be at least 1 (training seeds 0..seeds-1).")
     s = SCALES[scale]
     run = Path(run).resolve()
-    if table == "crossplay":
-        seeds = 1  # one player per method (training seed 0) in the matrix
     n_episodes = int(episodes or s["episodes"])
     common = [f"eval.seed={eval_seed}", "eval.progress=false", f"env.resolution={s['resolution']}", *s["eval"]]
     if table == "IV":
@@ -236,12 +235,22 @@ def plan(
         for evader, vis, dirs in matchups:
             opponents = [side("evader", None, d) if evader == "learned" else side("evader", evader) for d in dirs]
             add_row(sac_method, evader, vis, [side("pursuer", None, d) + o for d, o in zip(dirs, opponents)], "sac")
-    else:  # crossplay: seed 0's players of each method, and the scripted ones
-        pursuers = [("rls", None), ("planner", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
-        evaders = [("static", None), ("rash", None), ("random", None)] + [(m, train_dirs(m)[0]) for m in chosen]
-        for p_name, p_dir in pursuers:
-            for e_name, e_dir in evaders:
-                add_row(p_name, e_name, False, [side("pursuer", p_name, p_dir) + side("evader", e_name, e_dir)])
+    else:  # crossplay: every training seed of each method against the scripted players and,
+        # seed k against seed k, against each other method's players (one job where both are scripted)
+        pursuers = [("rls", None), ("planner", None), ("random", None)] + [(m, train_dirs(m)) for m in chosen]
+        evaders = [("static", None), ("rash", None), ("random", None)] + [(m, train_dirs(m)) for m in chosen]
+        for p_name, p_dirs in pursuers:
+            for e_name, e_dirs in evaders:
+                n_jobs = len(p_dirs or e_dirs or [None])
+                add_row(
+                    p_name,
+                    e_name,
+                    False,
+                    [
+                        side("pursuer", p_name, p_dirs and p_dirs[k]) + side("evader", e_name, e_dirs and e_dirs[k])
+                        for k in range(n_jobs)
+                    ],
+                )
     trains = [
         Job(Path(d).name, "train", [*s["train"], *method_overrides(m), f"train.seed={k}"])
         for m, dirs in trained.items()

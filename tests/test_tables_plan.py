@@ -2,6 +2,7 @@
 
 from collections import Counter
 from math import comb
+from pathlib import Path
 
 import pytest
 
@@ -33,6 +34,14 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
     assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 13, "IV": 8, "crossplay": 6 * 6}
+    # cross-play: one job where both players are scripted, else one per training seed, and two
+    # methods' players meet seed k against seed k
+    cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
+    assert len(cross[("rls", "rash")]) == 1 and len(cross[("rls", "sac_pebs")]) == len(cross[("sac_cnn", "rash")]) == 3
+    met = {j.name: j.overrides for j in evals}
+    for k, name in enumerate(cross[("sac_cnn", "sac_pebs")]):
+        checkpoints = [o.split("=", 1)[1] for o in met[name] if ".checkpoint=" in o]
+        assert [Path(c).name for c in checkpoints] == [f"sac_cnn_seed{k}", f"sac_pebs_seed{k}"]
     assert [j.name for j in evals if j.kind == "exploit"] == [f"exploit__{p}" for p in EXPLOITED]
     assert len({j.name for j in evals}) == len(evals)
     # every learned side plays an exported player of a planned training
