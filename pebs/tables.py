@@ -761,7 +761,8 @@ def crossplay_matrices(rows: list[Row], summaries: list[dict | None]):
 
 def crossplay_markdown(pursuers, evaders, sr, ct) -> str:
     lines = [
-        "SR / CT of each pursuer (rows) against each evader (columns):",
+        "SR / CT of each pursuer (rows) against each evader (columns); a method's cells pool its training "
+        "seeds' games (two methods' players meet seed k against seed k):",
         "",
         "| pursuer \\ evader | " + " | ".join(evaders) + " |",
         "|---|" + "---|" * len(evaders),
