@@ -666,9 +666,9 @@ def games_records(rows: list[Row], results: list[list[tuple[str, dict | None]]])
     per finished learned job: the games both capture, only it, only the reference, neither, and
     McNemar's exact p on the games just one of the two captures (:func:`pebs.statistics.mcnemar_exact`).
     With them, the games no learned player captures: ``{"games", "players", "episodes",
-    "reference_captures"}`` (episode indices; ``None`` if there are none to compare). Raises ``ValueError`` where a job
-    played other games than the reference did (another polygon in an episode), which the runner
-    never does: the comparison would be meaningless.
+    "reference_captures"}`` (episode indices; ``None`` if there are none to compare). Raises
+    ``ValueError`` where a job played other games than the reference did (another polygon in an
+    episode), which the runner never does: the comparison would be meaningless.
     """
     from pebs.statistics import mcnemar_exact
 
@@ -678,7 +678,7 @@ def games_records(rows: list[Row], results: list[list[tuple[str, dict | None]]])
     )
     if reference is None:
         return [], None
-    ours = _captures(reference)
+    reference_games = _captures(reference)
     records, players = [], []
     for row, jobs in zip(rows, results):
         if not is_method(row.pursuer):
@@ -687,21 +687,21 @@ def games_records(rows: list[Row], results: list[list[tuple[str, dict | None]]])
             if result is None:
                 continue
             theirs = _captures(result)
-            if [p for p, _ in theirs] != [p for p, _ in ours]:
+            if [p for p, _ in theirs] != [p for p, _ in reference_games]:
                 raise ValueError(
                     f"evaluation {name} played other games than {GAMES_REFERENCE}'s (its polygons differ); "
                     f"evaluate both with the same eval.seed and env settings."
                 )
             won = [c for _, c in theirs]
             players.append(won)
-            pairs = list(zip(won, (c for _, c in ours)))
+            pairs = list(zip(won, (c for _, c in reference_games)))
             only_it, only_ref = pairs.count((True, False)), pairs.count((False, True))
             records.append(
                 {
                     "pursuer": row.pursuer,
                     "seed": _seed_of(name),
                     "SR": sum(won) / len(won),
-                    f"{GAMES_REFERENCE} SR": sum(c for _, c in ours) / len(ours),
+                    f"{GAMES_REFERENCE} SR": sum(c for _, c in reference_games) / len(reference_games),
                     "both": pairs.count((True, True)),
                     "only it": only_it,
                     f"only {GAMES_REFERENCE}": only_ref,
@@ -711,12 +711,12 @@ def games_records(rows: list[Row], results: list[list[tuple[str, dict | None]]])
             )
     if not players:
         return records, None
-    lost = [k for k in range(len(ours)) if not any(won[k] for won in players)]
+    lost = [k for k in range(len(reference_games)) if not any(won[k] for won in players)]
     hard = {
-        "games": len(ours),
+        "games": len(reference_games),
         "players": len(players),
         "episodes": lost,
-        "reference_captures": [k for k in lost if ours[k][1]],
+        "reference_captures": [k for k in lost if reference_games[k][1]],
     }
     return records, hard
 
