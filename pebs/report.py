@@ -36,10 +36,6 @@ from pebs.io import atomic_write_text, display_path
 SEED_SUFFIX = re.compile(r"^(?P<method>.+)_seed(?P<seed>\d+)$")
 CURVE_KEYS = ("pursuer/average_return", "evader/average_return", "eval/success_rate", "pursuer/loss_qvalue")
 MAX_GIFS = 6  # recorded games shown as animations
-# A tables run's report shows the strips of the tables that compare pursuers on the same games
-# (the paper's Fig. 5), its evaluation folders named ``<table>__...``; the other tables' strips
-# (Tables I and II: 16 more, 0.7 MB of page) are listed by path. Any other folder shows every strip.
-GAME_TABLES = ("III", "IV")
 
 
 def _data_uri(path: Path, palette: bool = False) -> str:
@@ -250,8 +246,12 @@ window.addEventListener('load', function () {
 
 def shown_strips(strips: list[Path]) -> tuple[list[Path], list[Path]]:
     """``strips`` split into those the page shows and those it lists by path: a tables run's
-    :data:`GAME_TABLES` games shown, the rest listed; every strip shown when none is of those."""
-    prefixes = tuple(f"{table}__" for table in GAME_TABLES)
+    games of :data:`pebs.tables.GAMES_TABLES` (the paper's Fig. 5; evaluation folders named
+    ``<table>__...``) shown, the rest listed (Tables I and II: 16 more strips, 0.7 MB of page);
+    every strip shown when none is of those."""
+    from pebs.tables import GAMES_TABLES  # here: pebs.tables imports torch (1.3 s), the page needs none
+
+    prefixes = tuple(f"{table}__" for table in GAMES_TABLES)
     shown = [p for p in strips if p.parent.name.startswith(prefixes)]
     if not shown:
         return strips, []

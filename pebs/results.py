@@ -11,8 +11,9 @@ enough to commit (no checkpoints, buffers or optimiser states):
 - ``train/<method>_seed<k>/``: its ``progress.json``, ``job.json`` (wall time, commit) and the
   CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too, each value to
   :data:`CURVE_DIGITS` significant digits), for the report;
-- ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and recorded game strip (and
-  GIF for Table III's RLS, planner and PEBS rows);
+- ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and, for the tables whose
+  recorded games the report shows (:func:`strip_tables`), its recorded game's strip (and GIF
+  for Table III's RLS, planner and PEBS rows);
 - ``jobs.json``, the tables (``table_<T>.md/.csv/.tex``, ``crossplay.*``), ``manifest.json``
   (for every number: the command, the commit that trained and the commit that evaluated it,
   the wall time of each job) and ``report.html``.
@@ -31,7 +32,7 @@ from pathlib import Path
 
 from pebs.checkpoints import copy_player, is_export, read_player
 from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
-from pebs.tables import learned_players
+from pebs.tables import GAMES_TABLES, learned_players
 
 __all__ = [
     "JOB_FILE",
@@ -41,6 +42,7 @@ __all__ = [
     "played_sides",
     "publish_training",
     "publish_evaluation",
+    "strip_tables",
     "adopt",
     "write_manifest",
     "copy_atomically",
@@ -48,7 +50,7 @@ __all__ = [
 ]
 
 JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a resumed training has several)
-# the rows whose recorded game keeps its GIF in the results (a GIF is ~0.6 MB; every row keeps its strip)
+# the rows whose recorded game keeps its GIF in the results (a GIF is ~0.6 MB)
 GIF_ROWS = {("III", "rls"), ("III", "planner"), ("III", "sac_pebs"), ("III", "sac_pebs_two_step")}
 # significant digits of a published learning curve's values: the CSVLogger writes 16-17, which
 # doubles the curves' size in the repository and shows nothing a plot or a table can use
@@ -173,16 +175,25 @@ def publish_training(run: Path, results: Path, name: str, sides: set[str] | None
         replace_dir(staging, target)
 
 
-def publish_evaluation(run: Path, results: Path, name: str, row: tuple[str, str]) -> None:
+def strip_tables(tables: set[str]) -> set[str]:
+    """Of a run's ``tables``, those whose recorded games its results keep: the ones its report
+    shows (:func:`pebs.report.shown_strips`), :data:`pebs.tables.GAMES_TABLES` where the run has
+    any, else all. The others' strips (Tables I and II: 16 of them, 1.4 MB) stay in the run dir;
+    the committed players replay them (``pebs-eval ... eval.record=1``)."""
+    return set(GAMES_TABLES) & tables or tables
+
+
+def publish_evaluation(run: Path, results: Path, name: str, row: tuple[str, str], keep_strip: bool = True) -> None:
     """Copy evaluation ``name``'s eval.json, job record and recorded game into ``results``
-    (``row``: its table and pursuer, which say whether its GIF is kept)."""
+    (``row``: its table and pursuer, which say whether its GIF is kept; ``keep_strip``: whether
+    its strip is, see :func:`strip_tables`)."""
     source, target = Path(run) / "eval" / name, Path(results) / "eval" / name
     staging = _staging(target)
     for file in source.iterdir():
         keep = (
             file.name in ("eval.json", JOB_FILE, "row.md", "exploit.json", "exploit.md", "exploit_plan.json")
             or (file.name.startswith("eval_") and file.suffix == ".json")
-            or file.name.endswith("_strip.png")
+            or (file.name.endswith("_strip.png") and keep_strip)
             or (file.suffix == ".gif" and tuple(row) in GIF_ROWS)
         )
         if keep and file.is_file():

@@ -633,7 +633,8 @@ def latex(table: str, records: list[dict]) -> str:
     return f"% Table {table}: written by pebs-tables\n" + "\n".join(lines) + "\n"
 
 
-#: tables whose rows all play the same games, compared game by game with this scripted pursuer
+#: tables whose rows all play the same games, compared game by game with this scripted pursuer;
+#: a tables run's report shows their recorded games, and its results folder keeps only theirs
 GAMES_TABLES = ("III", "IV")
 GAMES_REFERENCE = "rls"
 GAMES_COLUMNS = [

@@ -43,6 +43,7 @@ from pebs.results import (
     publish_evaluation,
     publish_training,
     record_job,
+    strip_tables,
     write_manifest,
 )
 from pebs.tables import (
@@ -384,12 +385,14 @@ def publish_run(run: Path, results: Path, planned: dict, command: str) -> None:
     rows = {
         name: (r.get("table") or planned["meta"]["table"], r["pursuer"]) for r in planned["rows"] for name in r["jobs"]
     }
+    recorded = strip_tables({table for table, _ in rows.values()})
     for job in planned["eval"]:
         source, published = (result_file(d / "eval" / job["name"], job) for d in (run, results))
         if job_complete(source.parent, job) and (
             not published.exists() or published.read_bytes() != source.read_bytes()
         ):
-            publish_evaluation(run, results, job["name"], rows.get(job["name"], ("", "")))
+            row = rows.get(job["name"], ("", ""))
+            publish_evaluation(run, results, job["name"], row, keep_strip=row[0] in recorded)
     for pattern in ("table_*.md", "table_*.csv", "table_*.tex", "games_*", "crossplay.*", "exploit.md"):
         for file in run.glob(pattern):
             copy_atomically(file, results / file.name)

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from pebs.report import shown_strips
-from pebs.results import CURVE_DIGITS, round_curve
+from pebs.results import CURVE_DIGITS, publish_evaluation, round_curve, strip_tables
 
 METHODS = [
     "sac_mlp",
@@ -246,6 +246,23 @@ def test_a_tables_report_shows_tables_iii_and_iv_games_and_lists_the_others():
     assert listed == [p for p in strips if p not in shown]
     plain = [Path("runs/eval/my_run/episode_0000_strip.png"), Path("runs/eval/I__x/episode_0001_strip.png")]
     assert shown_strips(plain) == (plain, [])  # not a tables run's Tables III or IV: every game shown
+
+
+def test_a_tables_run_keeps_in_its_results_the_recorded_games_its_report_shows(tmp_path):
+    assert strip_tables({"I", "II", "III", "IV", "crossplay"}) == {"III", "IV"}
+    assert strip_tables({"I"}) == {"I"} and strip_tables({"II", "IV"}) == {"IV"}
+    run, results = tmp_path / "run", tmp_path / "results"
+    for name in ("I__rls__vs__static__seed0", "III__rls__vs__rash__seed0"):
+        (run / "eval" / name).mkdir(parents=True)
+        for file in ("eval.json", "job.json", "episode_0000_strip.png", "episode_0000.gif", "eval.log"):
+            (run / "eval" / name / file).write_text(file)
+    publish_evaluation(run, results, "I__rls__vs__static__seed0", ("I", "rls"), keep_strip=False)
+    publish_evaluation(run, results, "III__rls__vs__rash__seed0", ("III", "rls"), keep_strip=True)
+    kept = {p.name: sorted(f.name for f in p.iterdir()) for p in (results / "eval").iterdir()}
+    assert kept == {
+        "I__rls__vs__static__seed0": ["eval.json", "job.json"],
+        "III__rls__vs__rash__seed0": ["episode_0000.gif", "episode_0000_strip.png", "eval.json", "job.json"],
+    }
 
 
 def test_report_of_a_missing_folder_is_one_sentence(tmp_path, run_cli):
