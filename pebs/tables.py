@@ -69,6 +69,11 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
         "train.frames_per_epoch=6144",
         "algo.gamma=0.99833",
     ],
+    # the planner as a teacher at the preset's decisions (DAgger every 6 moves; issue 29's lever
+    # 4): sac_pebs_dagger's labels without its decision interval, whose 6 x decisions a game (a
+    # 600-decision horizon, and a sixth of the updates per decision) its seed 0 confounds with
+    # them; the planner deciding every 6 moves captures rash in 0.875 of the games
+    "sac_pebs_dagger_repeat6": ["algo=sac_pebs", "train.expert_labels=true"],
     # waypoint actions in training: the env walks each player's target along the shortest path
     # in W every move, with the controller the players then play with, so the policy learns
     # waypoints rather than straight-line targets and plays as it was trained
@@ -76,7 +81,7 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
-BEYOND_PAPER = ["sac_pebs_waypoint", "sac_pebs_rnn", "sac_pebs_dagger"]
+BEYOND_PAPER = ["sac_pebs_waypoint", "sac_pebs_rnn", "sac_pebs_dagger", "sac_pebs_dagger_repeat6"]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
     "III": [

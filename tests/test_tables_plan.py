@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 13, "IV": 8, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 14, "IV": 9, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -65,6 +65,19 @@ def test_the_dagger_teacher_decides_every_move_with_the_presets_moves_and_discou
     moves = quick.train.frames_per_epoch * quick.env.action_repeat
     assert dagger.train.frames_per_epoch * dagger.env.action_repeat == moves
     assert dagger.algo.gamma**quick.env.action_repeat == pytest.approx(quick.algo.gamma, abs=1e-4)
+
+
+def test_dagger_at_the_presets_decisions_changes_only_the_labels(compose_config):
+    from omegaconf import OmegaConf
+
+    preset = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
+    labels = compose_config(
+        *SCALES["quick"]["train"], *method_overrides("sac_pebs_dagger_repeat6"), config_name="train"
+    )
+    assert labels.train.expert_labels and labels.env.action_repeat == 6
+    labels = OmegaConf.to_container(labels)
+    labels["train"]["expert_labels"] = preset["train"]["expert_labels"]
+    assert labels == preset
 
 
 @pytest.mark.parametrize("scale", sorted(SCALES))
