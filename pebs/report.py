@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import json
 import re
 from collections import defaultdict
@@ -39,17 +38,15 @@ MAX_GIFS = 6  # recorded games shown as animations
 
 
 def _data_uri(path: Path, palette: bool = False) -> str:
-    """``path`` as a ``data:`` URI; ``palette``: a PNG re-encoded with 256 colours (a recorded
-    game's strip: 58 % smaller, and one strip per evaluation kept the page above 5 MB; the
-    learning curves' figure: 66 % smaller)."""
+    """``path`` as a ``data:`` URI; ``palette``: a PNG re-encoded with 256 colours
+    (:func:`pebs.plots.palette_png`; strips written before pebs-eval did so, and the learning
+    curves' figure: one strip per evaluation in full colour kept the page above 5 MB)."""
     kind = {"png": "image/png", "gif": "image/gif", "jpg": "image/jpeg"}[path.suffix.lower().lstrip(".")]
     data = path.read_bytes()
     if palette and kind == "image/png":
-        from PIL import Image  # matplotlib's dependency
+        from pebs.plots import palette_png
 
-        out = io.BytesIO()
-        Image.open(io.BytesIO(data)).convert("RGB").quantize(256).save(out, "PNG", optimize=True)
-        data = out.getvalue()
+        data = palette_png(data)
     return f"data:{kind};base64,{base64.b64encode(data).decode()}"
 
 

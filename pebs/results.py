@@ -9,8 +9,8 @@ enough to commit (no checkpoints, buffers or optimiser states):
   with only the sides some job of the run plays (:func:`played_sides`: Table III plays only
   a two-step run's pursuer, so its evader is not kept);
 - ``train/<method>_seed<k>/``: its ``progress.json``, ``job.json`` (wall time, commit) and the
-  CSV learning curves (``logs/.../scalars/**.csv``, the two-step stages' too, each value to
-  :data:`CURVE_DIGITS` significant digits), for the report;
+  CSV learning curves of :data:`PUBLISHED_CURVES` (``logs/.../scalars/<key>.csv``, the two-step
+  stages' too, each value to :data:`CURVE_DIGITS` significant digits), for the report;
 - ``eval/<job>/``: each evaluation's ``eval.json``, ``job.json`` and, for the tables whose
   recorded games the report shows (:func:`strip_tables`), its recorded game's strip (and GIF
   for Table III's RLS, planner and PEBS rows);
@@ -32,6 +32,7 @@ from pathlib import Path
 
 from pebs.checkpoints import copy_player, is_export, read_player
 from pebs.io import atomic_write, atomic_write_json, code_commit, replace_dir
+from pebs.report import CURVE_KEYS
 from pebs.tables import GAMES_TABLES, learned_players
 
 __all__ = [
@@ -47,11 +48,16 @@ __all__ = [
     "write_manifest",
     "copy_atomically",
     "round_curve",
+    "PUBLISHED_CURVES",
 ]
 
 JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a resumed training has several)
 # the rows whose recorded game keeps its GIF in the results (a GIF is ~0.6 MB)
 GIF_ROWS = {("III", "rls"), ("III", "planner"), ("III", "sac_pebs"), ("III", "sac_pebs_two_step")}
+# the learning curves a training publishes (of the 27 a SAC learner's run logs): those the report
+# draws, the rest of the trainer's evaluation, the belief's IoU and the cloning loss; the others
+# (entropies, alphas, throughput, ...: 2.3 MB over the benchmark's trainings) stay in the run dir
+PUBLISHED_CURVES = (*CURVE_KEYS, "eval/capture_time", "pursuer/belief_iou", "pursuer/loss_imitation")
 # significant digits of a published learning curve's values: the CSVLogger writes 16-17, which
 # doubles the curves' size in the repository and shows nothing a plot or a table can use
 CURVE_DIGITS = 6
@@ -165,10 +171,11 @@ def publish_training(run: Path, results: Path, name: str, sides: set[str] | None
     target = results / "train" / name
     if train_dir.is_dir():
         staging = _staging(target)
-        for csv_file in train_dir.rglob("scalars/**/*.csv"):
-            relative = csv_file.relative_to(train_dir)
-            (staging / relative.parent).mkdir(parents=True, exist_ok=True)
-            (staging / relative).write_text(round_curve(csv_file.read_text()))
+        for key in PUBLISHED_CURVES:
+            for csv_file in train_dir.rglob(f"scalars/{key}.csv"):
+                relative = csv_file.relative_to(train_dir)
+                (staging / relative.parent).mkdir(parents=True, exist_ok=True)
+                (staging / relative).write_text(round_curve(csv_file.read_text()))
         if (train_dir / "progress.json").exists():  # no learning_curves.png: the report draws the CSVs
             shutil.copy2(train_dir / "progress.json", staging / "progress.json")
         atomic_write_json(staging / JOB_FILE, _training_wall(train_dir))

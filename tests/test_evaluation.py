@@ -84,3 +84,33 @@ def test_play_episodes_seeds_sampling_and_leaves_the_callers_stream_alone():
     paths = [np.stack(r.positions) for r in first]
     assert all(np.array_equal(a, np.stack(b.positions)) for a, b in zip(paths, second))  # same seed, same moves
     assert not all(np.array_equal(a[1:], np.stack(b.positions)[1:]) for a, b in zip(paths, other))
+
+
+def test_a_recorded_games_strip_is_written_with_256_colours(tmp_path):
+    """pebs-eval's Fig. 5 strip is the figure re-encoded with a palette (pebs.plots.palette_png):
+    one is committed per recorded evaluation of the benchmark, and the report embeds it as is."""
+    import io
+
+    import torch
+    from PIL import Image
+
+    from pebs.envs.pursuit_evasion import make_env
+    from pebs.evaluation import play_episodes
+    from pebs.plots import episode_strip, palette_png
+
+    env = make_env(batch_size=1, pool_size=1, resolution=64, n_reflex=5, polygon_order="sequential", max_steps=4)
+
+    def still(agent):
+        def act(td):
+            td[agent, "action"] = torch.zeros(1, 2)
+            return td
+
+        return act
+
+    _, recordings = play_episodes(env, still("pursuer"), still("evader"), 1, seed=0, record=1, progress=False)
+    strip = episode_strip(recordings[0], tmp_path / "episode_0000_strip.png", n_snapshots=3)
+    image = Image.open(strip)
+    assert image.mode == "P" and len(image.getcolors(256)) <= 256
+    again = Image.open(io.BytesIO(palette_png(strip.read_bytes())))
+    assert np.array_equal(np.asarray(again.convert("RGB")), np.asarray(image.convert("RGB")))  # no pixel changes
+    assert not list(tmp_path.glob(".*.tmp"))

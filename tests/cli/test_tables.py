@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from pebs.report import shown_strips
-from pebs.results import CURVE_DIGITS, publish_evaluation, round_curve, strip_tables
+from pebs.results import CURVE_DIGITS, PUBLISHED_CURVES, publish_evaluation, round_curve, strip_tables
 
 METHODS = [
     "sac_mlp",
@@ -87,7 +87,10 @@ def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_ru
         run_meta = json.loads((directory / "players" / f"{method}_seed0" / "player.json").read_text())
         assert set(run_meta["players"]) == {"pursuer", "evader"}
         curves = sorted((results / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
-        assert curves
+        # the curves the report draws and a few more; the others (alpha, entropy, ...) in the run dir
+        keys = {curve.as_posix().split("/scalars/", 1)[1].removesuffix(".csv") for curve in curves}
+        assert "pursuer/average_return" in keys and keys <= set(PUBLISHED_CURVES)
+        assert list((directory / "train" / f"{method}_seed0").rglob("scalars/pursuer/loss_actor.csv"))
         for curve in curves:  # the run's curve, each value to CURVE_DIGITS significant digits
             relative = curve.relative_to(results / "train" / f"{method}_seed0")
             assert curve.read_text() == round_curve((directory / "train" / f"{method}_seed0" / relative).read_text())
