@@ -56,7 +56,7 @@ JOB_FILE = "job.json"  # wall time and commit of each segment a job ran in (a re
 GIF_ROWS = {("III", "rls"), ("III", "planner"), ("III", "sac_pebs"), ("III", "sac_pebs_two_step")}
 # the learning curves a training publishes (of the 27 a SAC learner's run logs): those the report
 # draws, the rest of the trainer's evaluation, the belief's IoU and the cloning loss; the others
-# (entropies, alphas, throughput, ...: 2.3 MB over the benchmark's trainings) stay in the run dir
+# (entropies, alphas, throughput, ...: 612 files, 1.5 MB over the benchmark's 30 trainings) stay in the run dir
 PUBLISHED_CURVES = (*CURVE_KEYS, "eval/capture_time", "pursuer/belief_iou", "pursuer/loss_imitation")
 # significant digits of a published learning curve's values: the CSVLogger writes 16-17, which
 # doubles the curves' size in the repository and shows nothing a plot or a table can use
