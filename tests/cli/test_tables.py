@@ -88,9 +88,11 @@ def test_the_runner_publishes_players_curves_evaluations_and_a_manifest(table_ru
         assert set(run_meta["players"]) == {"pursuer", "evader"}
         curves = sorted((results / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
         # the curves the report draws and a few more; the others (alpha, entropy, ...) in the run dir
-        keys = {curve.as_posix().split("/scalars/", 1)[1].removesuffix(".csv") for curve in curves}
-        assert "pursuer/average_return" in keys and keys <= set(PUBLISHED_CURVES)
-        assert list((directory / "train" / f"{method}_seed0").rglob("scalars/pursuer/loss_actor.csv"))
+        logged = sorted((directory / "train" / f"{method}_seed0").rglob("scalars/**/*.csv"))
+        keys, run_keys = (
+            {c.as_posix().split("/scalars/", 1)[1].removesuffix(".csv") for c in cs} for cs in (curves, logged)
+        )
+        assert keys == run_keys & set(PUBLISHED_CURVES) and run_keys - keys
         for curve in curves:  # the run's curve, each value to CURVE_DIGITS significant digits
             relative = curve.relative_to(results / "train" / f"{method}_seed0")
             assert curve.read_text() == round_curve((directory / "train" / f"{method}_seed0" / relative).read_text())
