@@ -196,6 +196,16 @@ def _published_player(root: Path, checkpoint: str | None) -> str | None:
     return str(Path(root) / "players" / Path(checkpoint).name)
 
 
+def _label(root: Path, player: dict, scripted: str | None) -> str:
+    """A player's label as the page shows it: the run dir's path of a player the results folder
+    publishes replaced by its path there (``players/<name>``), which a reader of the clone has."""
+    label, checkpoint = player.get("label", scripted), player.get("checkpoint")
+    published = _published_player(root, checkpoint)
+    if label and published and Path(published).is_dir():
+        label = str(label).replace(checkpoint, str(Path(published).relative_to(root)))
+    return str(label)
+
+
 def provenance_html(root: Path) -> str:
     """One line per evaluation: players, seed, episodes, commits, config (collapsed)."""
     items = []
@@ -206,7 +216,7 @@ def provenance_html(root: Path) -> str:
             items.append(f"<li>{html.escape(str(result_file.relative_to(root)))}: unreadable (re-evaluate)</li>")
             continue
         players = result.get("players", {})
-        labels = {a: players.get(a, {}).get("label", result.get(a)) for a in ("pursuer", "evader")}
+        labels = {a: _label(root, players.get(a, {}), result.get(a)) for a in ("pursuer", "evader")}
         commits = {
             a: _checkpoint_commit(players.get(a, {}).get("checkpoint"))
             or _checkpoint_commit(_published_player(root, players.get(a, {}).get("checkpoint")))

@@ -270,6 +270,22 @@ def test_a_tables_run_keeps_in_its_results_the_recorded_games_its_report_shows(t
     }
 
 
+def test_the_report_names_a_published_player_by_its_path_in_the_results_folder(tmp_path):
+    from pebs.report import provenance_html
+
+    (tmp_path / "players" / "sac_pebs_seed0").mkdir(parents=True)
+    (tmp_path / "eval" / "III__sac_pebs__vs__rash__seed0").mkdir(parents=True)
+    played = "/elsewhere/runs/tables/all_quick/players/sac_pebs_seed0"
+    result = {
+        "pursuer": "learned",
+        "evader": "rash",
+        "players": {"pursuer": {"label": f"sac_pebs@{played} (epoch 200)", "checkpoint": played}},
+    }
+    (tmp_path / "eval" / "III__sac_pebs__vs__rash__seed0" / "eval.json").write_text(json.dumps(result))
+    page = provenance_html(tmp_path)
+    assert "sac_pebs@players/sac_pebs_seed0 (epoch 200) vs rash" in page and "/elsewhere" not in page
+
+
 def test_report_of_a_missing_folder_is_one_sentence(tmp_path, run_cli):
     out = run_cli("pebs-report", str(tmp_path / "nothing"), cwd=tmp_path, timeout=120)
     assert out.returncode == 2 and "Traceback" not in out.stderr
