@@ -156,6 +156,9 @@ class TrainConfig:
     )
     demonstration_games: bool = True  # a cloning learner whose opponent does not learn: its own expert plays its side in expert_share of the sub-envs
     expert_labels: bool = False  # DAgger: in the games a cloning learner plays itself, its expert (expert_<side>) labels each state with its own action, cloned too
+    imitation_anneal_from: float | None = (
+        None  # share of epochs after which the cloning weight (algo.imitation_weight) falls linearly to 0 at the last epoch; null: constant
+    )
     play_action_repeat: int | None = (
         None  # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo; saved in the checkpoints); null: env.action_repeat
     )

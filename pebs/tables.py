@@ -78,10 +78,21 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # in W every move, with the controller the players then play with, so the policy learns
     # waypoints rather than straight-line targets and plays as it was trained
     "sac_pebs_waypoint": ["algo=sac_pebs", "env.steering=geodesic", "train.play_steering=geodesic"],
+    # less cloning late in training (issue 29's lever 5): the planner's labels on every state made
+    # the pursuer worse (sac_pebs_dagger_repeat6), so the other way: the preset's cloning weight
+    # falls linearly to 0 over the last curriculum stage (epochs 150-199 of 200), the planner
+    # still playing its quarter of the games, whose transitions the critic keeps learning from
+    "sac_pebs_cloning_annealed": ["algo=sac_pebs", "train.imitation_anneal_from=0.75"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
-BEYOND_PAPER = ["sac_pebs_waypoint", "sac_pebs_rnn", "sac_pebs_dagger", "sac_pebs_dagger_repeat6"]
+BEYOND_PAPER = [
+    "sac_pebs_waypoint",
+    "sac_pebs_rnn",
+    "sac_pebs_dagger",
+    "sac_pebs_dagger_repeat6",
+    "sac_pebs_cloning_annealed",
+]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],
     "III": [

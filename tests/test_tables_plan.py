@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 14, "IV": 9, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 15, "IV": 10, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -78,6 +78,37 @@ def test_dagger_at_the_presets_decisions_changes_only_the_labels(compose_config)
     labels = OmegaConf.to_container(labels)
     labels["train"]["expert_labels"] = preset["train"]["expert_labels"]
     assert labels == preset
+
+
+def test_the_annealed_cloning_method_changes_only_when_the_cloning_weight_falls(compose_config):
+    from omegaconf import OmegaConf
+
+    from pebs.training.experts import imitation_scale
+
+    preset = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
+    annealed = compose_config(
+        *SCALES["quick"]["train"], *method_overrides("sac_pebs_cloning_annealed"), config_name="train"
+    )
+    # the whole last curriculum stage: full weight up to its first epoch, none in the last epoch
+    scales = [imitation_scale(annealed, epoch) for epoch in range(annealed.train.epochs)]
+    first = annealed.train.epochs - annealed.train.curriculum_every
+    assert scales[: first + 1] == [1.0] * (first + 1) and scales[-1] == 0.0
+    assert all(a > b for a, b in zip(scales[first:], scales[first + 1 :]))
+    assert all(
+        imitation_scale(compose_config(*SCALES["quick"]["train"], config_name="train"), e) == 1.0 for e in (0, 199)
+    )
+    annealed = OmegaConf.to_container(annealed)
+    annealed["train"]["imitation_anneal_from"] = preset["train"]["imitation_anneal_from"]
+    assert annealed == preset
+
+
+@pytest.mark.parametrize("share", [1.0, -0.1])
+def test_an_annealing_start_outside_the_training_names_the_key_and_its_range(share, compose_config):
+    from pebs.training.experts import imitation_scale
+
+    cfg = compose_config(*SCALES["quick"]["train"], f"train.imitation_anneal_from={share}", config_name="train")
+    with pytest.raises(ValueError, match=r"train.imitation_anneal_from=.* must be a share of train.epochs in \[0, 1\)"):
+        imitation_scale(cfg, 0)
 
 
 @pytest.mark.parametrize("scale", sorted(SCALES))

@@ -20,6 +20,7 @@ keep_checkpoints: 3         # newest checkpoints kept
 expert_share: 0.0           # share of sub-envs where each learner meets its scripted expert (expert_pursuer / expert_evader)
 demonstration_games: true   # a cloning learner (algo.imitation_weight > 0) whose opponent does not learn (frozen, scripted): its own expert plays its side in expert_share of the sub-envs, its demonstrations
 expert_labels: false        # DAgger: in the games a cloning learner plays itself, its expert (expert_<side>) labels each of its states with the action it would take; the cloning loss fits those too
+imitation_anneal_from: null # share of train.epochs after which a cloning learner's algo.imitation_weight falls linearly to 0 at the last epoch (the experts keep playing); null: constant
 play_action_repeat: null    # moves per decision of the trained players when they play (pebs-eval, pebs-tables, pebs-demo); null: env.action_repeat, as trained
 play_steering: straight     # how the trained players' target points are played (saved in the checkpoints): straight, as trained | geodesic, a waypoint walked to along the shortest path
 seed: 0                     # torch / numpy / env seed

@@ -141,6 +141,9 @@ class Learner(nn.Module):
     #: whether its policy carries a state from one decision to the next (a GRU memory that steps
     #: once a decision): another decision interval feeds that memory a cadence it never learned
     recurrent: ClassVar[bool] = False
+    #: the share of ``Params.imitation_weight`` its cloning loss weighs with now: 1, or less late in
+    #: training where the trainer anneals it (``train.imitation_anneal_from``, set every epoch)
+    imitation_scale: float = 1.0
 
     def __init__(self, agents: Sequence[str], env_info: EnvInfo, seed: int = 0, acting_only: bool = False, **params):
         super().__init__()
@@ -149,6 +152,12 @@ class Learner(nn.Module):
         self.seed = int(seed)
         self.acting_only = bool(acting_only)
         self.params = self.Params(**params)
+
+    @property
+    def imitation_weight(self) -> float:
+        """The cloning loss's weight in this update: ``Params.imitation_weight`` (0 where its
+        algorithm has none) times :attr:`imitation_scale`."""
+        return float(getattr(self.params, "imitation_weight", 0.0)) * self.imitation_scale
 
     # ------------------------------------------------------------------ declared
     @property

@@ -157,7 +157,7 @@ class IPPOLearner(Learner):
             )
         if self.params.imitation_weight:
             imitation = self.imitation_loss(batch)
-            total = total + self.params.imitation_weight * imitation
+            total = total + self.imitation_weight * imitation
             out["loss_imitation"] = float(imitation.detach())
         optimizer = self.optimizers["ppo"]
         optimizer.zero_grad(set_to_none=True)

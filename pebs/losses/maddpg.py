@@ -195,7 +195,7 @@ class MADDPGLearner(Learner):
         for agent, loss in self.losses.items():
             losses = loss(batch)
             imitation = self.imitation_loss(batch, agent)
-            total = total + losses["loss_actor"] + losses["loss_value"] + p.imitation_weight * imitation
+            total = total + losses["loss_actor"] + losses["loss_value"] + self.imitation_weight * imitation
             out[f"{agent}/loss_actor"] = float(losses["loss_actor"].detach())
             out[f"{agent}/loss_qvalue"] = float(losses["loss_value"].detach())
             out[f"{agent}/pred_value"] = float(losses["pred_value"].detach().mean())

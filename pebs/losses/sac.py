@@ -165,7 +165,7 @@ class SACLearner(Learner):
         total = sac_losses["loss_actor"] + sac_losses["loss_qvalue"] + sac_losses["loss_alpha"]
         if auxiliary is not None:
             total = total + auxiliary
-        total = total + self.params.imitation_weight * imitation
+        total = total + self.imitation_weight * imitation
         for optimizer in self.optimizers.values():
             optimizer.zero_grad(set_to_none=True)
         total.backward()

@@ -5,7 +5,9 @@ meets the scripted expert of the other side (``expert_evader``, rash by default,
 pursuer learner; ``expert_pursuer``, RLS, for the evader learner); with
 ``train.demonstration_games`` a cloning learner whose opponent does not learn gets a block
 where its own expert plays its side (its demonstrations). ``train.expert_labels`` (DAgger)
-has the expert label the moves of the cloning learner's own policy in every game it plays.
+has the expert label the moves of the cloning learner's own policy in every game it plays;
+``train.imitation_anneal_from`` lowers the cloning weight to 0 over the last epochs
+(:func:`imitation_scale`).
 Rows are sub-env indices ``(B,)``, in fixed blocks: the pursuer's first, then the evader's.
 """
 
@@ -21,11 +23,32 @@ from tensordict.nn import TensorDictModuleBase
 
 from pebs.envs.pursuit_evasion import AGENTS
 
-__all__ = ["ExpertRows", "ExpertMix", "other_agent"]
+__all__ = ["ExpertRows", "ExpertMix", "other_agent", "imitation_scale"]
 
 
 def other_agent(agent: str) -> str:
     return AGENTS[1 - AGENTS.index(agent)]
+
+
+def imitation_scale(cfg: DictConfig, epoch: int) -> float:
+    """The share of each cloning learner's ``algo.imitation_weight`` in epoch ``epoch`` (counted
+    from 0, of ``train.epochs``): 1 up to epoch ``train.imitation_anneal_from * train.epochs``,
+    then falling linearly to 0 at the last epoch; 1 throughout where it is null. The experts
+    still play their share of the games: late in training the critic learns from their
+    transitions and the actor no longer clones them."""
+    start = cfg.train.get("imitation_anneal_from")
+    if start is None:
+        return 1.0
+    start = float(start)
+    if not 0.0 <= start < 1.0:
+        raise ValueError(
+            f"train.imitation_anneal_from={start:g} must be a share of train.epochs in [0, 1) (where the "
+            "cloning weight starts falling to 0 at the last epoch), or null for a constant weight."
+        )
+    first, last = start * int(cfg.train.epochs), int(cfg.train.epochs) - 1
+    if epoch <= first:
+        return 1.0
+    return max(0.0, (last - epoch) / (last - first)) if last > first else 0.0
 
 
 class ExpertRows:

@@ -61,7 +61,7 @@ from pebs.io import atomic_write_text
 from pebs.losses.base import EnvInfo, algorithm_class, learner_key, make_learner
 from pebs.players import add_player_transforms, build_player, is_learned, side_algorithm_config
 from pebs.training.curriculum import enter_stage, stage_reflex
-from pebs.training.experts import ExpertRows
+from pebs.training.experts import ExpertRows, imitation_scale
 from pebs.training.logs import ReturnTracker, close_loggers, log_scalars, make_loggers, write_progress
 from pebs.world.navigation import check_steering
 
@@ -130,6 +130,13 @@ class Trainer:
             else:
                 policies[agent] = build_player(cfg[agent], agent, self.env, cfg.train.seed + AGENTS.index(agent))
         self.experts = ExpertRows(cfg, self.learning_agents, self._clones)
+        self.anneals_imitation = cfg.train.get("imitation_anneal_from") is not None
+        imitation_scale(cfg, 0)  # a bad train.imitation_anneal_from fails here, not in the last stage
+        if self.anneals_imitation and not any(learner.uses_demonstrations for learner in self.learners.values()):
+            raise ValueError(
+                f"train.imitation_anneal_from={cfg.train.imitation_anneal_from} anneals the cloning weight, and no "
+                "learner clones; set algo.imitation_weight above 0 (or train.imitation_anneal_from=null)."
+            )
         self.expert_games = self.experts.games
         self.label_rows = self.experts.labels
         collecting = self.experts.mix(cfg, policies, self.env, cfg.train.seed + 10)
@@ -321,6 +328,9 @@ class Trainer:
         """One epoch: the curriculum stage of this epoch, one batch from ``batches`` (an iterator
         over :meth:`make_collector`) stored, the learners updated; ``self.epoch`` counts it."""
         reflex = enter_stage(self.env, self.cfg, self.epoch)
+        scale = imitation_scale(self.cfg, self.epoch)
+        for learner in self.learners.values():
+            learner.imitation_scale = scale
         start = time.perf_counter()
         with torch.no_grad():
             data = next(batches)
@@ -343,6 +353,8 @@ class Trainer:
                 scalars = epoch.scalars()
                 scalars.update(self.returns.pop())
                 scalars["curriculum/n_reflex"] = float(epoch.n_reflex)
+                if self.anneals_imitation:
+                    scalars["curriculum/imitation_scale"] = imitation_scale(self.cfg, self.epoch - 1)
                 scalars["throughput/env_steps_per_s"] = epoch.frames / max(epoch.collect_s, 1e-9)
                 if epoch.updates:
                     scalars["throughput/updates_per_s"] = len(epoch.updates) / max(epoch.update_s, 1e-9)

@@ -291,6 +291,39 @@ def test_imitation_stores_flagged_expert_transitions_and_fits_them(tmp_path, smo
     trainer.close()
 
 
+@pytest.mark.slow  # collects and updates
+def test_an_annealed_cloning_weight_falls_each_epoch_and_at_zero_updates_as_no_cloning(tmp_path, smoke_config):
+    import copy
+
+    cfg = smoke_config(
+        "train.expert_share=0.25", "algo.imitation_weight=1.0", "train.epochs=4", "train.imitation_anneal_from=0.25"
+    )
+    trainer = Trainer(cfg, tmp_path)
+    learner, collector = trainer.learners["pursuer"], trainer.make_collector()
+    batches, scales = iter(collector), []
+    for _ in range(cfg.train.epochs):
+        trainer.run_epoch(batches)
+        scales.append(learner.imitation_scale)
+    collector.shutdown()
+    assert scales == [1.0, 1.0, 0.5, 0.0]  # full weight up to epoch 1 of 0-3, none in the last
+    # at scale 0 an update is the one of the same learner without cloning, to the bit
+    batch = trainer.buffers["pursuer"].sample(16)
+    assert batch["pursuer", "expert"].any()
+    annealed, without = copy.deepcopy(learner), copy.deepcopy(learner)
+    without.params.imitation_weight, without.imitation_scale = 0.0, 1.0
+    for each in (annealed, without):
+        torch.manual_seed(3)
+        each.update(batch.clone())
+    for (name, a), b in zip(annealed.state_dict().items(), without.state_dict().values()):
+        assert torch.equal(a, b), name
+    trainer.close()
+
+
+def test_annealing_the_cloning_weight_of_no_cloning_learner_says_so(tmp_path, smoke_config):
+    with pytest.raises(ValueError, match=r"train.imitation_anneal_from=0.5 anneals the cloning weight, and no learner"):
+        Trainer(smoke_config("train.imitation_anneal_from=0.5"), tmp_path)
+
+
 def test_expert_mix_plays_its_rows_and_labels_the_policys():
     from tensordict import TensorDict
     from tensordict.nn import TensorDictModuleBase
