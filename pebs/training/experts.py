@@ -56,18 +56,20 @@ class ExpertRows:
 
     Args:
         cfg: the training config (``train.expert_share``, ``train.demonstration_games``,
-            ``train.expert_labels``, ``env.batch_size``).
+            ``train.expert_labels``, ``train.imitation_anneal_from``, ``env.batch_size``).
         learning: the sides whose learner learns, in AGENTS order.
         clones: whether the learner of a learning side clones its expert (keeps demonstrations).
 
     ``games``: per side, the rows ``(B,)`` where that side meets the other side's expert;
-    ``labels``: per side, the rows where its expert labels its own policy's moves.
+    ``labels``: per side, the rows where its expert labels its own policy's moves;
+    ``anneals_imitation``: whether the cloning weight falls late in training (:func:`imitation_scale`).
     """
 
     def __init__(self, cfg: DictConfig, learning: Sequence[str], clones: Callable[[str], bool]):
         self.batch_size = int(cfg.env.batch_size)
         self.games = self._games(cfg, list(learning), clones)
         self.labels = self._labels(cfg, list(learning), clones)
+        self.anneals_imitation = self._anneals(cfg, list(learning), clones)
 
     def _games(self, cfg, learning, clones) -> dict[str, np.ndarray]:
         share = float(cfg.train.expert_share)
@@ -107,6 +109,18 @@ class ExpertRows:
                 "clones; set algo.imitation_weight above 0 (or train.expert_labels=false)."
             )
         return labelled
+
+    @staticmethod
+    def _anneals(cfg, learning, clones) -> bool:
+        if cfg.train.get("imitation_anneal_from") is None:
+            return False
+        imitation_scale(cfg, 0)  # a bad share fails here, not in the last curriculum stage
+        if not any(clones(agent) for agent in learning):
+            raise ValueError(
+                f"train.imitation_anneal_from={cfg.train.imitation_anneal_from} anneals the cloning weight, and no "
+                "learner clones; set algo.imitation_weight above 0 (or train.imitation_anneal_from=null)."
+            )
+        return True
 
     def own_rows(self, agent: str) -> np.ndarray:
         """Rows ``(B,)`` where ``agent``'s own policy acts (not replaced by an expert)."""

@@ -69,13 +69,15 @@ from pebs.world.navigation import check_steering
 @dataclass
 class Epoch:
     """What one :meth:`Trainer.run_epoch` did: env-steps collected, the scalars of each update,
-    the seconds collecting and updating took, the curriculum stage it trained at."""
+    the seconds collecting and updating took, the curriculum stage it trained at and the share
+    of the cloning weight its updates used."""
 
     frames: int
     updates: list[dict] = field(default_factory=list)
     collect_s: float = 0.0
     update_s: float = 0.0
     n_reflex: int = 0
+    imitation_scale: float = 1.0
 
     def scalars(self) -> dict[str, float]:
         """The mean of each scalar over the epoch's updates."""
@@ -130,13 +132,6 @@ class Trainer:
             else:
                 policies[agent] = build_player(cfg[agent], agent, self.env, cfg.train.seed + AGENTS.index(agent))
         self.experts = ExpertRows(cfg, self.learning_agents, self._clones)
-        self.anneals_imitation = cfg.train.get("imitation_anneal_from") is not None
-        imitation_scale(cfg, 0)  # a bad train.imitation_anneal_from fails here, not in the last stage
-        if self.anneals_imitation and not any(learner.uses_demonstrations for learner in self.learners.values()):
-            raise ValueError(
-                f"train.imitation_anneal_from={cfg.train.imitation_anneal_from} anneals the cloning weight, and no "
-                "learner clones; set algo.imitation_weight above 0 (or train.imitation_anneal_from=null)."
-            )
         self.expert_games = self.experts.games
         self.label_rows = self.experts.labels
         collecting = self.experts.mix(cfg, policies, self.env, cfg.train.seed + 10)
@@ -340,7 +335,7 @@ class Trainer:
         updates = self.update_learners()
         update_s = time.perf_counter() - start
         self.epoch += 1
-        return Epoch(data.numel(), updates, collect_s, update_s, reflex)
+        return Epoch(data.numel(), updates, collect_s, update_s, reflex, scale)
 
     def train(self) -> None:
         t = self.cfg.train
@@ -353,8 +348,8 @@ class Trainer:
                 scalars = epoch.scalars()
                 scalars.update(self.returns.pop())
                 scalars["curriculum/n_reflex"] = float(epoch.n_reflex)
-                if self.anneals_imitation:
-                    scalars["curriculum/imitation_scale"] = imitation_scale(self.cfg, self.epoch - 1)
+                if self.experts.anneals_imitation:
+                    scalars["curriculum/imitation_scale"] = epoch.imitation_scale
                 scalars["throughput/env_steps_per_s"] = epoch.frames / max(epoch.collect_s, 1e-9)
                 if epoch.updates:
                     scalars["throughput/updates_per_s"] = len(epoch.updates) / max(epoch.update_s, 1e-9)
