@@ -83,6 +83,12 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # falls linearly to 0 over the last curriculum stage (epochs 150-199 of 200), the planner
     # still playing its quarter of the games, whose transitions the critic keeps learning from
     "sac_pebs_cloning_annealed": ["algo=sac_pebs", "train.imitation_anneal_from=0.75"],
+    # cloning the planner harder (issue 29's lever 6): every lever that changed what is cloned or
+    # when lost, and annealing it away collapsed the pursuer, so the other way: the cloning
+    # weight 4 x the preset's and 3/8 of the games (not 1/4) against the experts per side, the
+    # pair that lifted the two-step pursuer by +0.055 over 3 seeds (issue 17); 8 of the 32
+    # sub-envs keep the learners' self-play
+    "sac_pebs_cloning_harder": ["algo=sac_pebs", "algo.imitation_weight=4.0", "train.expert_share=0.375"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -92,6 +98,7 @@ BEYOND_PAPER = [
     "sac_pebs_dagger",
     "sac_pebs_dagger_repeat6",
     "sac_pebs_cloning_annealed",
+    "sac_pebs_cloning_harder",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 15, "IV": 10, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 16, "IV": 11, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -100,6 +100,23 @@ def test_the_annealed_cloning_method_changes_only_when_the_cloning_weight_falls(
     annealed = OmegaConf.to_container(annealed)
     annealed["train"]["imitation_anneal_from"] = preset["train"]["imitation_anneal_from"]
     assert annealed == preset
+
+
+def test_cloning_harder_changes_only_the_cloning_weight_and_the_expert_games(compose_config):
+    from omegaconf import OmegaConf
+
+    preset = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
+    harder = compose_config(
+        *SCALES["quick"]["train"], *method_overrides("sac_pebs_cloning_harder"), config_name="train"
+    )
+    assert harder.algo.imitation_weight == 4 * preset["algo"]["imitation_weight"]
+    # a block of 12 sub-envs per side against its expert, 8 of the 32 left to self-play
+    blocks = 2 * round(harder.train.expert_share * harder.env.batch_size)
+    assert blocks == 24 and harder.env.batch_size - blocks == 8
+    harder = OmegaConf.to_container(harder)
+    harder["algo"]["imitation_weight"] = preset["algo"]["imitation_weight"]
+    harder["train"]["expert_share"] = preset["train"]["expert_share"]
+    assert harder == preset
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])
