@@ -67,56 +67,50 @@ def test_the_dagger_teacher_decides_every_move_with_the_presets_moves_and_discou
     assert dagger.algo.gamma**quick.env.action_repeat == pytest.approx(quick.algo.gamma, abs=1e-4)
 
 
-def test_dagger_at_the_presets_decisions_changes_only_the_labels(compose_config):
+def method_and_preset(compose_config, method: str, changes: list[str]):
+    """The quick preset composed with ``method``'s overrides, and the preset alone; asserts that
+    the two differ in nothing but the dotted keys ``changes``."""
     from omegaconf import OmegaConf
 
-    preset = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
-    labels = compose_config(
-        *SCALES["quick"]["train"], *method_overrides("sac_pebs_dagger_repeat6"), config_name="train"
-    )
+    preset = compose_config(*SCALES["quick"]["train"], config_name="train")
+    composed = compose_config(*SCALES["quick"]["train"], *method_overrides(method), config_name="train")
+    restored = OmegaConf.to_container(composed)
+    for key in changes:
+        group, name = key.split(".")
+        restored[group][name] = preset[group][name]
+    assert restored == OmegaConf.to_container(preset)
+    return composed, preset
+
+
+def test_dagger_at_the_presets_decisions_changes_only_the_labels(compose_config):
+    labels, _ = method_and_preset(compose_config, "sac_pebs_dagger_repeat6", ["train.expert_labels"])
     assert labels.train.expert_labels and labels.env.action_repeat == 6
-    labels = OmegaConf.to_container(labels)
-    labels["train"]["expert_labels"] = preset["train"]["expert_labels"]
-    assert labels == preset
 
 
 def test_the_annealed_cloning_method_changes_only_when_the_cloning_weight_falls(compose_config):
-    from omegaconf import OmegaConf
-
     from pebs.training.experts import imitation_scale
 
-    preset = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
-    annealed = compose_config(
-        *SCALES["quick"]["train"], *method_overrides("sac_pebs_cloning_annealed"), config_name="train"
-    )
+    annealed, preset = method_and_preset(compose_config, "sac_pebs_cloning_annealed", ["train.imitation_anneal_from"])
     # the whole last curriculum stage: full weight up to its first epoch, none in the last epoch
     scales = [imitation_scale(annealed, epoch) for epoch in range(annealed.train.epochs)]
     first = annealed.train.epochs - annealed.train.curriculum_every
     assert scales[: first + 1] == [1.0] * (first + 1) and scales[-1] == 0.0
     assert all(a > b for a, b in zip(scales[first:], scales[first + 1 :]))
-    assert all(
-        imitation_scale(compose_config(*SCALES["quick"]["train"], config_name="train"), e) == 1.0 for e in (0, 199)
-    )
-    annealed = OmegaConf.to_container(annealed)
-    annealed["train"]["imitation_anneal_from"] = preset["train"]["imitation_anneal_from"]
-    assert annealed == preset
+    assert all(imitation_scale(preset, e) == 1.0 for e in (0, 199))
 
 
 def test_cloning_harder_changes_only_the_cloning_weight_and_the_expert_games(compose_config):
-    from omegaconf import OmegaConf
+    from pebs.envs.pursuit_evasion import AGENTS
+    from pebs.training.experts import ExpertRows
 
-    preset = OmegaConf.to_container(compose_config(*SCALES["quick"]["train"], config_name="train"))
-    harder = compose_config(
-        *SCALES["quick"]["train"], *method_overrides("sac_pebs_cloning_harder"), config_name="train"
+    harder, preset = method_and_preset(
+        compose_config, "sac_pebs_cloning_harder", ["algo.imitation_weight", "train.expert_share"]
     )
-    assert harder.algo.imitation_weight == 4 * preset["algo"]["imitation_weight"]
-    # a block of 12 sub-envs per side against its expert, 8 of the 32 left to self-play
-    blocks = 2 * round(harder.train.expert_share * harder.env.batch_size)
-    assert blocks == 24 and harder.env.batch_size - blocks == 8
-    harder = OmegaConf.to_container(harder)
-    harder["algo"]["imitation_weight"] = preset["algo"]["imitation_weight"]
-    harder["train"]["expert_share"] = preset["train"]["expert_share"]
-    assert harder == preset
+    assert harder.algo.imitation_weight == 4 * preset.algo.imitation_weight
+    # self-play, both sides cloning: a block of 12 sub-envs per side against its expert, 8 of the 32 left to self-play
+    rows = ExpertRows(harder, AGENTS, lambda agent: True)
+    assert [int(rows.games[agent].sum()) for agent in AGENTS] == [12, 12]
+    assert int((~rows.in_expert_game).sum()) == 8
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])
