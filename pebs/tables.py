@@ -89,6 +89,11 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # pair that lifted the two-step pursuer by +0.055 over 3 seeds (issue 17); 8 of the 32
     # sub-envs keep the learners' self-play
     "sac_pebs_cloning_harder": ["algo=sac_pebs", "algo.imitation_weight=4.0", "train.expert_share=0.375"],
+    # a longer last curriculum stage (issue 29's lever 7): the strong learned pursuers fail the
+    # same games, 31 of the 38 most failed on test polygons of 17-20 reflex vertices, and the
+    # preset trains 50 of its 200 epochs at 20; with a stage every 30 epochs (5, 10, 15 reflex
+    # for 30 each) the same 200 epochs give 110 to 20 reflex vertices, at the preset's cost
+    "sac_pebs_long_last_stage": ["algo=sac_pebs", "train.curriculum_every=30"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -99,6 +104,7 @@ BEYOND_PAPER = [
     "sac_pebs_dagger_repeat6",
     "sac_pebs_cloning_annealed",
     "sac_pebs_cloning_harder",
+    "sac_pebs_long_last_stage",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

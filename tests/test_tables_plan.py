@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 16, "IV": 11, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 17, "IV": 12, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -111,6 +111,16 @@ def test_cloning_harder_changes_only_the_cloning_weight_and_the_expert_games(com
     rows = ExpertRows(harder, AGENTS, lambda agent: True)
     assert [int(rows.games[agent].sum()) for agent in AGENTS] == [12, 12]
     assert int((~rows.in_expert_game).sum()) == 8
+
+
+def test_the_long_last_stage_gives_20_reflex_vertices_110_of_the_same_200_epochs(compose_config):
+    from pebs.training.curriculum import stage_reflex
+
+    longer, preset = method_and_preset(compose_config, "sac_pebs_long_last_stage", ["train.curriculum_every"])
+    assert longer.train.epochs == preset.train.epochs == 200
+    stages = Counter(stage_reflex(longer, epoch) for epoch in range(longer.train.epochs))
+    assert stages == {5: 30, 10: 30, 15: 30, 20: 110}
+    assert Counter(stage_reflex(preset, epoch) for epoch in range(200)) == {5: 50, 10: 50, 15: 50, 20: 50}
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])
