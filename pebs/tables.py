@@ -92,7 +92,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # a longer last curriculum stage (issue 29's lever 7): the strong learned pursuers fail the
     # same games, 31 of the 38 most failed on test polygons of 17-20 reflex vertices, and the
     # preset trains 50 of its 200 epochs at 20; with a stage every 30 epochs (5, 10, 15 reflex
-    # for 30 each) the same 200 epochs give 110 to 20 reflex vertices, at the preset's cost
+    # for 30 each) the same 200 epochs give 110 to 20 reflex vertices, at the preset's cost.
+    # Measured: 0.013 below PEBS over 3 seeds; the failures do not grow with the reflex count (152
+    # of the 200 test games are on 17-20), they follow the planner's search time per polygon
     "sac_pebs_long_last_stage": ["algo=sac_pebs", "train.curriculum_every=30"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
