@@ -96,6 +96,12 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # Measured: 0.013 below PEBS over 3 seeds; the failures do not grow with the reflex count (152
     # of the 200 test games are on 17-20), they follow the planner's search time per polygon
     "sac_pebs_long_last_stage": ["algo=sac_pebs", "train.curriculum_every=30"],
+    # twice the updates per decision (issue 29's lever 8, the one its text names next): the
+    # preset updates each learner 64 times per 1024 decisions (1 update per 16), and every lever
+    # that changed what is learned (labels, cloning weight and timing, memory, steering, the
+    # curriculum) landed within a seed spread of PEBS; 128 updates an epoch tests whether the
+    # fit, not the signal, holds it there. The same data and schedule; about twice the wall time
+    "sac_pebs_more_updates": ["algo=sac_pebs", "train.updates_per_epoch=128"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -107,6 +113,7 @@ BEYOND_PAPER = [
     "sac_pebs_cloning_annealed",
     "sac_pebs_cloning_harder",
     "sac_pebs_long_last_stage",
+    "sac_pebs_more_updates",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 17, "IV": 12, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 18, "IV": 13, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -121,6 +121,12 @@ def test_the_long_last_stage_gives_20_reflex_vertices_110_of_the_same_200_epochs
     stages = Counter(stage_reflex(longer, epoch) for epoch in range(longer.train.epochs))
     assert stages == {5: 30, 10: 30, 15: 30, 20: 110}
     assert Counter(stage_reflex(preset, epoch) for epoch in range(200)) == {5: 50, 10: 50, 15: 50, 20: 50}
+
+
+def test_more_updates_doubles_the_updates_per_decision_and_nothing_else(compose_config):
+    more, preset = method_and_preset(compose_config, "sac_pebs_more_updates", ["train.updates_per_epoch"])
+    per_decision = [c.train.updates_per_epoch / c.train.frames_per_epoch for c in (more, preset)]
+    assert per_decision == [1 / 8, 1 / 16]
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])
