@@ -100,7 +100,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # preset updates each learner 64 times per 1024 decisions (1 update per 16), and every lever
     # that changed what is learned (labels, cloning weight and timing, memory, steering, the
     # curriculum) landed within a seed spread of PEBS; 128 updates an epoch tests whether the
-    # fit, not the signal, holds it there. The same data and schedule; about twice the wall time
+    # fit, not the signal, holds it there. The same data and schedule; about twice the wall time.
+    # Measured at seed 0: 0.020 below PEBS's seed 0 (0.685), the cloning term fitting the planner
+    # closer on the easy stages and on the last exactly as the preset does
     "sac_pebs_more_updates": ["algo=sac_pebs", "train.updates_per_epoch=128"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
