@@ -104,6 +104,12 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # Measured at seed 0: 0.020 below PEBS's seed 0 (0.685), the cloning term fitting the planner
     # closer on the easy stages and on the last exactly as the preset does
     "sac_pebs_more_updates": ["algo=sac_pebs", "train.updates_per_epoch=128"],
+    # a policy that holds several candidate targets (issue 29's lever 9, what levers 1-8 pointed
+    # to): the planner keeps a viewpoint until it reaches it, chosen among the near-best ones, so
+    # its labels (a step along the path to it) in one state can point different ways, which one
+    # TanhNormal averages (a step between two paths) or covers with a wide scale; a mixture of 4 TanhNormals (SAC's first
+    # GMM policy had 4) keeps one per candidate and plays its heaviest component's centre
+    "sac_pebs_mixture": ["algo=sac_pebs", "algo.policy_components=4"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -116,6 +122,7 @@ BEYOND_PAPER = [
     "sac_pebs_cloning_harder",
     "sac_pebs_long_last_stage",
     "sac_pebs_more_updates",
+    "sac_pebs_mixture",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 18, "IV": 13, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 19, "IV": 14, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -127,6 +127,11 @@ def test_more_updates_doubles_the_updates_per_decision_and_nothing_else(compose_
     more, preset = method_and_preset(compose_config, "sac_pebs_more_updates", ["train.updates_per_epoch"])
     per_decision = [c.train.updates_per_epoch / c.train.frames_per_epoch for c in (more, preset)]
     assert per_decision == [1 / 8, 1 / 16]
+
+
+def test_the_mixture_policy_changes_the_policy_s_components_and_nothing_else(compose_config):
+    mixture, preset = method_and_preset(compose_config, "sac_pebs_mixture", ["algo.policy_components"])
+    assert (mixture.algo.policy_components, preset.algo.policy_components) == (4, 1)
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])

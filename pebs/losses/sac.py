@@ -70,6 +70,7 @@ class SACLearner(Learner):
         max_grad_norm: float = 10.0  # gradient clipping (global norm)
         imitation_weight: float = 0.0  # weight of -log pi(expert action) on expert-played transitions
         actor_relative: bool = False  # centre the policy's target on the own position (the action stays absolute)
+        policy_components: int = 1  # the policy's TanhNormals: 1, or K > 1 for a mixture that holds K candidate targets
 
     def __init__(self, agents, env_info: EnvInfo, seed: int = 0, **params):
         super().__init__(agents, env_info, seed=seed, **params)
@@ -80,7 +81,12 @@ class SACLearner(Learner):
         self.build_inputs()
         actor_keys, critic_keys, in_features = self.input_keys()
         self.actor = make_actor(
-            agent, actor_keys, in_features=in_features, hidden=p.hidden, relative_to_self=p.actor_relative
+            agent,
+            actor_keys,
+            in_features=in_features,
+            hidden=p.hidden,
+            relative_to_self=p.actor_relative,
+            components=p.policy_components,
         )
         self.qvalue = make_qvalue(agent, critic_keys, in_features=in_features, hidden=p.hidden)
         self.sac = self.loss_class(

@@ -25,6 +25,8 @@ from torch import nn
 from torchrl.data import Bounded, Composite, TensorSpec
 from torchrl.modules import MLP, ProbabilisticActor, TanhNormal, ValueOperator
 
+from pebs.modules.distributions import TanhNormalMixture
+
 ACTION_DIM = 2  # a target point (x, y)
 
 
@@ -67,6 +69,28 @@ class _GaussianHead(nn.Module):
         return loc, scale
 
 
+class _MixtureHead(nn.Module):
+    """MLP on the concatenated inputs -> (logits [.., K], loc [.., K, D], scale [.., K, D]): the
+    parameters of :class:`~pebs.modules.distributions.TanhNormalMixture`; ``relative_to_self``
+    offsets every component's loc as :class:`_GaussianHead` does its one."""
+
+    def __init__(self, mlp: MLP, components: int, action_dim: int, relative_to_self: bool = False) -> None:
+        super().__init__()
+        self.mlp = mlp
+        self.components, self.action_dim = components, action_dim
+        self.relative_to_self = relative_to_self
+        self.extractor = NormalParamExtractor()
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        out = self.mlp(*inputs)
+        logits, params = out[..., : self.components], out[..., self.components :]
+        loc, scale = self.extractor(params.unflatten(-1, (self.components, 2 * self.action_dim)))
+        if self.relative_to_self:
+            own = (2.0 * inputs[-1][..., 0:2] - 1.0).clamp(-0.999, 0.999)
+            loc = loc + torch.atanh(own).unsqueeze(-2)
+        return logits, loc, scale
+
+
 def _action_spec(agent: str, action_spec: TensorSpec | None) -> Composite:
     """The actor's spec, a Composite holding ``(agent, "action")``.
 
@@ -99,8 +123,10 @@ def make_actor(
     n_layers: int = 3,
     action_spec: TensorSpec | None = None,
     relative_to_self: bool = False,
+    components: int = 1,
 ) -> ProbabilisticActor:
-    """SAC policy for ``agent``: TanhNormal on the bounds of ``(agent, "action")``.
+    """SAC policy for ``agent``: TanhNormal (or a mixture of ``components`` of them) on the bounds
+    of ``(agent, "action")``.
 
     Args:
         agent: player group, "pursuer" or "evader".
@@ -113,26 +139,35 @@ def make_actor(
             default Bounded(-1, 1, [2]). Its low/high are the TanhNormal bounds.
         relative_to_self: centre the policy on the own position (the last in_key must be
             ``(agent, "observation")``); see :class:`_GaussianHead`.
+        components: 1 for one TanhNormal; K > 1 for a mixture of K
+            (:class:`~pebs.modules.distributions.TanhNormalMixture`), whose deterministic action is
+            its heaviest component's centre.
 
-    Writes ``(agent, "loc")``, ``(agent, "scale")`` [.., 2], ``(agent, "action")`` [.., 2] in
-    [low, high] and ``(agent, "action_log_prob")`` [..]. The default interaction type is
-    deterministic (tanh of loc); sampling needs ``set_exploration_type(ExplorationType.RANDOM)``
-    (collectors and SACLoss set it).
+    Writes ``(agent, "loc")``, ``(agent, "scale")`` [.., 2] (a mixture: [.., K, 2], and
+    ``(agent, "logits")`` [.., K]), ``(agent, "action")`` [.., 2] in [low, high] and
+    ``(agent, "action_log_prob")`` [..]. The default interaction type is deterministic (tanh of
+    loc); sampling needs ``set_exploration_type(ExplorationType.RANDOM)`` (collectors and SACLoss
+    set it).
     """
+    if components < 1:
+        raise ValueError(f"A policy needs components >= 1 (1: one TanhNormal), got {components}.")
     spec = _action_spec(agent, action_spec)
     leaf = spec[(agent, "action")]
     action_dim = leaf.shape[-1]
-    head = TensorDictModule(
-        _GaussianHead(mlp(in_features, 2 * action_dim, hidden, n_layers), relative_to_self=relative_to_self),
-        in_keys=list(in_keys),
-        out_keys=[(agent, "loc"), (agent, "scale")],
-    )
+    if components == 1:
+        net = _GaussianHead(mlp(in_features, 2 * action_dim, hidden, n_layers), relative_to_self=relative_to_self)
+        params, distribution_class = [(agent, "loc"), (agent, "scale")], TanhNormal
+    else:
+        out_features = components * (1 + 2 * action_dim)
+        net = _MixtureHead(mlp(in_features, out_features, hidden, n_layers), components, action_dim, relative_to_self)
+        params, distribution_class = [(agent, "logits"), (agent, "loc"), (agent, "scale")], TanhNormalMixture
+    head = TensorDictModule(net, in_keys=list(in_keys), out_keys=params)
     return ProbabilisticActor(
         head,
-        in_keys=[(agent, "loc"), (agent, "scale")],
+        in_keys=params,
         out_keys=[(agent, "action")],
         spec=spec,
-        distribution_class=TanhNormal,
+        distribution_class=distribution_class,
         distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
         return_log_prob=True,
         log_prob_key=(agent, "action_log_prob"),

@@ -162,3 +162,47 @@ def test_relative_actor_is_centred_on_the_own_position():
     with set_exploration_type(ExplorationType.DETERMINISTIC):
         action = actor(td)["pursuer", "action"]
     assert torch.allclose(action, 2 * obs[:, :2] - 1, atol=1e-5)  # a zero offset: stay where you are
+
+
+@pytest.mark.parametrize("relative", [False, True])
+def test_a_mixture_policy_writes_its_components_and_plays_the_heaviest(relative):
+    torch.manual_seed(0)
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32, components=3, relative_to_self=relative)
+    td = _state((6,))
+    with set_exploration_type(ExplorationType.RANDOM):
+        actor(td)
+    assert td[AGENT, "logits"].shape == (6, 3)
+    assert td[AGENT, "loc"].shape == td[AGENT, "scale"].shape == (6, 3, 2)
+    assert td[AGENT, "action"].shape == (6, 2) and td[AGENT, "action"].abs().max() < 1.0
+    assert torch.isfinite(td[AGENT, "action_log_prob"]).all() and td[AGENT, "action_log_prob"].shape == (6,)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        played = actor(td.clone())[AGENT, "action"]
+    heaviest = td[AGENT, "logits"].argmax(-1)
+    torch.testing.assert_close(played, torch.tanh(td[AGENT, "loc"][torch.arange(6), heaviest]))
+
+
+def test_a_mixture_policy_trains_under_sacloss_its_weights_included():
+    torch.manual_seed(0)
+    resolution = 32
+    belief = make_belief_module(AGENT, resolution, belief_dim=BELIEF_DIM, channels=8)
+    actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32, components=4)
+    qvalue = make_qvalue(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32)
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=2)
+    loss.set_keys(**sac_loss_keys(AGENT))
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
+    td = _sac_batch(8, resolution)
+    belief(td)
+    belief(td["next"])
+    out = loss(td)
+    (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+    for name in ("loss_actor", "loss_qvalue", "loss_alpha", "entropy"):
+        assert torch.isfinite(out[name]).all(), name
+    last = loss.actor_network_params.flatten_keys()
+    bias = next(v for k, v in last.items() if k.endswith("mlp.4.bias"))
+    # the output rows of the 4 logits get the entropy term's gradient, the others the critic's too
+    assert bias.grad is not None and (bias.grad[:4].abs() > 0).all() and torch.isfinite(bias.grad).all()
+
+
+def test_a_policy_without_components_is_one_sentence():
+    with pytest.raises(ValueError, match=r"components >= 1 \(1: one TanhNormal\), got 0"):
+        make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, components=0)

@@ -86,6 +86,37 @@ def test_algorithm_trains_resumes_and_loads_into_pebs_eval(name, tmp_path, confi
 
 
 @pytest.mark.slow  # a training
+def test_a_mixture_policy_trains_and_its_checkpoint_plays_the_same_mixture(tmp_path, config):
+    """algo.policy_components=3: both sides' policies are 3-component mixtures in training, in
+    the checkpoint and in the player pebs-eval rebuilds from it (no algo= given)."""
+    run_dir = tmp_path / "run"
+    trainer = run_training(
+        config(
+            "algo=sac_pebs",
+            "algo.policy_components=3",
+            "train.expert_share=0.25",
+            "algo.imitation_weight=1",
+            *small("sac_pebs"),
+        ),
+        run_dir,
+    )
+    history = trainer.history[-1]
+    assert all(torch.isfinite(torch.tensor(history[f"{a}/loss_imitation"])) for a in ("pursuer", "evader"))
+    env = small_test_env()
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
+    assert player.learner.params.policy_components == 3
+    td = env.reset()
+    player.learner.encode(td)
+    with torch.no_grad():
+        dist = player.learner.actor.get_dist(td)
+    assert dist.weights.shape == (2, 3)
+    evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
+    add_player_transforms(env, player, evader)
+    episodes, _ = play_episodes(env, player, evader, 2, seed=0, progress=False)
+    assert len(episodes) == 2
+
+
+@pytest.mark.slow  # a training
 def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path, config):
     cfg = config(
         "pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8", "+pursuer.params.feature_dim=16"
