@@ -107,8 +107,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # a policy that holds several candidate targets (issue 29's lever 9, what levers 1-8 pointed
     # to): the planner keeps a viewpoint until it reaches it, chosen among the near-best ones, so
     # its labels (a step along the path to it) in one state can point different ways, which one
-    # TanhNormal averages (a step between two paths) or covers with a wide scale; a mixture of 4 TanhNormals (SAC's first
-    # GMM policy had 4) keeps one per candidate and plays its heaviest component's centre
+    # TanhNormal averages (a step between two paths) or covers with a wide scale; a mixture of 4
+    # TanhNormals (SAC's first GMM policy had 4) keeps one per candidate, and a sample (how the
+    # players play) draws one
     "sac_pebs_mixture": ["algo=sac_pebs", "algo.policy_components=4"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):

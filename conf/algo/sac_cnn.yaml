@@ -19,4 +19,4 @@ alpha_init: 0.01            # initial SAC temperature; small because rewards per
 max_grad_norm: 10.0         # gradient clipping (global norm)
 imitation_weight: 0.0       # behaviour cloning of the scripted experts' actions (needs train.expert_share > 0)
 actor_relative: false       # true: the policy's target is centred on the own position (action still absolute)
-policy_components: 1        # the policy's TanhNormals: K > 1 a mixture holding K candidate targets (played: the heaviest)
+policy_components: 1        # the policy's TanhNormals: K > 1 a mixture holding K candidate targets (deterministic: the heaviest)

@@ -28,4 +28,4 @@ belief_mask_free: true      # rendered belief times the free space I(W); see peb
 imitation_weight: 0.0       # behaviour cloning of the scripted experts' actions (needs train.expert_share > 0)
 imitation_into_belief: true # the cloning gradient also trains the belief encoder, through the GRU (so the belief sees walls)
 actor_relative: false       # true: the policy's target is centred on the own position (action still absolute)
-policy_components: 1        # the policy's TanhNormals: K > 1 a mixture holding K candidate targets (played: the heaviest)
+policy_components: 1        # the policy's TanhNormals: K > 1 a mixture holding K candidate targets (deterministic: the heaviest)

@@ -3,8 +3,10 @@
 A TanhNormal policy has one mode. Where the labels it clones (the planner's target points) or
 the returns it climbs put good actions in two directions from one state, one Gaussian either
 averages them (a target between two corners, where neither is seen) or covers both with a
-wide scale. A mixture keeps one component per candidate; in play the heaviest component's
-centre is the action (:attr:`TanhNormalMixture.deterministic_sample`), never their average.
+wide scale. A mixture keeps one component per candidate: a sample (how ``pebs-eval`` plays a SAC
+policy) draws one candidate by its weight, and the deterministic action
+(:attr:`TanhNormalMixture.deterministic_sample`) is the heaviest component's centre, never their
+average.
 
 Shapes: ``logits`` ``[*batch, K]``, ``loc`` and ``scale`` ``[*batch, K, D]``; samples
 ``[*sample, *batch, D]`` in ``[low, high]``; log-probabilities ``[*sample, *batch]`` (nats, the

@@ -165,7 +165,7 @@ def test_relative_actor_is_centred_on_the_own_position():
 
 
 @pytest.mark.parametrize("relative", [False, True])
-def test_a_mixture_policy_writes_its_components_and_plays_the_heaviest(relative):
+def test_a_mixture_policy_writes_its_components_and_acts_deterministically_at_the_heaviest(relative):
     torch.manual_seed(0)
     actor = make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=32, components=3, relative_to_self=relative)
     td = _state((6,))
