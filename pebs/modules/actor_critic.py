@@ -46,6 +46,13 @@ def mlp(in_features: int | None, out_features: int, hidden: int, n_layers: int) 
     )
 
 
+def own_position_offset(observation: torch.Tensor) -> torch.Tensor:
+    """``[.., 2]`` the pre-tanh loc whose squashed action is the player's own position (the
+    observation's first two entries, in [0, 1]^2), kept off the bounds."""
+    own = (2.0 * observation[..., 0:2] - 1.0).clamp(-0.999, 0.999)
+    return torch.atanh(own)
+
+
 class _GaussianHead(nn.Module):
     """MLP on the concatenated inputs -> (loc, scale), each [.., action_dim]; scale > 0.
 
@@ -64,8 +71,7 @@ class _GaussianHead(nn.Module):
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc, scale = self.extractor(self.mlp(*inputs))
         if self.relative_to_self:
-            own = (2.0 * inputs[-1][..., 0:2] - 1.0).clamp(-0.999, 0.999)
-            loc = loc + torch.atanh(own)
+            loc = loc + own_position_offset(inputs[-1])
         return loc, scale
 
 
@@ -86,8 +92,7 @@ class _MixtureHead(nn.Module):
         logits, params = out[..., : self.components], out[..., self.components :]
         loc, scale = self.extractor(params.unflatten(-1, (self.components, 2 * self.action_dim)))
         if self.relative_to_self:
-            own = (2.0 * inputs[-1][..., 0:2] - 1.0).clamp(-0.999, 0.999)
-            loc = loc + torch.atanh(own).unsqueeze(-2)
+            loc = loc + own_position_offset(inputs[-1]).unsqueeze(-2)
         return logits, loc, scale
 
 
@@ -150,7 +155,10 @@ def make_actor(
     set it).
     """
     if components < 1:
-        raise ValueError(f"A policy needs components >= 1 (1: one TanhNormal), got {components}.")
+        raise ValueError(
+            f"algo.policy_components={components}: a policy needs at least 1 component "
+            f"(1: one TanhNormal, K > 1: a mixture of K)."
+        )
     spec = _action_spec(agent, action_spec)
     leaf = spec[(agent, "action")]
     action_dim = leaf.shape[-1]

@@ -204,5 +204,5 @@ def test_a_mixture_policy_trains_under_sacloss_its_weights_included():
 
 
 def test_a_policy_without_components_is_one_sentence():
-    with pytest.raises(ValueError, match=r"components >= 1 \(1: one TanhNormal\), got 0"):
+    with pytest.raises(ValueError, match=r"algo.policy_components=0: a policy needs at least 1 component"):
         make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, components=0)
