@@ -109,7 +109,8 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # its labels (a step along the path to it) in one state can point different ways, which one
     # TanhNormal averages (a step between two paths) or covers with a wide scale; a mixture of 4
     # TanhNormals (SAC's first GMM policy had 4) keeps one per candidate, and a sample (how the
-    # players play) draws one
+    # players play) draws one. Measured over 2 seeds: 0.020 below PEBS (0.688), fitting the
+    # planner no closer and putting a median 0.95 of its weight on one component
     "sac_pebs_mixture": ["algo=sac_pebs", "algo.policy_components=4"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):

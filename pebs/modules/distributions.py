@@ -55,6 +55,13 @@ class TanhNormalMixture(D.Distribution):
         super().__init__(batch_shape=logits.shape[:-1], event_shape=loc.shape[-1:], validate_args=False)
 
     # ------------------------------------------------------------------ helpers
+    @staticmethod
+    def _pick(params: torch.Tensor, component: torch.Tensor) -> torch.Tensor:
+        """``params`` ``[.., K, D]`` (broadcast to ``component``'s leading shape) at ``component``
+        ``[..]`` -> ``[.., D]``: one component's loc or scale per row."""
+        params = params.expand(*component.shape, *params.shape[-2:])
+        return params.gather(-2, component[..., None, None].expand(*component.shape, 1, params.shape[-1])).squeeze(-2)
+
     def _squash(self, u: torch.Tensor) -> torch.Tensor:
         """Pre-tanh value -> action in ``[low, high]`` (kept off the bounds, where the density is 0)."""
         tiny = torch.finfo(u.dtype).eps
@@ -76,9 +83,7 @@ class TanhNormalMixture(D.Distribution):
         log-probability scored on the same pre-tanh value (torchrl's SACLoss calls this)."""
         shape = torch.Size(sample_shape)
         component = D.Categorical(logits=self.log_weights).sample(shape)  # [*sample, *batch]
-        index = component[..., None, None].expand(*component.shape, 1, self.loc.shape[-1])
-        loc = self.loc.expand(*shape, *self.loc.shape).gather(-2, index).squeeze(-2)
-        scale = self.scale.expand(*shape, *self.scale.shape).gather(-2, index).squeeze(-2)
+        loc, scale = self._pick(self.loc, component), self._pick(self.scale, component)
         u = loc + scale * torch.randn_like(loc)
         return self._squash(u), self._log_prob_of_preimage(u)
 
@@ -97,9 +102,7 @@ class TanhNormalMixture(D.Distribution):
     @property
     def deterministic_sample(self) -> torch.Tensor:
         """The heaviest component's centre, squashed: one candidate, not the mixture's mean."""
-        heaviest = self.log_weights.argmax(-1)
-        index = heaviest[..., None, None].expand(*heaviest.shape, 1, self.loc.shape[-1])
-        return self._squash(self.loc.gather(-2, index).squeeze(-2))
+        return self._squash(self._pick(self.loc, self.log_weights.argmax(-1)))
 
     @property
     def mode(self) -> torch.Tensor:
