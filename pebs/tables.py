@@ -112,6 +112,13 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # players play) draws one. Measured over 2 seeds: 0.020 below PEBS (0.688), fitting the
     # planner no closer and putting a median 0.95 of its weight on one component
     "sac_pebs_mixture": ["algo=sac_pebs", "algo.policy_components=4"],
+    # the map's viewpoints as input (issue 29's lever 10, what levers 1-9 pointed to): none of
+    # them moved the cloning fit or the pursuer, and what they leave the policy to learn from
+    # pixels is the planner's computation, the viewpoints' pixels of C cleared per move; the
+    # pursuer's actor and critics also read the 8 best viewpoints by that score (the step towards
+    # each, what it clears, how far), its own information and the map only. The evader stays
+    # sac_pebs (the algo group's settings reach both sides)
+    "sac_pebs_viewpoints": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoints"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -125,6 +132,7 @@ BEYOND_PAPER = [
     "sac_pebs_long_last_stage",
     "sac_pebs_more_updates",
     "sac_pebs_mixture",
+    "sac_pebs_viewpoints",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

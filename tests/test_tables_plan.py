@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 19, "IV": 14, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 20, "IV": 15, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -132,6 +132,21 @@ def test_more_updates_doubles_the_updates_per_decision_and_nothing_else(compose_
 def test_the_mixture_policy_changes_the_policy_s_components_and_nothing_else(compose_config):
     mixture, preset = method_and_preset(compose_config, "sac_pebs_mixture", ["algo.policy_components"])
     assert (mixture.algo.policy_components, preset.algo.policy_components) == (4, 1)
+
+
+def test_the_viewpoint_method_changes_only_the_pursuer_s_algorithm(compose_config):
+    from pebs.players import side_algorithm_config
+
+    viewpoints, preset = method_and_preset(compose_config, "sac_pebs_viewpoints", ["pursuer.algo"])
+    pursuer, evader = (side_algorithm_config(viewpoints, agent) for agent in ("pursuer", "evader"))
+    assert (pursuer["name"], evader["name"]) == ("sac_pebs_viewpoints", "sac_pebs")
+    # the preset's algo settings reach the viewpoint pursuer as they reach PEBS's; it adds n_viewpoints
+    pebs = side_algorithm_config(preset, "pursuer")
+    own = {"_target_", "name"}
+    assert {k: v for k, v in pursuer.items() if k not in own | {"n_viewpoints"}} == {
+        k: v for k, v in pebs.items() if k not in own
+    }
+    assert pursuer["imitation_weight"] == 1.0 and pursuer["n_viewpoints"] == 8
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])

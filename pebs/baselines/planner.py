@@ -9,7 +9,7 @@ chooses where to look next:
 - **Viewpoints.** Per polygon, the reflex corners (moved ``inset_px`` pixels into W along
   their bisectors) and the triangle centroids, each with the mask of pixels it surely sees
   (the env's own rule: free space minus shadows and window halos), and the geodesic
-  distances between them. Per plan, ``region_samples`` pixels of C (0 by default) and the
+  distances between them (:mod:`pebs.world.viewpoints`). Per plan, ``region_samples`` pixels of C (0 by default) and the
   evader's last seen position are added.
 - **Scores.** A viewpoint k reached in ``t_k`` moves (geodesic distance over v) clears
   ``|grow(C, t_k) & V_k|`` pixels, where ``grow`` is the env's geodesic growth over those
@@ -39,7 +39,6 @@ one intersection and one geodesic step, as RLS's search does.
 from __future__ import annotations
 
 import math
-from collections import OrderedDict
 from dataclasses import dataclass
 
 import numba
@@ -48,9 +47,10 @@ import numpy as np
 from pebs.baselines.pursuers import RLSMemory, RLSPursuer, arc_length_at
 from pebs.baselines.scripted import register_player
 from pebs.envs.pursuit_evasion import growth_steps
-from pebs.world.geodesic import PreparedPoints, point_along_path
-from pebs.world.navigation import CachedPolygon, corner_points, geodesic_step
-from pebs.world.raster import grow_bits, hidden_bits, unpack_bits
+from pebs.world.geodesic import point_along_path
+from pebs.world.navigation import CachedPolygon, geodesic_step
+from pebs.world.raster import grow_bits, unpack_bits
+from pebs.world.viewpoints import ViewpointCache, Viewpoints, popcount, region_gain, viewpoint_masks
 
 __all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]
 
@@ -60,40 +60,6 @@ FALLBACK_SAMPLES = 4  # pixels of C tried as viewpoints when no fixed one sees w
 # --------------------------------------------------------------------------------------
 # Compiled kernels on bit-packed (R, W) uint64 masks (layout of pebs.world.raster)
 # --------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True, inline="always")
-def _popcount(x):
-    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
-    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
-    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
-    return (x * np.uint64(0x0101010101010101)) >> np.uint64(56)
-
-
-@numba.njit(cache=True)
-def _gain(region, mask):
-    total = 0
-    for i in range(region.shape[0]):
-        for w in range(region.shape[1]):
-            total += _popcount(region[i, w] & mask[i, w])
-    return total
-
-
-@numba.njit(cache=True)
-def viewpoint_masks(vertices, beyond_y, free, y_lo, y_hi, halo_px, points):
-    """``(K, R, W)`` uint64: the free pixels a viewer at each of ``points (K, 2)`` surely
-    sees, i.e. what the env clears from its region there (free space minus the shadows and
-    the window halos of :func:`~pebs.world.raster.hidden_bits`)."""
-    k_points = points.shape[0]
-    out = np.empty((k_points,) + free.shape, dtype=np.uint64)
-    hidden = np.empty_like(free)
-    for k in range(k_points):
-        hidden[:, :] = 0
-        hidden_bits(vertices, beyond_y, points[k, 0], points[k, 1], free, y_lo, y_hi, halo_px, hidden)
-        for i in range(free.shape[0]):
-            for w in range(free.shape[1]):
-                out[k, i, w] = free[i, w] & ~hidden[i, w]
-    return out
 
 
 @numba.njit(cache=True, inline="always")
@@ -110,8 +76,8 @@ def _value(region, explored, mask, weight):
     for i in range(region.shape[0]):
         for w in range(region.shape[1]):
             seen = region[i, w] & mask[i, w]
-            fresh += _popcount(seen & ~explored[i, w])
-            again += _popcount(seen & explored[i, w])
+            fresh += popcount(seen & ~explored[i, w])
+            again += popcount(seen & explored[i, w])
     return fresh + weight * again
 
 
@@ -265,7 +231,7 @@ def update_explored(explored, region, free):
     for i in range(region.shape[0]):
         for w in range(region.shape[1]):
             explored[i, w] |= free[i, w] & ~region[i, w]
-            left += _popcount(region[i, w] & ~explored[i, w])
+            left += popcount(region[i, w] & ~explored[i, w])
     if left > 0:
         return False
     for i in range(region.shape[0]):
@@ -275,20 +241,8 @@ def update_explored(explored, region, free):
 
 
 # --------------------------------------------------------------------------------------
-# Per-polygon viewpoints
+# The player
 # --------------------------------------------------------------------------------------
-
-
-@dataclass
-class Viewpoints:
-    """A polygon's fixed viewpoints: ``points (K, 2)`` (reflex corners inset, then triangle
-    centroids), ``masks (K, R, W)`` uint64 (surely seen from each) and ``distances (K, K)``
-    (geodesic, unit-square units)."""
-
-    points: np.ndarray
-    masks: np.ndarray
-    distances: np.ndarray
-    prepared: PreparedPoints  # the points ready for any distance field (one sight test each)
 
 
 @dataclass
@@ -349,37 +303,17 @@ class PlannerPursuer(RLSPursuer):
         super().__init__(*args, **kwargs)
         self.move_length = float(self.env_config.step_length)
         self.n_grow = growth_steps(self.env_config, self.bank.resolution)
-        self._viewpoints: OrderedDict[int, Viewpoints] = OrderedDict()
+        self._viewpoints = ViewpointCache(
+            self.bank, self.params.inset_px, float(self.env_config.window_halo_px), self.params.max_polygons
+        )
 
     # ------------------------------------------------------------------ per polygon
     def viewpoints(self, index: int, polygon: CachedPolygon) -> Viewpoints:
         """The polygon's fixed viewpoints (built once, kept for ``max_polygons`` polygons)."""
-        found = self._viewpoints.get(index)
-        if found is not None:
-            self._viewpoints.move_to_end(index)
-            return found
-        paths = polygon.paths
-        corners = corner_points(paths.vertices, self.params.inset_px / self.bank.resolution)[paths.reflex_mask]
-        points = np.ascontiguousarray(np.concatenate([corners, paths.centroids]), dtype=np.float64)
-        prepared = paths.prepare_points(points)
-        distances = np.stack([paths.distance_field(p)(prepared) for p in points])
-        found = Viewpoints(points, self._masks(index, points), distances, prepared)
-        self._viewpoints[index] = found
-        while len(self._viewpoints) > self.params.max_polygons:
-            self._viewpoints.popitem(last=False)
-        return found
+        return self._viewpoints.get(index, polygon)
 
     def _masks(self, index: int, points: np.ndarray) -> np.ndarray:
-        bank, n = self.bank, self.bank.n_vertices[index]
-        return viewpoint_masks(
-            bank.vertices[index, :n],
-            bank.beyond_y[index, :n],
-            bank.free[index],
-            bank.y_range[index, 0],
-            bank.y_range[index, 1],
-            float(self.env_config.window_halo_px),
-            np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2),
-        )
+        return self._viewpoints.masks(index, points)
 
     # ------------------------------------------------------------------ acting
     def act(self, observation: np.ndarray, memory: _PlannerMemory) -> np.ndarray:
@@ -441,7 +375,7 @@ class PlannerPursuer(RLSPursuer):
             return True
         if memory.fresh_plan:  # nothing left there that this round has not cleared
             return _value(region, memory.explored, memory.target_mask, 0.0) == 0
-        return _gain(region, memory.target_mask) == 0  # nothing left to see there
+        return region_gain(region, memory.target_mask) == 0  # nothing left to see there
 
     def _plan(self, polygon: CachedPolygon, memory: _PlannerMemory, own: np.ndarray, region: np.ndarray) -> None:
         """Choose the next target: first among viewpoints that see a pixel not yet cleared in
@@ -484,7 +418,7 @@ class PlannerPursuer(RLSPursuer):
         fixed = self.viewpoints(memory.polygon_index, polygon)
         extra = self._sampled_points(sample_from, samples)
         extra_masks = [self._masks(memory.polygon_index, extra)] if len(extra) else []
-        if memory.last_seen_mask is not None and _gain(region, memory.last_seen_mask) > 0:
+        if memory.last_seen_mask is not None and region_gain(region, memory.last_seen_mask) > 0:
             extra = np.concatenate([extra, memory.last_seen[None]])
             extra_masks.append(memory.last_seen_mask[None])
         paths = polygon.paths

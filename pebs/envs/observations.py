@@ -8,10 +8,16 @@
   that pixel), in unit-square coordinates (x, y); pixel (row i, column j) spans
   x in [j/R, (j+1)/R), y in [i/R, (i+1)/R) (SPEC §1).
 
-Both transforms read only ``"polygon_index"``, ``(agent, "observation")`` and
+- :class:`ViewpointInputs`: the map's viewpoints (:mod:`pebs.world.viewpoints`) that would
+  clear most of the player's contaminated region per move, each with the step one decision
+  takes towards it along the shortest path, what it clears and how far it is.
+
+These transforms read only ``"polygon_index"``, ``(agent, "observation")`` and
 ``(agent, "contaminated")``, so, like :class:`~pebs.envs.transforms.BeliefImages`, the same
 code runs where a policy acts and on a replay-buffer sample (``forward`` fills the root
-and ``"next"``): the buffer stores the compact state only.
+and ``"next"``): the buffer stores the compact state only. :class:`ViewpointInputs` costs
+about a millisecond a state (a distance field and a shortest path per viewpoint kept), so
+it runs in the env instead (an env transform: its output is stored with each transition).
 """
 
 from __future__ import annotations
@@ -23,13 +29,25 @@ import numpy as np
 import shapely
 import torch
 from tensordict import TensorDictBase
+from torchrl.data import Unbounded
 from torchrl.envs.transforms import Transform
 
 from pebs.envs.polygon_bank import PolygonBank
 from pebs.envs.transforms import unpack_bits_torch
+from pebs.world.geodesic import point_along_path
 from pebs.world.geometry import as_vertices
+from pebs.world.navigation import PolygonCache
+from pebs.world.viewpoints import ViewpointCache, region_gain, region_gains
 
-__all__ = ["lidar_ranges", "lidar_ranges_banked", "sample_region_points", "LidarRanges", "RegionPoints"]
+__all__ = [
+    "lidar_ranges",
+    "lidar_ranges_banked",
+    "sample_region_points",
+    "LidarRanges",
+    "RegionPoints",
+    "ViewpointInputs",
+    "VIEWPOINT_FEATURES",
+]
 
 # How far outside an edge's ends (a fraction of the edge) a ray still counts as meeting it.
 VERTEX_SLACK = 1e-12
@@ -231,3 +249,120 @@ class RegionPoints(_CompactStateTransform):
         flat = region.reshape(-1, *region.shape[-2:])
         points = sample_region_points(flat, self.n_points, self.generator(flat.device), self.resolution)
         return points.reshape(*batch_shape, self.n_points, 2)
+
+
+#: the columns of ``(agent, "viewpoints")``, per viewpoint kept (unit-square units; shares of W's free pixels)
+VIEWPOINT_FEATURES = ("step_x", "step_y", "point_x", "point_y", "clears", "distance", "clears_per_move", "valid")
+
+
+class ViewpointInputs(_CompactStateTransform):
+    """``(agent, "viewpoints")`` float32 ``[B, M, 8]``: the ``M`` viewpoints of the map that clear
+    most of the player's contaminated region C per move, best first.
+
+    A viewpoint k (:class:`~pebs.world.viewpoints.ViewpointCache`: reflex corners inset and
+    triangle centroids) reached in ``t_k = max(1, ceil(d_k / v))`` moves (``d_k``: geodesic
+    distance from the own position, ``v``: ``env.step_length``) clears ``|C & V_k|`` pixels,
+    V_k what it surely sees: the planner pursuer's first screen, without its lookahead or its
+    memory of what this round cleared. Per viewpoint kept, the columns of
+    :data:`VIEWPOINT_FEATURES`: the point ``decision_moves * v`` along the (inset) shortest path
+    towards it (where one decision's target would walk), the viewpoint itself, ``|C & V_k|`` and
+    ``|C & V_k| / t_k`` as shares of W's free pixels, ``d_k``, and 1; rows past the viewpoints
+    that clear anything are zeros. The observation's own position (float32) is the start.
+
+    Args:
+        bank, env_config: the env's polygon bank and config (``step_length``, ``window_halo_px``);
+            ``None``: the env this transform is appended to (its ``base_env``).
+        n_viewpoints: M, the viewpoints kept (count).
+        decision_moves: moves one decision walks (the action repeat it was trained with).
+        inset_px: how far into W the reflex-corner viewpoints sit (pixels; the planner's default).
+        agents: the players it describes.
+    """
+
+    out_name = "viewpoints"
+
+    def __init__(
+        self,
+        bank: PolygonBank | None = None,
+        env_config=None,
+        n_viewpoints: int = 8,
+        decision_moves: int = 1,
+        inset_px: float = 1.0,
+        agents=("pursuer",),
+    ):
+        if n_viewpoints < 1 or decision_moves < 1:
+            raise ValueError(f"n_viewpoints={n_viewpoints} and decision_moves={decision_moves} must be at least 1")
+        super().__init__(agents, ("observation", "contaminated"))
+        self._bank, self._env_config = bank, env_config
+        self.n_viewpoints = int(n_viewpoints)
+        self.decision_moves = int(decision_moves)
+        self.inset_px = float(inset_px)
+        self._viewpoints: ViewpointCache | None = None
+        self._last: dict[str, tuple] = {}  # per agent: the last rows' inputs and features (a row that did not move)
+
+    def _setup(self) -> None:
+        if self._viewpoints is not None:
+            return
+        if self._bank is None:
+            base = self.parent.base_env
+            self._bank, self._env_config = base.bank, base.config
+        self.step_length = float(self._env_config.step_length)
+        self._polygons = PolygonCache.for_bank(self._bank)
+        self._viewpoints = ViewpointCache(self._bank, self.inset_px, float(self._env_config.window_halo_px))
+        self._free_pixels: dict[int, int] = {}
+
+    def describe(self, index: int, own: np.ndarray, region: np.ndarray) -> np.ndarray:
+        """``(M, 8)`` float64: the features of one state (polygon ``index``, own position ``(2,)``,
+        bit-packed region ``(R, W)`` uint64)."""
+        self._setup()
+        polygon = self._polygons.get(index)
+        views = self._viewpoints.get(index, polygon)
+        free = self._free_pixels.get(index)
+        if free is None:
+            free = self._free_pixels[index] = int(region_gain(self._bank.free[index], self._bank.free[index]))
+        field = polygon.paths.distance_field(own)
+        distances = field(views.prepared)
+        clears = region_gains(region, views.masks).astype(np.float64) / free
+        moves = np.maximum(1.0, np.ceil(distances / self.step_length - 1e-9))
+        rate = clears / moves
+        order = np.argsort(-rate, kind="stable")[: self.n_viewpoints]
+        order = order[clears[order] > 0]
+        out = np.zeros((self.n_viewpoints, len(VIEWPOINT_FEATURES)))
+        for slot, (k, path) in enumerate(zip(order, field.paths_to(views.prepared, order))):
+            step = point_along_path(polygon.inset_path(path), self.decision_moves * self.step_length)
+            out[slot] = (*step, *views.points[k], clears[k], distances[k], rate[k], 1.0)
+        return out
+
+    def compute(self, td: TensorDictBase, agent: str) -> torch.Tensor:
+        index = td.get("polygon_index")
+        observation = td.get((agent, "observation"))
+        batch_shape = index.shape
+        flat_index = index.reshape(-1).cpu().numpy()
+        own = observation[..., 0:2].reshape(-1, 2).detach().cpu().numpy()
+        region = td.get((agent, "contaminated"))
+        regions = region.reshape(-1, *region.shape[-2:]).cpu().numpy().view(np.uint64)
+        out = np.empty((len(flat_index), self.n_viewpoints, len(VIEWPOINT_FEATURES)), dtype=np.float32)
+        last = self._last.get(agent)
+        for b in range(len(flat_index)):
+            if (
+                last is not None
+                and b < len(last[0])
+                and last[0][b] == flat_index[b]
+                and np.array_equal(last[1][b], own[b])
+                and np.array_equal(last[2][b], regions[b])
+            ):
+                out[b] = last[3][b]  # the same state as last time (a partial reset's other rows)
+            else:
+                out[b] = self.describe(int(flat_index[b]), own[b].astype(np.float64), regions[b])
+        self._last[agent] = (flat_index.copy(), own.copy(), regions.copy(), out.copy())
+        shape = (*batch_shape, self.n_viewpoints, len(VIEWPOINT_FEATURES))
+        return torch.from_numpy(out).reshape(shape).to(observation.device)
+
+    def transform_observation_spec(self, observation_spec):
+        for agent in self.agents:
+            group = observation_spec[agent]
+            group[self.out_name] = Unbounded(
+                shape=(*group.shape, self.n_viewpoints, len(VIEWPOINT_FEATURES)),
+                dtype=torch.float32,
+                device=group.device,
+            )
+        return observation_spec

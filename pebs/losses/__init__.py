@@ -2,10 +2,18 @@
 
 Importing the package registers every algorithm (``sac_pebs``, ``sac_mlp``,
 ``sac_mlp_lidar``, ``sac_mlp_sampling``, ``sac_cnn``, ``sac_cnn_rnn``, ``sac_pebs_rnn``,
-``maddpg``) and stores their Hydra schemas.
+``sac_pebs_viewpoints``, ``maddpg``) and stores their Hydra schemas.
 """
 
-from pebs.losses import ippo, maddpg, sac_baselines, sac_pebs, sac_pebs_rnn, sac_recurrent  # noqa: F401  (register the algorithms)
+from pebs.losses import (  # noqa: F401  (register the algorithms)
+    ippo,
+    maddpg,
+    sac_baselines,
+    sac_pebs,
+    sac_pebs_rnn,
+    sac_pebs_viewpoints,
+    sac_recurrent,
+)
 from pebs.losses.base import ALGORITHMS, EnvInfo, Learner, make_learner, register_algorithm
 
 __all__ = ["ALGORITHMS", "EnvInfo", "Learner", "make_learner", "register_algorithm"]

@@ -413,22 +413,36 @@ class DistanceField:
         point = np.asarray(point, dtype=np.float64).reshape(1, 2)
         if np.all(point[0] == self.source):
             return np.stack([self.source, self.source])
-        dist, last, snapped, offset = self._solve(point)
-        a, b = self.snapped, snapped[0]
-        if not np.isfinite(dist[0]):
+        return self._path(self._solve(point), 0, point[0])
+
+    def paths_to(self, points: PreparedPoints, which) -> list[np.ndarray]:
+        """:meth:`path_to` each of the prepared ``points`` indexed by ``which`` (one sight test
+        per point for all of them, where ``path_to`` prepares its point again)."""
+        solved = self._solve(points)
+        return [
+            np.stack([self.source, self.source])
+            if np.all(points.points[k] == self.source)
+            else self._path(solved, int(k), points.points[k])
+            for k in which
+        ]
+
+    def _path(self, solved, k: int, point: np.ndarray) -> np.ndarray:
+        """The path to query point ``k`` of a :meth:`_solve` result, ``point`` its unsnapped end."""
+        dist, last, snapped, offset = solved
+        a, b = self.snapped, snapped[k]
+        if not np.isfinite(dist[k]):
             middle = self.paths._channel_path(a, b)
-        elif last[0] < 0:
+        elif last[k] < 0:
             middle = np.stack([a, b])
         else:
-            nodes = self.paths._graph_route(int(self.entry[last[0]]), int(last[0]))
+            nodes = self.paths._graph_route(int(self.entry[last[k]]), int(last[k]))
             middle = np.concatenate([a[None], self.paths.graph_points[nodes], b[None]])
         parts = [middle]
         if self.offset > 0.0:
             parts.insert(0, self.source[None])
-        if offset[0] > 0.0:
-            parts.append(point)
-        path = np.concatenate(parts)
-        return _dedupe(path)
+        if offset[k] > 0.0:
+            parts.append(point[None])
+        return _dedupe(np.concatenate(parts))
 
 
 def _dedupe(path: np.ndarray) -> np.ndarray:

@@ -8,7 +8,14 @@ import shapely
 import torch
 
 from pebs.envs import make_env
-from pebs.envs.observations import LidarRanges, RegionPoints, lidar_ranges, sample_region_points
+from pebs.envs.observations import (
+    VIEWPOINT_FEATURES,
+    LidarRanges,
+    RegionPoints,
+    ViewpointInputs,
+    lidar_ranges,
+    sample_region_points,
+)
 from pebs.envs.transforms import unpack_bits_torch
 from pebs.world.geometry import polygon_vertices
 from pebs.world.polygons import random_polygon
@@ -156,3 +163,81 @@ def test_transforms_fill_a_stored_batch_root_and_next():
         np.testing.assert_allclose(
             stored["pursuer", "lidar"][b].numpy(), lidar_ranges(polygon, own[b : b + 1], 16)[0], rtol=1e-6
         )
+
+
+def _viewpoint_rollout(steps, seed=0):
+    """An 8-env batch with :class:`ViewpointInputs` appended, rolled ``steps`` steps with random
+    targets and partial resets; yields each step's tensordict before its actions."""
+    env = make_env(batch_size=8, pool_size=4, resolution=64, n_vertices=24, n_reflex=8, seed=seed, max_steps=12)
+    env.append_transform(ViewpointInputs(n_viewpoints=6, decision_moves=6))
+    rng = torch.Generator().manual_seed(seed)
+    td = env.reset()
+    for _ in range(steps):
+        yield env, td
+        for agent in ("pursuer", "evader"):
+            td[agent, "action"] = torch.rand(8, 2, generator=rng) * 2 - 1
+        td = env.step_and_maybe_reset(td)[1]
+
+
+def test_viewpoint_inputs_are_the_planner_s_viewpoints_scored_as_the_docstring_says():
+    """Each kept row: a viewpoint of the planner's set, the pixels of C it surely sees as a share
+    of W (counted on unpacked masks), its geodesic distance, that share per move, best first;
+    the step is one decision (6 v) along the inset shortest path to it; zeros after the last
+    viewpoint that clears anything."""
+    from pebs.baselines.planner import PlannerPursuer
+    from pebs.world.geodesic import point_along_path
+    from pebs.world.navigation import PolygonCache
+
+    checked = 0
+    for env, td in _viewpoint_rollout(10):
+        bank, config = env.base_env.bank, env.base_env.config
+        planner = PlannerPursuer("pursuer", bank, config)
+        v = config.step_length
+        features = td["pursuer", "viewpoints"].numpy()
+        assert features.shape == (8, 6, len(VIEWPOINT_FEATURES))
+        for b in range(8):
+            index = int(td["polygon_index"][b])
+            polygon = PolygonCache.for_bank(bank).get(index)
+            views = planner.viewpoints(index, polygon)
+            own = td["pursuer", "observation"][b, :2].numpy().astype(np.float64)
+            region = unpack_bits(td["pursuer", "contaminated"][b].numpy().view(np.uint64), 64)
+            free = unpack_bits(bank.free[index], 64)
+            masks = [unpack_bits(m, 64) for m in views.masks]
+            clears = np.array([(region & m).sum() for m in masks]) / free.sum()
+            field = polygon.paths.distance_field(own)
+            distance = field(views.points)
+            rate = clears / np.maximum(1, np.ceil(distance / v - 1e-9))
+            kept = features[b][features[b][:, 7] == 1.0]
+            assert len(kept) == min(6, int((clears > 0).sum()))
+            assert np.all(features[b][len(kept) :] == 0.0)
+            assert np.all(np.diff(kept[:, 6]) <= 1e-7)  # best first
+            for row in kept:
+                k = int(np.argmin(np.hypot(*(views.points - row[2:4]).T)))
+                np.testing.assert_allclose(row[2:4], views.points[k], atol=1e-6)
+                np.testing.assert_allclose(row[4:7], (clears[k], distance[k], rate[k]), rtol=1e-6, atol=1e-7)
+                step = point_along_path(polygon.inset_path(field.path_to(views.points[k])), 6 * v)
+                np.testing.assert_allclose(row[0:2], step, atol=1e-6)
+            # the viewpoints it keeps are the best by rate (ties aside)
+            if len(kept):
+                assert kept[-1, 6] >= np.sort(rate)[::-1][len(kept) - 1] - 1e-7
+            checked += len(kept)
+    assert checked > 200
+
+
+def test_viewpoint_inputs_reused_for_unchanged_rows_equal_a_fresh_computation():
+    """The transform reuses a row's features while its state is unchanged (a partial reset's
+    other rows): over a rollout with resets, what it wrote at the root and in "next" is what a
+    fresh transform computes from the same compact state, and the env's specs hold."""
+    from torchrl.envs.utils import check_env_specs
+
+    fresh = ViewpointInputs(n_viewpoints=6, decision_moves=6)
+    for env, td in _viewpoint_rollout(30, seed=1):
+        fresh._bank, fresh._env_config = env.base_env.bank, env.base_env.config
+        again = fresh.fill(td.select("polygon_index", ("pursuer", "observation"), ("pursuer", "contaminated")).clone())
+        torch.testing.assert_close(again["pursuer", "viewpoints"], td["pursuer", "viewpoints"], rtol=0, atol=0)
+    check_env_specs(env)
+
+
+def test_viewpoint_inputs_need_a_viewpoint_and_a_move():
+    with pytest.raises(ValueError, match="n_viewpoints=0 and decision_moves=1 must be at least 1"):
+        ViewpointInputs(n_viewpoints=0)

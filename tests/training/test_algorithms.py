@@ -117,6 +117,44 @@ def test_a_mixture_policy_trains_and_its_checkpoint_plays_the_same_mixture(tmp_p
 
 
 @pytest.mark.slow  # a training
+def test_the_viewpoint_pursuer_stores_the_viewpoints_it_read_and_plays_with_them(tmp_path, config):
+    """pursuer.algo=sac_pebs_viewpoints beside a sac_pebs evader: its replay buffer keeps the
+    viewpoint inputs of each transition, root and next, as the env computed them from the
+    stored compact state; the player rebuilt from the checkpoint appends the transform and plays."""
+    from pebs.envs.observations import ViewpointInputs
+
+    run_dir = tmp_path / "run"
+    trainer = run_training(
+        config(
+            "algo=sac_pebs",
+            "pursuer.algo=sac_pebs_viewpoints",
+            "train.expert_share=0.25",
+            "algo.imitation_weight=1",
+            *small("sac_pebs"),
+        ),
+        run_dir,
+    )
+    assert (trainer.sides["pursuer"].name, trainer.sides["evader"].name) == ("sac_pebs_viewpoints", "sac_pebs")
+    stored = trainer.buffers["pursuer"].storage[:64]
+    assert ("evader", "viewpoints") not in stored.keys(True)
+    fresh = ViewpointInputs(
+        trainer.bank, trainer.cfg.env, n_viewpoints=8, decision_moves=trainer.env_info.action_repeat
+    )
+    for part in (stored, stored["next"]):
+        written = part["pursuer", "viewpoints"]
+        assert written.shape == (64, 8, 8) and bool((written[..., 7] == 1).any())
+        again = fresh.fill(part.select("polygon_index", ("pursuer", "observation"), ("pursuer", "contaminated")))
+        torch.testing.assert_close(again["pursuer", "viewpoints"], written, rtol=0, atol=0)
+    env = small_test_env()
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
+    assert [type(t).__name__ for t in player.env_transforms()] == ["ViewpointInputs"]
+    evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
+    add_player_transforms(env, player, evader)
+    episodes, _ = play_episodes(env, player, evader, 2, seed=0, progress=False)
+    assert len(episodes) == 2
+
+
+@pytest.mark.slow  # a training
 def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path, config):
     cfg = config(
         "pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8", "+pursuer.params.feature_dim=16"

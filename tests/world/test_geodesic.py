@@ -452,6 +452,11 @@ def test_batched_equals_single_and_field():
     field = paths.distance_field(pts[0])
     np.testing.assert_allclose(field(pts), batch, rtol=0, atol=1e-15)
     np.testing.assert_array_equal(field.path_to(pts[3]), paths.shortest_path(pts[0], pts[3]))
+    # paths to prepared points (a player's fixed viewpoints), the source among them too
+    targets = np.concatenate([pts[1:40], pts[:1]])
+    which = [0, 5, 17, 38, 39]
+    for k, path in zip(which, field.paths_to(paths.prepare_points(targets), which)):
+        np.testing.assert_array_equal(path, field.path_to(targets[k]))
 
 
 def test_points_slightly_outside_are_snapped():
