@@ -119,6 +119,16 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # each, what it clears, how far), its own information and the map only. The evader stays
     # sac_pebs (the algo group's settings reach both sides)
     "sac_pebs_viewpoints": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoints"],
+    # levers 9 and 10 together (the issue's "two of these together"): on the last curriculum
+    # stage's polygons 75 % of the planner's search labels lie within 0.01 of one of the 8
+    # candidate steps the viewpoint pursuer reads, the best-rate one in 40 % and a lower one in
+    # the rest, so one TanhNormal can only average the candidates; the viewpoint pursuer's
+    # policy a mixture of 4 TanhNormals (the evader's stays one, as in sac_pebs_viewpoints)
+    "sac_pebs_viewpoints_mixture": [
+        "algo=sac_pebs",
+        "pursuer.algo=sac_pebs_viewpoints",
+        "+pursuer.params.policy_components=4",
+    ],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -133,6 +143,7 @@ BEYOND_PAPER = [
     "sac_pebs_more_updates",
     "sac_pebs_mixture",
     "sac_pebs_viewpoints",
+    "sac_pebs_viewpoints_mixture",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

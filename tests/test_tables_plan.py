@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 20, "IV": 15, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 21, "IV": 16, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -147,6 +147,25 @@ def test_the_viewpoint_method_changes_only_the_pursuer_s_algorithm(compose_confi
         k: v for k, v in pebs.items() if k not in own
     }
     assert pursuer["imitation_weight"] == 1.0 and pursuer["n_viewpoints"] == 8
+
+
+def test_the_viewpoint_mixture_makes_only_the_viewpoint_pursuer_a_mixture(compose_config):
+    from omegaconf import OmegaConf
+
+    from pebs.players import side_algorithm_config
+
+    preset = compose_config(*SCALES["quick"]["train"], config_name="train")
+    both = compose_config(
+        *SCALES["quick"]["train"], *method_overrides("sac_pebs_viewpoints_mixture"), config_name="train"
+    )
+    alone = compose_config(*SCALES["quick"]["train"], *method_overrides("sac_pebs_viewpoints"), config_name="train")
+    pursuer, evader = (side_algorithm_config(both, agent) for agent in ("pursuer", "evader"))
+    assert pursuer == {**side_algorithm_config(alone, "pursuer"), "policy_components": 4}
+    assert evader == side_algorithm_config(preset, "evader") and evader["policy_components"] == 1
+    # nothing else differs from the viewpoint method
+    composed = OmegaConf.to_container(both)
+    composed["pursuer"]["params"] = {}
+    assert composed == OmegaConf.to_container(alone)
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])
