@@ -109,7 +109,7 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # its labels (a step along the path to it) in one state can point different ways, which one
     # TanhNormal averages (a step between two paths) or covers with a wide scale; a mixture of 4
     # TanhNormals (SAC's first GMM policy had 4) keeps one per candidate, and a sample (how the
-    # players play) draws one. Measured over 2 seeds: 0.020 below PEBS (0.688), fitting the
+    # players play) draws one. Measured over 3 seeds: 0.018 below PEBS (0.690), fitting the
     # planner no closer and putting a median 0.95 of its weight on one component
     "sac_pebs_mixture": ["algo=sac_pebs", "algo.policy_components=4"],
     # the map's viewpoints as input (issue 29's lever 10, what levers 1-9 pointed to): none of
@@ -117,7 +117,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # pixels is the planner's computation, the viewpoints' pixels of C cleared per move; the
     # pursuer's actor and critics also read the 8 best viewpoints by that score (the step towards
     # each, what it clears, how far), its own information and the map only. The evader stays
-    # sac_pebs (the algo group's settings reach both sides)
+    # sac_pebs (the algo group's settings reach both sides). Measured at seed 0: 0.015 below
+    # PEBS's seed 0 (0.690), fitting the planner as PEBS does; its mean target lies between the
+    # candidates the planner's labels sit on
     "sac_pebs_viewpoints": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoints"],
     # levers 9 and 10 together (the issue's "two of these together"): on the last curriculum
     # stage's polygons 75 % of the planner's search labels lie within 0.01 of one of the 8

@@ -303,6 +303,11 @@ class ViewpointInputs(_CompactStateTransform):
         if self._viewpoints is not None:
             return
         if self._bank is None:
+            if self.parent is None:
+                raise ValueError(
+                    "ViewpointInputs reads the map of the env it is appended to; outside an env, pass "
+                    "bank= and env_config= (the env's base_env.bank and base_env.config)."
+                )
             base = self.parent.base_env
             self._bank, self._env_config = base.bank, base.config
         self.step_length = float(self._env_config.step_length)

@@ -238,6 +238,9 @@ def test_viewpoint_inputs_reused_for_unchanged_rows_equal_a_fresh_computation():
     check_env_specs(env)
 
 
-def test_viewpoint_inputs_need_a_viewpoint_and_a_move():
+def test_viewpoint_inputs_need_a_viewpoint_a_move_and_a_map():
     with pytest.raises(ValueError, match="n_viewpoints=0 and decision_moves=1 must be at least 1"):
         ViewpointInputs(n_viewpoints=0)
+    td = next(_viewpoint_rollout(1))[1]
+    with pytest.raises(ValueError, match="outside an env, pass bank= and env_config="):
+        ViewpointInputs().fill(td.select("polygon_index", ("pursuer", "observation"), ("pursuer", "contaminated")))
