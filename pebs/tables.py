@@ -125,7 +125,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # stage's polygons 75 % of the planner's search labels lie within 0.01 of one of the 8
     # candidate steps the viewpoint pursuer reads, the best-rate one in 40 % and a lower one in
     # the rest, so one TanhNormal can only average the candidates; the viewpoint pursuer's
-    # policy a mixture of 4 TanhNormals (the evader's stays one, as in sac_pebs_viewpoints)
+    # policy a mixture of 4 TanhNormals (the evader's stays one, as in sac_pebs_viewpoints).
+    # Measured at seed 0: 0.735, above each PEBS seed (0.695 to 0.725), the cloning fit closer
+    # than PEBS's on the last three curriculum stages; one seed so far
     "sac_pebs_viewpoints_mixture": [
         "algo=sac_pebs",
         "pursuer.algo=sac_pebs_viewpoints",
