@@ -9,8 +9,9 @@ import pytest
 RESULTS = Path(__file__).resolve().parents[1] / "results" / "quick"
 REPLAYED = "III__sac_pebs__vs__rash__seed0"  # Table III's PEBS row, training seed 0
 # issue 26 set 60 MB before issue 29's rows, each training of which adds its player (about 1 MB,
-# the policy alone, float32: what the benchmark delivers) and its evaluations: room for 18 of them
-RESULTS_LIMIT_BYTES = 70_000_000
+# the policy alone, float32: what the benchmark delivers) and its evaluations (about 0.3 MB):
+# 72.7 MB with 25 of its 33 trainings (11 levers x 3 seeds), room for the other 8 and their exploits
+RESULTS_LIMIT_BYTES = 90_000_000
 
 
 @pytest.mark.slow  # pebs-eval plays 32 games
