@@ -16,8 +16,10 @@ These transforms read only ``"polygon_index"``, ``(agent, "observation")`` and
 ``(agent, "contaminated")``, so, like :class:`~pebs.envs.transforms.BeliefImages`, the same
 code runs where a policy acts and on a replay-buffer sample (``forward`` fills the root
 and ``"next"``): the buffer stores the compact state only. :class:`ViewpointInputs` costs
-about a millisecond a state (a distance field and a shortest path per viewpoint kept), so
-it runs in the env instead (an env transform: its output is stored with each transition).
+about 0.35 ms a state (a distance field, then one sight test per viewpoint), which at replay
+(root and next of 64 transitions, 64 updates an epoch) would be 8 times the 1,024 states the env
+describes an epoch, so it runs in the env instead (an env transform: its output is
+stored with each transition).
 """
 
 from __future__ import annotations

@@ -14,8 +14,8 @@ images' third channel, and its position) and the map (public: its viewpoints and
 sees): no opponent state, so it is a player of the same game. It is not the planner: no
 lookahead, no memory of what this round cleared, no fixed route; the policy still chooses
 its target point, and SAC and the cloning loss (of the planner's moves) train it. The inputs
-cost about a millisecond a state, so the env computes them (an env transform) and the replay
-buffer stores them with each transition.
+cost about 0.35 ms a state, and replay would describe 8 times the states the env does an epoch, so the env
+computes them (an env transform) and the replay buffer stores them with each transition.
 """
 
 from __future__ import annotations
