@@ -38,7 +38,6 @@ one intersection and one geodesic step, as RLS's search does.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
@@ -50,7 +49,7 @@ from pebs.envs.pursuit_evasion import growth_steps
 from pebs.world.geodesic import point_along_path
 from pebs.world.navigation import CachedPolygon, geodesic_step
 from pebs.world.raster import grow_bits, unpack_bits
-from pebs.world.viewpoints import ViewpointCache, Viewpoints, popcount, region_gain, viewpoint_masks
+from pebs.world.viewpoints import ViewpointCache, Viewpoints, moves_to, popcount, region_gain, viewpoint_masks
 
 __all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]
 
@@ -60,11 +59,6 @@ FALLBACK_SAMPLES = 4  # pixels of C tried as viewpoints when no fixed one sees w
 # --------------------------------------------------------------------------------------
 # Compiled kernels on bit-packed (R, W) uint64 masks (layout of pebs.world.raster)
 # --------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True, inline="always")
-def _moves(distance, move_length):
-    return max(1.0, math.ceil(distance / move_length - 1e-9))
 
 
 @numba.njit(cache=True)
@@ -127,7 +121,7 @@ def _best_rate(
     screen = np.empty(n)
     for j in range(n):
         g = _value(region, explored, masks[j], weight)
-        screen[j] = (gained + g) / (moves + _moves(distances[at, j], move_length)) if g > 0 else -1.0
+        screen[j] = (gained + g) / (moves + moves_to(distances[at, j], move_length)) if g > 0 else -1.0
     if depth == 1:  # the last viewpoint: the region after it is not needed, the screen is its score
         for j in range(n):
             if screen[j] > best:
@@ -138,7 +132,7 @@ def _best_rate(
         j = order[r]
         if screen[j] <= 0.0:
             break
-        t = _moves(distances[at, j], move_length)
+        t = moves_to(distances[at, j], move_length)
         g, nxt, seen = _visit(region, explored, masks[j], t, passable, free, n_grow, work, weight)
         rate = _best_rate(
             nxt,
@@ -205,14 +199,14 @@ def plan_scores(
         g = _value(region, explored, masks[k], weight)
         if require_fresh and _value(region, explored, masks[k], 0.0) == 0:
             g = 0.0
-        screen[k] = g / _moves(own_distances[k], move_length) if g > 0 else -1.0
+        screen[k] = g / moves_to(own_distances[k], move_length) if g > 0 else -1.0
     scores = np.full(n, -1.0)
     order = np.argsort(-screen)
     for r in range(min(beam, n)):
         k = order[r]
         if screen[k] <= 0.0:
             break
-        t = _moves(own_distances[k], move_length)
+        t = moves_to(own_distances[k], move_length)
         g, nxt, seen = _visit(region, explored, masks[k], t, passable, free, n_grow, work, weight)
         if g <= 0:
             continue

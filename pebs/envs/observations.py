@@ -39,7 +39,7 @@ from pebs.envs.transforms import unpack_bits_torch
 from pebs.world.geodesic import point_along_path
 from pebs.world.geometry import as_vertices
 from pebs.world.navigation import PolygonCache
-from pebs.world.viewpoints import ViewpointCache, region_gain, region_gains
+from pebs.world.viewpoints import ViewpointCache, moves_to_each, region_gain, region_gains
 
 __all__ = [
     "lidar_ranges",
@@ -326,15 +326,14 @@ class ViewpointInputs(_CompactStateTransform):
         free = self._free_pixels.get(index)
         if free is None:
             free = self._free_pixels[index] = int(region_gain(self._bank.free[index], self._bank.free[index]))
-        field = polygon.paths.distance_field(own)
-        distances = field(views.prepared)
+        query = polygon.paths.distance_field(own).query(views.prepared)
+        distances = query.distances
         clears = region_gains(region, views.masks).astype(np.float64) / free
-        moves = np.maximum(1.0, np.ceil(distances / self.step_length - 1e-9))
-        rate = clears / moves
+        rate = clears / moves_to_each(distances, self.step_length)
         order = np.argsort(-rate, kind="stable")[: self.n_viewpoints]
         order = order[clears[order] > 0]
         out = np.zeros((self.n_viewpoints, len(VIEWPOINT_FEATURES)))
-        for slot, (k, path) in enumerate(zip(order, field.paths_to(views.prepared, order))):
+        for slot, (k, path) in enumerate(zip(order, query.paths(order))):
             step = point_along_path(polygon.inset_path(path), self.decision_moves * self.step_length)
             out[slot] = (*step, *views.points[k], clears[k], distances[k], rate[k], 1.0)
         return out

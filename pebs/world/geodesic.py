@@ -46,7 +46,7 @@ from pebs.world.geometry import (
     reflex_vertex_mask,
 )
 
-__all__ = ["PolygonPaths", "DistanceField", "PreparedPoints", "point_along_path", "path_length"]
+__all__ = ["PolygonPaths", "DistanceField", "FieldQuery", "PreparedPoints", "point_along_path", "path_length"]
 
 # A query point closer than this to an edge counts as lying on it (unit-square units).
 _ON_BOUNDARY_EPS = 1e-12
@@ -395,36 +395,16 @@ class DistanceField:
     def __call__(self, points) -> np.ndarray:
         """Geodesic distances ``(K,)`` from the source to ``points`` ``(K, 2)`` (or to
         :class:`PreparedPoints`)."""
-        if isinstance(points, PreparedPoints):
-            dist, _, snapped, offset = self._solve(points)
-            points = points.points
-        else:
-            points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-            dist, _, snapped, offset = self._solve(points)
-        bad = ~np.isfinite(dist)
-        for k in np.nonzero(bad)[0]:  # float trouble only: walk the triangle channel
-            dist[k] = path_length(self.paths._channel_path(self.snapped, snapped[k]))
-        out = dist + offset + self.offset
-        out[np.all(points == self.source, axis=1)] = 0.0  # a == b exactly
-        return out
+        return self.query(points).distances
+
+    def query(self, points) -> FieldQuery:
+        """The distances to ``points`` ``(K, 2)`` (or :class:`PreparedPoints`) and, on demand,
+        the shortest paths to any of them, from one sight test per point."""
+        return FieldQuery(self, points)
 
     def path_to(self, point) -> np.ndarray:
         """Shortest path ``(K, 2)`` from the source to ``point`` ``(2,)``, ends included."""
-        point = np.asarray(point, dtype=np.float64).reshape(1, 2)
-        if np.all(point[0] == self.source):
-            return np.stack([self.source, self.source])
-        return self._path(self._solve(point), 0, point[0])
-
-    def paths_to(self, points: PreparedPoints, which) -> list[np.ndarray]:
-        """:meth:`path_to` each of the prepared ``points`` indexed by ``which`` (one sight test
-        per point for all of them, where ``path_to`` prepares its point again)."""
-        solved = self._solve(points)
-        return [
-            np.stack([self.source, self.source])
-            if np.all(points.points[k] == self.source)
-            else self._path(solved, int(k), points.points[k])
-            for k in which
-        ]
+        return self.query(np.asarray(point, dtype=np.float64).reshape(1, 2)).paths([0])[0]
 
     def _path(self, solved, k: int, point: np.ndarray) -> np.ndarray:
         """The path to query point ``k`` of a :meth:`_solve` result, ``point`` its unsnapped end."""
@@ -443,6 +423,38 @@ class DistanceField:
         if offset[k] > 0.0:
             parts.append(point[None])
         return _dedupe(np.concatenate(parts))
+
+
+class FieldQuery:
+    """A :class:`DistanceField`'s answer for one set of query points.
+
+    ``distances`` ``(K,)`` are the geodesic distances from the field's source; :meth:`paths`
+    walks the shortest paths to the points it is asked for, reusing the same sight tests.
+    """
+
+    def __init__(self, field: DistanceField, points):
+        self.field = field
+        if isinstance(points, PreparedPoints):
+            self.points = points.points
+        else:
+            points = self.points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
+        self._solved = field._solve(points)
+        dist, _, snapped, offset = self._solved
+        dist = dist.copy()
+        for k in np.nonzero(~np.isfinite(dist))[0]:  # float trouble only: walk the triangle channel
+            dist[k] = path_length(field.paths._channel_path(field.snapped, snapped[k]))
+        self.distances = dist + offset + field.offset
+        self._at_source = np.all(self.points == field.source, axis=1)
+        self.distances[self._at_source] = 0.0  # a == b exactly
+
+    def paths(self, which) -> list[np.ndarray]:
+        """The shortest paths ``(L, 2)``, ends included, to the query points indexed by ``which``
+        (what :meth:`DistanceField.path_to` gives for each)."""
+        source = self.field.source
+        return [
+            np.stack([source, source]) if self._at_source[k] else self.field._path(self._solved, int(k), self.points[k])
+            for k in which
+        ]
 
 
 def _dedupe(path: np.ndarray) -> np.ndarray:

@@ -5,12 +5,13 @@ the triangle centroids, each with the mask of free pixels a viewer there surely 
 env's own rule, :func:`~pebs.world.raster.hidden_bits`: free space minus the shadows and the
 window halos), and the geodesic distances between them. The planner pursuer
 (:mod:`pebs.baselines.planner`) scores them; the viewpoint inputs of a learned pursuer
-(:mod:`pebs.envs.viewpoints`) describe them. Masks are bit-packed ``(R, W)`` uint64 rows in
+(:class:`~pebs.envs.observations.ViewpointInputs`) describe them. Masks are bit-packed ``(R, W)`` uint64 rows in
 the layout of :mod:`pebs.world.raster`; points are unit-square ``(x, y)``.
 """
 
 from __future__ import annotations
 
+import math
 from collections import OrderedDict
 from dataclasses import dataclass
 
@@ -21,7 +22,16 @@ from pebs.world.geodesic import PreparedPoints
 from pebs.world.navigation import CachedPolygon, corner_points
 from pebs.world.raster import hidden_bits
 
-__all__ = ["Viewpoints", "ViewpointCache", "viewpoint_masks", "popcount", "region_gain", "region_gains"]
+__all__ = [
+    "Viewpoints",
+    "ViewpointCache",
+    "viewpoint_masks",
+    "popcount",
+    "region_gain",
+    "region_gains",
+    "moves_to",
+    "moves_to_each",
+]
 
 
 @numba.njit(cache=True, inline="always")
@@ -31,6 +41,22 @@ def popcount(x):
     x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
     x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
     return (x * np.uint64(0x0101010101010101)) >> np.uint64(56)
+
+
+@numba.njit(cache=True, inline="always")
+def moves_to(distance, move_length):
+    """Moves of length ``move_length`` a walk of ``distance`` takes to arrive: at least one
+    (looking from where one stands takes a move too); the 1e-9 keeps an exact multiple exact."""
+    return max(1.0, math.ceil(distance / move_length - 1e-9))
+
+
+@numba.njit(cache=True)
+def moves_to_each(distances, move_length):
+    """:func:`moves_to` for each of ``distances`` ``(K,)`` float64."""
+    out = np.empty_like(distances)
+    for i in range(distances.shape[0]):
+        out[i] = moves_to(distances[i], move_length)
+    return out
 
 
 @numba.njit(cache=True)

@@ -455,8 +455,11 @@ def test_batched_equals_single_and_field():
     # paths to prepared points (a player's fixed viewpoints), the source among them too
     targets = np.concatenate([pts[1:40], pts[:1]])
     which = [0, 5, 17, 38, 39]
-    for k, path in zip(which, field.paths_to(paths.prepare_points(targets), which)):
+    query = field.query(paths.prepare_points(targets))
+    np.testing.assert_array_equal(query.distances, field(targets))
+    for k, path in zip(which, query.paths(which)):
         np.testing.assert_array_equal(path, field.path_to(targets[k]))
+        assert path_length(path) == pytest.approx(query.distances[k], rel=1e-9, abs=1e-12)
 
 
 def test_points_slightly_outside_are_snapped():
