@@ -133,6 +133,12 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
         "pursuer.algo=sac_pebs_viewpoints",
         "+pursuer.params.policy_components=4",
     ],
+    # the viewpoint pursuer whose policy chooses among its candidate steps (lever 12, what lever
+    # 11's probe pointed to): with the steps as inputs, one TanhNormal or a mixture of 4 still put
+    # the policy's mean on one in under 5 % of the last stage's states, where 75 % of the
+    # planner's labels lie within 0.01 of one; its policy a mixture of 9, one component centred
+    # on each of the 8 steps (a learned correction of a few hundredths) and one free
+    "sac_pebs_viewpoint_anchors": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoint_anchors"],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -148,6 +154,7 @@ BEYOND_PAPER = [
     "sac_pebs_mixture",
     "sac_pebs_viewpoints",
     "sac_pebs_viewpoints_mixture",
+    "sac_pebs_viewpoint_anchors",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

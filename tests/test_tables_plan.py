@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 21, "IV": 16, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 22, "IV": 17, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -166,6 +166,30 @@ def test_the_viewpoint_mixture_makes_only_the_viewpoint_pursuer_a_mixture(compos
     composed = OmegaConf.to_container(both)
     composed["pursuer"]["params"] = {}
     assert composed == OmegaConf.to_container(alone)
+
+
+def test_the_anchored_viewpoint_method_changes_only_the_pursuer_s_algorithm_and_its_policy_builds(compose_config):
+    from pebs.losses import ALGORITHMS
+    from pebs.players import side_algorithm_config
+
+    anchors, preset = method_and_preset(compose_config, "sac_pebs_viewpoint_anchors", ["pursuer.algo"])
+    pursuer, evader = (side_algorithm_config(anchors, agent) for agent in ("pursuer", "evader"))
+    assert (pursuer["name"], evader["name"]) == ("sac_pebs_viewpoint_anchors", "sac_pebs")
+    assert evader == side_algorithm_config(preset, "evader")
+    # the preset's algo settings reach it, and they are ones its policy takes (one free component)
+    params = ALGORITHMS["sac_pebs_viewpoint_anchors"].Params(
+        **{k: v for k, v in pursuer.items() if k not in {"_target_", "name"}}
+    )
+    assert (params.n_viewpoints, params.free_components, params.imitation_weight) == (8, 1, 1.0)
+
+
+@pytest.mark.parametrize("setting", ["policy_components=4", "free_components=0"])
+def test_an_anchored_policy_with_a_setting_it_does_not_take_is_one_sentence(setting):
+    from pebs.losses import ALGORITHMS
+
+    key, value = setting.split("=")
+    with pytest.raises(ValueError, match=rf"sac_pebs_viewpoint_anchors: .*{key}={value}.*(leave them|set algo)"):
+        ALGORITHMS["sac_pebs_viewpoint_anchors"].Params(**{key: int(value)})
 
 
 @pytest.mark.parametrize("share", [1.0, -0.1])

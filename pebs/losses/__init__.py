@@ -2,7 +2,7 @@
 
 Importing the package registers every algorithm (``sac_pebs``, ``sac_mlp``,
 ``sac_mlp_lidar``, ``sac_mlp_sampling``, ``sac_cnn``, ``sac_cnn_rnn``, ``sac_pebs_rnn``,
-``sac_pebs_viewpoints``, ``maddpg``) and stores their Hydra schemas.
+``sac_pebs_viewpoints``, ``sac_pebs_viewpoint_anchors``, ``maddpg``, ``ippo``) and stores their Hydra schemas.
 """
 
 from pebs.losses import (  # noqa: F401  (register the algorithms)
@@ -11,6 +11,7 @@ from pebs.losses import (  # noqa: F401  (register the algorithms)
     sac_baselines,
     sac_pebs,
     sac_pebs_rnn,
+    sac_pebs_viewpoint_anchors,
     sac_pebs_viewpoints,
     sac_recurrent,
 )

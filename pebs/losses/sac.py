@@ -80,14 +80,7 @@ class SACLearner(Learner):
         p = self.params
         self.build_inputs()
         actor_keys, critic_keys, in_features = self.input_keys()
-        self.actor = make_actor(
-            agent,
-            actor_keys,
-            in_features=in_features,
-            hidden=p.hidden,
-            relative_to_self=p.actor_relative,
-            components=p.policy_components,
-        )
+        self.actor = self.build_actor(actor_keys, in_features)
         self.qvalue = make_qvalue(agent, critic_keys, in_features=in_features, hidden=p.hidden)
         self.sac = self.loss_class(
             self.actor, self.qvalue, num_qvalue_nets=2, alpha_init=p.alpha_init, fixed_alpha=False
@@ -106,6 +99,18 @@ class SACLearner(Learner):
     # ------------------------------------------------------------------ declared by subclasses
     def build_inputs(self) -> None:
         """Build the encoder modules (none: the actor reads the observation alone)."""
+
+    def build_actor(self, actor_keys: list, in_features: int):
+        """The policy on the actor's input keys (one TanhNormal, or a mixture of ``policy_components``)."""
+        p = self.params
+        return make_actor(
+            self.agent,
+            actor_keys,
+            in_features=in_features,
+            hidden=p.hidden,
+            relative_to_self=p.actor_relative,
+            components=p.policy_components,
+        )
 
     def input_keys(self) -> tuple[list, list, int]:
         """``(actor in_keys, critic in_keys, total feature size)``; the observation comes last."""

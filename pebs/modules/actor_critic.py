@@ -96,6 +96,51 @@ class _MixtureHead(nn.Module):
         return logits, loc, scale
 
 
+class _AnchoredMixtureHead(nn.Module):
+    """MLP on the concatenated inputs but the last -> the parameters of a
+    :class:`~pebs.modules.distributions.TanhNormalMixture` whose first M components sit on
+    given candidate target points and whose last ``free`` ones are centred on the own position.
+
+    The last input is the anchors ``[.., M, F]``: per row a candidate target point ``(x, y)`` in
+    the unit square at ``point_columns`` and a flag at ``valid_column`` (0: no candidate, its
+    component gets no weight). An anchored component's loc is ``atanh(2 * point - 1)`` plus
+    ``ANCHOR_RESIDUAL`` times the MLP's output, so an untrained policy already targets the
+    candidates exactly and learns small corrections; the free ones are :class:`_MixtureHead`'s
+    with ``relative_to_self`` (the last feature input is the observation vector).
+    """
+
+    ANCHOR_RESIDUAL = 0.1  # pre-tanh units per MLP output unit: corrections to a candidate stay near it
+
+    def __init__(self, mlp: MLP, n_anchors: int, free: int, action_dim: int, point_columns, valid_column: int):
+        super().__init__()
+        self.mlp = mlp
+        self.n_anchors, self.free, self.action_dim = n_anchors, free, action_dim
+        self.point_columns, self.valid_column = list(point_columns), int(valid_column)
+        self.extractor = NormalParamExtractor()
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        *features, anchors = inputs
+        components = self.n_anchors + self.free
+        out = self.mlp(*features)
+        logits, params = out[..., :components], out[..., components:]
+        loc, scale = self.extractor(params.unflatten(-1, (components, 2 * self.action_dim)))
+        points = (2.0 * anchors[..., self.point_columns] - 1.0).clamp(-0.999, 0.999)
+        own = own_position_offset(features[-1]).unsqueeze(-2).expand(*loc.shape[:-2], self.free, self.action_dim)
+        loc = torch.cat(
+            [
+                torch.atanh(points) + self.ANCHOR_RESIDUAL * loc[..., : self.n_anchors, :],
+                own + loc[..., self.n_anchors :, :],
+            ],
+            -2,
+        )
+        valid = torch.cat(
+            [anchors[..., self.valid_column] > 0.5, torch.ones_like(logits[..., self.n_anchors :], dtype=torch.bool)],
+            -1,
+        )
+        # a large finite log-weight, not -inf: logsumexp and its gradient stay finite
+        return logits.masked_fill(~valid, -1e4), loc, scale
+
+
 def _action_spec(agent: str, action_spec: TensorSpec | None) -> Composite:
     """The actor's spec, a Composite holding ``(agent, "action")``.
 
@@ -176,6 +221,66 @@ def make_actor(
         out_keys=[(agent, "action")],
         spec=spec,
         distribution_class=distribution_class,
+        distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
+        return_log_prob=True,
+        log_prob_key=(agent, "action_log_prob"),
+    )
+
+
+def make_anchored_actor(
+    agent: str,
+    in_keys: Sequence[NestedKey],
+    anchor_key: NestedKey,
+    n_anchors: int,
+    point_columns: Sequence[int],
+    valid_column: int,
+    in_features: int | None = None,
+    hidden: int = 256,
+    n_layers: int = 3,
+    action_spec: TensorSpec | None = None,
+    free: int = 1,
+) -> ProbabilisticActor:
+    """SAC policy for ``agent`` whose components sit on candidate targets the env gives it: a
+    :class:`~pebs.modules.distributions.TanhNormalMixture` of ``n_anchors + free`` TanhNormals
+    (see :class:`_AnchoredMixtureHead`).
+
+    Args:
+        in_keys: the MLP's inputs, as for :func:`make_actor`; the last is ``(agent, "observation")``.
+        anchor_key: ``[.., n_anchors, F]`` candidates, a target point in the unit square at
+            ``point_columns`` and a 0/1 flag at ``valid_column`` per row (e.g. the viewpoint inputs'
+            steps, :class:`~pebs.envs.observations.ViewpointInputs`).
+        free: components centred on the own position, beside the anchored ones (at least 1, so
+            a state without candidates still has a policy).
+        in_features, hidden, n_layers, action_spec: as for :func:`make_actor`.
+
+    Writes what :func:`make_actor`'s mixture writes (``logits`` [.., K], ``loc``, ``scale``
+    [.., K, 2], ``action``, ``action_log_prob``; K = n_anchors + free).
+    """
+    if n_anchors < 1 or free < 1:
+        raise ValueError(
+            f"An anchored policy needs at least 1 candidate and 1 free component, got n_anchors={n_anchors} "
+            f"and free={free}."
+        )
+    spec = _action_spec(agent, action_spec)
+    leaf = spec[(agent, "action")]
+    action_dim = leaf.shape[-1]
+    components = n_anchors + free
+    net = _AnchoredMixtureHead(
+        mlp(in_features, components * (1 + 2 * action_dim), hidden, n_layers),
+        n_anchors,
+        free,
+        action_dim,
+        point_columns,
+        valid_column,
+    )
+    params = [(agent, "logits"), (agent, "loc"), (agent, "scale")]
+    head = TensorDictModule(net, in_keys=[*in_keys, anchor_key], out_keys=params)
+    return ProbabilisticActor(
+        head,
+        in_keys=params,
+        out_keys=[(agent, "action")],
+        spec=spec,
+        distribution_class=TanhNormalMixture,
         distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
         return_log_prob=True,
         log_prob_key=(agent, "action_log_prob"),

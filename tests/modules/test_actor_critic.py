@@ -206,3 +206,82 @@ def test_a_mixture_policy_trains_under_sacloss_its_weights_included():
 def test_a_policy_without_components_is_one_sentence():
     with pytest.raises(ValueError, match=r"algo.policy_components=0: a policy needs at least 1 component"):
         make_actor(AGENT, IN_KEYS, in_features=IN_FEATURES, components=0)
+
+
+def _anchored_state(batch: int, n_anchors: int) -> tuple[TensorDict, torch.Tensor]:
+    """A state with ``(AGENT, "viewpoints")`` rows ``(x, y, ..., valid)``: row k valid in the first k + 1 states."""
+    td = _state((batch,))
+    anchors = torch.zeros(batch, n_anchors, 8)
+    anchors[..., :2] = torch.rand(batch, n_anchors, 2) * 0.9 + 0.05
+    anchors[..., 7] = (torch.arange(n_anchors)[None, :] <= torch.arange(batch)[:, None]).float()
+    td[AGENT, "viewpoints"] = anchors
+    return td, anchors
+
+
+def _anchored_actor(n_anchors: int, free: int = 1):
+    from pebs.modules.actor_critic import make_anchored_actor
+
+    return make_anchored_actor(
+        AGENT, IN_KEYS, (AGENT, "viewpoints"), n_anchors, [0, 1], 7, in_features=IN_FEATURES, hidden=16, free=free
+    )
+
+
+def test_an_anchored_policy_centres_a_component_on_each_valid_candidate_and_one_on_the_own_position():
+    torch.manual_seed(0)
+    actor = _anchored_actor(3, free=2)
+    td, anchors = _anchored_state(4, 3)
+    with torch.no_grad():
+        dist = actor.get_dist(td)
+    assert dist.weights.shape == (4, 5) and dist.loc.shape == (4, 5, 2)
+    # invalid candidates get no weight; the free components always have some
+    valid = anchors[..., 7] > 0
+    assert bool((dist.weights[:, :3][~valid] < 1e-30).all()) and bool((dist.weights[:, :3][valid] > 1e-3).all())
+    assert bool((dist.weights[:, 3:] > 1e-3).all())
+    # a candidate's centre is its point (the MLP's output only corrects it, by 0.1 per unit)
+    last = actor.module[0].module.mlp[-1]
+    torch.nn.init.zeros_(last.weight)
+    torch.nn.init.zeros_(last.bias)
+    with torch.no_grad():
+        dist = actor.get_dist(td)
+    torch.testing.assert_close(torch.tanh(dist.loc[:, :3]), 2 * anchors[..., :2] - 1, atol=1e-5, rtol=0)
+    own = 2 * td[AGENT, "observation"][:, None, :2] - 1
+    torch.testing.assert_close(torch.tanh(dist.loc[:, 3:]), own.expand(4, 2, 2), atol=1e-5, rtol=0)
+    # equal logits: the deterministic action is the first valid candidate, the best-rate one
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        played = actor(td.clone())[AGENT, "action"]
+    torch.testing.assert_close(played, 2 * anchors[:, 0, :2] - 1, atol=1e-5, rtol=0)
+
+
+def test_an_anchored_policy_trains_under_sacloss_and_clones_a_candidate():
+    torch.manual_seed(0)
+    actor = _anchored_actor(3)
+    qvalue = make_qvalue(AGENT, IN_KEYS, in_features=IN_FEATURES, hidden=16)
+    loss = SACLoss(actor, qvalue, num_qvalue_nets=2)
+    loss.set_keys(**sac_loss_keys(AGENT))
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
+    td = _sac_batch(4, 32)
+    state, anchors = _anchored_state(4, 3)
+    for part in (td, td["next"]):
+        part[AGENT, "belief"] = torch.randn(4, BELIEF_DIM)
+        part[AGENT, "viewpoints"] = anchors
+    out = loss(td)
+    (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
+    assert all(torch.isfinite(out[k]).all() for k in ("loss_actor", "loss_qvalue", "entropy"))
+    assert all(torch.isfinite(p.grad).all() for p in actor.parameters() if p.grad is not None)
+    # cloning a label on the last valid candidate raises that candidate's weight
+    actor.zero_grad()
+    optimizer = torch.optim.Adam(actor.parameters(), lr=1e-2)
+    label = 2 * anchors[torch.arange(4), torch.arange(4).clamp(max=2), :2] - 1
+    before = actor.get_dist(state).weights.detach()
+    for _ in range(50):
+        optimizer.zero_grad()
+        (-actor.get_dist(state).log_prob(label).mean()).backward()
+        optimizer.step()
+    after = actor.get_dist(state).weights.detach()
+    chosen = torch.arange(4).clamp(max=2)
+    assert bool((after[torch.arange(4), chosen] > before[torch.arange(4), chosen]).all())
+
+
+def test_an_anchored_policy_without_candidates_or_free_components_is_one_sentence():
+    with pytest.raises(ValueError, match=r"at least 1 candidate and 1 free component, got n_anchors=3 and free=0"):
+        _anchored_actor(3, free=0)

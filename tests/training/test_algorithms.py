@@ -389,6 +389,7 @@ def test_each_sac_learner_declares_its_loss():
         "sac_cnn": ActorFromCriticSACLoss,
         "sac_pebs": ActorFromCriticSACLoss,
         "sac_pebs_viewpoints": ActorFromCriticSACLoss,  # sac_pebs's, with more inputs
+        "sac_pebs_viewpoint_anchors": ActorFromCriticSACLoss,  # and a policy anchored on them
         "sac_cnn_rnn": SACLoss,  # the recurrent learners: every SAC loss trains the memory
         "sac_pebs_rnn": SACLoss,
     }
