@@ -19,3 +19,4 @@ n_headings: 32              # headings simulated when a straight step cannot fol
 path_samples: 16            # points of the lion's path tried when a corner blocks the straight step (count)
 stuck_steps: 3              # moves without progress before the target is dropped (steps)
 max_polygons: 256           # polygons whose viewpoints are kept in memory
+round_memory: true          # false: forget what this round cleared (every pixel of C counts as never cleared): the planner without memory

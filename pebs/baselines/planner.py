@@ -23,7 +23,8 @@ chooses where to look next:
   cheap nearby re-clearing of what grew back wins over the far, never-seen corner: the
   pursuer circles). When no fixed viewpoint sees such a pixel (they hide in window halos),
   pixels of it are tried as viewpoints; when none is left, a new round starts
-  (:func:`update_explored`).
+  (:func:`update_explored`). ``round_memory=false`` keeps that mask empty, every pixel of C
+  never cleared: the planner as a player without memory of the round.
 - **Choice.** Uniform among the scored viewpoints within a factor ``1 - randomisation`` of
   the best (0: always the best; 1: any with a positive score), from the player's seeded
   generator, so that its route is not one fixed, exploitable sequence. The target is kept
@@ -271,6 +272,9 @@ class PlannerPursuer(RLSPursuer):
         path_samples: int = 16  # points of the lion's path tried when a corner blocks the straight step (count)
         stuck_steps: int = 3  # moves without progress before the target is dropped (steps)
         max_polygons: int = 256  # polygons whose viewpoints are kept in memory (count)
+        round_memory: bool = (
+            True  # false: forget what the round cleared (every pixel of C never cleared): a memoryless planner
+        )
 
         def __post_init__(self):
             problems = []
@@ -327,7 +331,8 @@ class PlannerPursuer(RLSPursuer):
         region = memory.contaminated
         if memory.explored is None:
             memory.explored = np.zeros_like(region)
-        update_explored(memory.explored, region, self.bank.free[memory.polygon_index])
+        if self.params.round_memory:
+            update_explored(memory.explored, region, self.bank.free[memory.polygon_index])
         memory.stuck_steps = memory.stuck_steps + 1 if memory.stuck else 0
         if self._should_plan(memory, own, region):
             self._plan(polygon, memory, own, region)

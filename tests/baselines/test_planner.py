@@ -186,6 +186,21 @@ def test_planner_is_seeded():
     assert not np.array_equal(trajectory(0, 1.0), trajectory(1, 1.0))
 
 
+def test_a_planner_without_round_memory_keeps_nothing_of_what_the_round_cleared():
+    """round_memory=false: the explored mask stays empty over a rollout (every pixel of C counts as
+    never cleared); the default keeps what it cleared."""
+    kept = {}
+    for memory in (True, False):
+        env = small_env(seed=6)
+        config = env.base_env.config
+        pursuer = make_player("pursuer", "planner", env.base_env.bank, config, seed=0, round_memory=memory)
+        evader = make_player("evader", "rash", env.base_env.bank, config, seed=0)
+        play(env, pursuer, evader, 12)
+        kept[memory] = [int(np.bitwise_count(m.explored).sum()) for m in pursuer._memory if m.explored is not None]
+    assert kept[False] and all(n == 0 for n in kept[False])
+    assert kept[True] and all(n > 0 for n in kept[True])
+
+
 @pytest.mark.parametrize(
     "params, message",
     [
