@@ -139,6 +139,17 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # planner's labels lie within 0.01 of one; its policy a mixture of 9, one component centred
     # on each of the 8 steps (a learned correction of a few hundredths) and one free
     "sac_pebs_viewpoint_anchors": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoint_anchors"],
+    # the anchored pursuer with the planner's memory of its round (lever 13, what lever 12
+    # pointed to): it chooses the best-rate step in 96 % of the last stage's states, as a greedy
+    # planner would, and the planner without its round memory catches rash in 0.750 of Table
+    # III's games (with it in all of them, with or without lookahead); RoundMemory keeps the
+    # pixels it cleared this round and each viewpoint also says what of C it clears that the
+    # round never cleared, ordered as the planner chooses
+    "sac_pebs_viewpoint_anchors_memory": [
+        "algo=sac_pebs",
+        "pursuer.algo=sac_pebs_viewpoint_anchors",
+        "+pursuer.params.round_memory=true",
+    ],
 }
 #: learned pursuers beyond the paper (issue 29: each one lever on PEBS, with the preset unchanged):
 #: rows of Tables III and IV after the paper's, trained after all of the paper's trainings
@@ -155,6 +166,7 @@ BEYOND_PAPER = [
     "sac_pebs_viewpoints",
     "sac_pebs_viewpoints_mixture",
     "sac_pebs_viewpoint_anchors",
+    "sac_pebs_viewpoint_anchors_memory",
 ]
 TABLE_METHODS = {  # the default rows of each table (table=all fills each with its own)
     "II": ["maddpg", "sac_mlp_lidar", "sac_mlp_sampling", "sac_cnn", "sac_cnn_rnn", "sac_pebs"],

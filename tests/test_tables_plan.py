@@ -33,7 +33,7 @@ def test_table_all_shares_each_training_between_the_tables(tmp_path):
     assert [j.name for j in paper[:2]] == ["sac_pebs_seed0", "sac_pebs_two_step_seed0"]
     assert [j.name for j in after] == [f"{m}_seed{k}" for k in range(3) for m in BEYOND_PAPER]
     assert [j.name.rsplit("_seed", 1)[1] for j in paper] == sorted(j.name.rsplit("_seed", 1)[1] for j in paper)
-    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 22, "IV": 17, "crossplay": 6 * 6}
+    assert Counter(r.table for r in rows) == {"I": 10, "II": 6, "III": 23, "IV": 18, "crossplay": 6 * 6}
     # cross-play: one job where both players are scripted, else one per training seed, and two
     # methods' players meet seed k against seed k
     cross = {(r.pursuer, r.evader): r.jobs for r in rows if r.table == "crossplay"}
@@ -143,10 +143,10 @@ def test_the_viewpoint_method_changes_only_the_pursuer_s_algorithm(compose_confi
     # the preset's algo settings reach the viewpoint pursuer as they reach PEBS's; it adds n_viewpoints
     pebs = side_algorithm_config(preset, "pursuer")
     own = {"_target_", "name"}
-    assert {k: v for k, v in pursuer.items() if k not in own | {"n_viewpoints"}} == {
+    assert {k: v for k, v in pursuer.items() if k not in own | {"n_viewpoints", "round_memory"}} == {
         k: v for k, v in pebs.items() if k not in own
     }
-    assert pursuer["imitation_weight"] == 1.0 and pursuer["n_viewpoints"] == 8
+    assert pursuer["imitation_weight"] == 1.0 and pursuer["n_viewpoints"] == 8 and pursuer["round_memory"] is False
 
 
 def test_the_viewpoint_mixture_makes_only_the_viewpoint_pursuer_a_mixture(compose_config):
@@ -181,6 +181,21 @@ def test_the_anchored_viewpoint_method_changes_only_the_pursuer_s_algorithm_and_
         **{k: v for k, v in pursuer.items() if k not in {"_target_", "name"}}
     )
     assert (params.n_viewpoints, params.free_components, params.imitation_weight) == (8, 1, 1.0)
+
+
+def test_the_round_memory_method_is_the_anchored_method_with_round_memory(compose_config):
+    from omegaconf import OmegaConf
+
+    anchored = compose_config(
+        *SCALES["quick"]["train"], *method_overrides("sac_pebs_viewpoint_anchors"), config_name="train"
+    )
+    memory = compose_config(
+        *SCALES["quick"]["train"], *method_overrides("sac_pebs_viewpoint_anchors_memory"), config_name="train"
+    )
+    composed = OmegaConf.to_container(memory)
+    assert composed["pursuer"]["params"] == {"round_memory": True}
+    composed["pursuer"]["params"] = {}
+    assert composed == OmegaConf.to_container(anchored)
 
 
 @pytest.mark.parametrize("setting", ["policy_components=4", "free_components=0"])

@@ -8,6 +8,7 @@ defaults:
 
 name: sac_pebs_viewpoint_anchors
 n_viewpoints: 8             # viewpoints the policy reads and whose steps it can choose, best first by pixels of C cleared per move
+round_memory: false         # true: also remember what this round cleared (RoundMemory) and read what of each view it never cleared
 free_components: 1          # components centred on the own position (a state without viewpoints still has a policy)
 belief_dim: 128             # belief vector size
 n_points: 32                # decoded points N

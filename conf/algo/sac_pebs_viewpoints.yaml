@@ -8,6 +8,7 @@ defaults:
 
 name: sac_pebs_viewpoints
 n_viewpoints: 8             # viewpoints the policy reads, best first by pixels of C cleared per move
+round_memory: false         # true: also remember what this round cleared (RoundMemory) and read what of each view it never cleared
 belief_dim: 128             # belief vector size
 n_points: 32                # decoded points N
 encoder_channels: 32        # conv channels of the 4-layer encoder

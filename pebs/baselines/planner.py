@@ -23,7 +23,7 @@ chooses where to look next:
   cheap nearby re-clearing of what grew back wins over the far, never-seen corner: the
   pursuer circles). When no fixed viewpoint sees such a pixel (they hide in window halos),
   pixels of it are tried as viewpoints; when none is left, a new round starts
-  (:func:`update_explored`). ``round_memory=false`` keeps that mask empty, every pixel of C
+  (:func:`~pebs.world.viewpoints.update_explored`). ``round_memory=false`` keeps that mask empty, every pixel of C
   never cleared: the planner as a player without memory of the round.
 - **Choice.** Uniform among the scored viewpoints within a factor ``1 - randomisation`` of
   the best (0: always the best; 1: any with a positive score), from the player's seeded
@@ -50,9 +50,17 @@ from pebs.envs.pursuit_evasion import growth_steps
 from pebs.world.geodesic import point_along_path
 from pebs.world.navigation import CachedPolygon, geodesic_step
 from pebs.world.raster import grow_bits, unpack_bits
-from pebs.world.viewpoints import ViewpointCache, Viewpoints, moves_to, popcount, region_gain, viewpoint_masks
+from pebs.world.viewpoints import (
+    ViewpointCache,
+    Viewpoints,
+    moves_to,
+    popcount,
+    region_gain,
+    update_explored,
+    viewpoint_masks,
+)
 
-__all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores", "update_explored"]
+__all__ = ["PlannerPursuer", "Viewpoints", "viewpoint_masks", "plan_scores"]
 
 FALLBACK_SAMPLES = 4  # pixels of C tried as viewpoints when no fixed one sees what the plan needs
 
@@ -215,24 +223,6 @@ def plan_scores(
             nxt, seen, k, g, t, masks, distances, move_length, lookahead, beam, passable, free, n_grow, work, weight
         )
     return scores
-
-
-@numba.njit(cache=True)
-def update_explored(explored, region, free):
-    """One move of the round's explored mask, in place: add what is not contaminated; when
-    no contaminated pixel is left outside it, start a new round from what is not
-    contaminated now. Returns whether a new round started."""
-    left = 0
-    for i in range(region.shape[0]):
-        for w in range(region.shape[1]):
-            explored[i, w] |= free[i, w] & ~region[i, w]
-            left += popcount(region[i, w] & ~explored[i, w])
-    if left > 0:
-        return False
-    for i in range(region.shape[0]):
-        for w in range(region.shape[1]):
-            explored[i, w] = free[i, w] & ~region[i, w]
-    return True
 
 
 # --------------------------------------------------------------------------------------

@@ -11,9 +11,12 @@
 - :class:`ViewpointInputs`: the map's viewpoints (:mod:`pebs.world.viewpoints`) that would
   clear most of the player's contaminated region per move, each with the step one decision
   takes towards it along the shortest path, what it clears and how far it is.
+- :class:`RoundMemory`: the pixels the player has cleared in this round (the planner pursuer's
+  memory, :func:`~pebs.world.viewpoints.update_explored`), kept across an episode's steps;
+  with it :class:`ViewpointInputs` also says what of each view was never cleared this round.
 
-These transforms read only ``"polygon_index"``, ``(agent, "observation")`` and
-``(agent, "contaminated")``, so, like :class:`~pebs.envs.transforms.BeliefImages`, the same
+These transforms (but :class:`RoundMemory`, which remembers) read only ``"polygon_index"``,
+``(agent, "observation")`` and ``(agent, "contaminated")`` (and ``(agent, "explored")``), so, like :class:`~pebs.envs.transforms.BeliefImages`, the same
 code runs where a policy acts and on a replay-buffer sample (``forward`` fills the root
 and ``"next"``): the buffer stores the compact state only. :class:`ViewpointInputs` costs
 about 0.35 ms a state (a distance field, then one sight test per viewpoint), which at replay
@@ -39,7 +42,7 @@ from pebs.envs.transforms import unpack_bits_torch
 from pebs.world.geodesic import point_along_path
 from pebs.world.geometry import as_vertices
 from pebs.world.navigation import PolygonCache
-from pebs.world.viewpoints import ViewpointCache, moves_to_each, region_gain, region_gains
+from pebs.world.viewpoints import ViewpointCache, moves_to_each, region_gain, region_gains, update_explored
 
 __all__ = [
     "lidar_ranges",
@@ -255,6 +258,88 @@ class RegionPoints(_CompactStateTransform):
 
 #: the columns of ``(agent, "viewpoints")``, per viewpoint kept (unit-square units; shares of W's free pixels)
 VIEWPOINT_FEATURES = ("step_x", "step_y", "point_x", "point_y", "clears", "distance", "clears_per_move", "valid")
+#: the columns after those with ``round_memory``: what of C it clears that this round never
+#: cleared, and the planner's value per move (those plus ``recontaminated_weight`` x the rest)
+ROUND_FEATURES = ("clears_fresh", "value_per_move")
+
+
+class RoundMemory(Transform):
+    """``(agent, "explored")`` int64 bit words ``[B, R, W]`` (the layout of ``(agent,
+    "contaminated")``): the free pixels the player has cleared in this round, the planner
+    pursuer's memory (:func:`~pebs.world.viewpoints.update_explored`: what is not contaminated
+    is added; when nothing of C is left outside it, a new round starts from what is not
+    contaminated now).
+
+    It is updated once per env step from that step's C (a decision of ``env.action_repeat``
+    moves in training, one move in a one-move env; the planner updates it every move), and
+    starts empty at each episode's first observation (``"is_init"``). It is a memory of the
+    player's own information, so it runs in the env, never on a stored batch.
+
+    Args:
+        bank: the env's polygon bank (its free-space masks); ``None``: the env it is appended to.
+        agents: the players it remembers for.
+    """
+
+    def __init__(self, bank: PolygonBank | None = None, agents=("pursuer",)):
+        self.agents = tuple(agents)
+        super().__init__(
+            in_keys=["polygon_index", *[(a, "contaminated") for a in self.agents]],
+            out_keys=[(a, "explored") for a in self.agents],
+        )
+        self._bank = bank
+
+    def _free(self) -> np.ndarray:
+        if self._bank is None:
+            if self.parent is None:
+                raise ValueError(
+                    "RoundMemory reads the free space of the env it is appended to; outside an env, pass bank= "
+                    "(the env's base_env.bank)."
+                )
+            self._bank = self.parent.base_env.bank
+        return self._bank.free
+
+    def _update(self, td: TensorDictBase, previous: TensorDictBase | None, fresh: np.ndarray | None) -> TensorDictBase:
+        """Write ``(agent, "explored")`` into ``td``: the previous step's (``fresh`` rows: empty)
+        updated with ``td``'s region."""
+        free = self._free()
+        index = td.get("polygon_index").reshape(-1).cpu().numpy()
+        for agent in self.agents:
+            region_t = td.get((agent, "contaminated"))
+            regions = region_t.reshape(-1, *region_t.shape[-2:]).cpu().numpy().view(np.uint64)
+            before = None if previous is None else previous.get((agent, "explored"), None)
+            if before is None or before.shape != region_t.shape:
+                explored = np.zeros_like(regions)
+                rows = np.arange(len(index))
+            else:
+                explored = before.reshape(regions.shape).cpu().numpy().view(np.uint64).copy()
+                rows = np.arange(len(index)) if fresh is None else np.flatnonzero(fresh)
+                if fresh is not None:  # rows not reset keep their memory as it is: their state did not move
+                    explored[rows] = 0
+            for b in rows:
+                update_explored(explored[b], regions[b], free[index[b]])
+            td.set(
+                (agent, "explored"),
+                torch.from_numpy(explored.view(np.int64)).reshape(region_t.shape).to(region_t.device),
+            )
+        return td
+
+    def _step(self, tensordict: TensorDictBase, next_tensordict: TensorDictBase) -> TensorDictBase:
+        return self._update(next_tensordict, tensordict, None)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        fresh = tensordict_reset.get("is_init").reshape(-1).cpu().numpy()
+        return self._update(tensordict_reset, tensordict, fresh)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError(
+            "RoundMemory remembers across an episode's steps, so it runs in an env (append it), not on a batch."
+        )
+
+    def transform_observation_spec(self, observation_spec):
+        for agent in self.agents:
+            group = observation_spec[agent]
+            group["explored"] = group["contaminated"].clone()
+        return observation_spec
 
 
 class ViewpointInputs(_CompactStateTransform):
@@ -271,6 +356,12 @@ class ViewpointInputs(_CompactStateTransform):
     ``|C & V_k| / t_k`` as shares of W's free pixels, ``d_k``, and 1; rows past the viewpoints
     that clear anything are zeros. The observation's own position (float32) is the start.
 
+    ``round_memory``: it also reads ``(agent, "explored")`` (:class:`RoundMemory`, appended
+    before it) and adds the columns of :data:`ROUND_FEATURES`: ``|C & V_k|`` outside the
+    explored pixels (never cleared this round), and the planner's value per move, those plus
+    ``recontaminated_weight`` times the rest, over ``t_k``. The viewpoints are then ordered as
+    the planner chooses: those that clear a never-cleared pixel first, each group by that value.
+
     Args:
         bank, env_config: the env's polygon bank and config (``step_length``, ``window_halo_px``);
             ``None``: the env this transform is appended to (its ``base_env``).
@@ -278,6 +369,8 @@ class ViewpointInputs(_CompactStateTransform):
         decision_moves: moves one decision walks (the action repeat it was trained with).
         inset_px: how far into W the reflex-corner viewpoints sit (pixels; the planner's default).
         agents: the players it describes.
+        round_memory: also describe the views against the round's explored pixels (see above).
+        recontaminated_weight: the value of a pixel cleared earlier in the round (the planner's, 0.1).
     """
 
     out_name = "viewpoints"
@@ -290,10 +383,17 @@ class ViewpointInputs(_CompactStateTransform):
         decision_moves: int = 1,
         inset_px: float = 1.0,
         agents=("pursuer",),
+        round_memory: bool = False,
+        recontaminated_weight: float = 0.1,
     ):
         if n_viewpoints < 1 or decision_moves < 1:
             raise ValueError(f"n_viewpoints={n_viewpoints} and decision_moves={decision_moves} must be at least 1")
-        super().__init__(agents, ("observation", "contaminated"))
+        super().__init__(
+            agents, ("observation", "contaminated", "explored") if round_memory else ("observation", "contaminated")
+        )
+        self.round_memory = bool(round_memory)
+        self.recontaminated_weight = float(recontaminated_weight)
+        self.features = VIEWPOINT_FEATURES + ROUND_FEATURES if round_memory else VIEWPOINT_FEATURES
         self._bank, self._env_config = bank, env_config
         self.n_viewpoints = int(n_viewpoints)
         self.decision_moves = int(decision_moves)
@@ -317,9 +417,11 @@ class ViewpointInputs(_CompactStateTransform):
         self._viewpoints = ViewpointCache(self._bank, self.inset_px, float(self._env_config.window_halo_px))
         self._free_pixels: dict[int, int] = {}
 
-    def describe(self, index: int, own: np.ndarray, region: np.ndarray) -> np.ndarray:
-        """``(M, 8)`` float64: the features of one state (polygon ``index``, own position ``(2,)``,
-        bit-packed region ``(R, W)`` uint64)."""
+    def describe(
+        self, index: int, own: np.ndarray, region: np.ndarray, explored: np.ndarray | None = None
+    ) -> np.ndarray:
+        """``(M, F)`` float64: the features of one state (polygon ``index``, own position ``(2,)``,
+        bit-packed region ``(R, W)`` uint64, and with ``round_memory`` the explored pixels, same layout)."""
         self._setup()
         polygon = self._polygons.get(index)
         views = self._viewpoints.get(index, polygon)
@@ -329,13 +431,22 @@ class ViewpointInputs(_CompactStateTransform):
         query = polygon.paths.distance_field(own).query(views.prepared)
         distances = query.distances
         clears = region_gains(region, views.masks).astype(np.float64) / free
-        rate = clears / moves_to_each(distances, self.step_length)
-        order = np.argsort(-rate, kind="stable")[: self.n_viewpoints]
+        moves = moves_to_each(distances, self.step_length)
+        rate = clears / moves
+        if self.round_memory:
+            fresh = region_gains(region & ~explored, views.masks).astype(np.float64) / free
+            value = (fresh + self.recontaminated_weight * (clears - fresh)) / moves
+            order = np.lexsort((-value, fresh <= 0))  # the planner's choice: never-cleared pixels first
+        else:
+            order = np.argsort(-rate, kind="stable")
+        order = order[: self.n_viewpoints]
         order = order[clears[order] > 0]
-        out = np.zeros((self.n_viewpoints, len(VIEWPOINT_FEATURES)))
+        out = np.zeros((self.n_viewpoints, len(self.features)))
         for slot, (k, path) in enumerate(zip(order, query.paths(order))):
             step = point_along_path(polygon.inset_path(path), self.decision_moves * self.step_length)
-            out[slot] = (*step, *views.points[k], clears[k], distances[k], rate[k], 1.0)
+            out[slot, : len(VIEWPOINT_FEATURES)] = (*step, *views.points[k], clears[k], distances[k], rate[k], 1.0)
+            if self.round_memory:
+                out[slot, len(VIEWPOINT_FEATURES) :] = (fresh[k], value[k])
         return out
 
     def compute(self, td: TensorDictBase, agent: str) -> torch.Tensor:
@@ -346,7 +457,11 @@ class ViewpointInputs(_CompactStateTransform):
         own = observation[..., 0:2].reshape(-1, 2).detach().cpu().numpy()
         region = td.get((agent, "contaminated"))
         regions = region.reshape(-1, *region.shape[-2:]).cpu().numpy().view(np.uint64)
-        out = np.empty((len(flat_index), self.n_viewpoints, len(VIEWPOINT_FEATURES)), dtype=np.float32)
+        if self.round_memory:
+            explored = td.get((agent, "explored")).reshape(regions.shape).cpu().numpy().view(np.uint64)
+        else:
+            explored = np.zeros((len(flat_index), 0, 0), dtype=np.uint64)  # nothing to compare
+        out = np.empty((len(flat_index), self.n_viewpoints, len(self.features)), dtype=np.float32)
         last = self._last.get(agent)
         for b in range(len(flat_index)):
             if (
@@ -355,19 +470,21 @@ class ViewpointInputs(_CompactStateTransform):
                 and last[0][b] == flat_index[b]
                 and np.array_equal(last[1][b], own[b])
                 and np.array_equal(last[2][b], regions[b])
+                and np.array_equal(last[3][b], explored[b])
             ):
-                out[b] = last[3][b]  # the same state as last time (a partial reset's other rows)
+                out[b] = last[4][b]  # the same state as last time (a partial reset's other rows)
             else:
-                out[b] = self.describe(int(flat_index[b]), own[b].astype(np.float64), regions[b])
-        self._last[agent] = (flat_index.copy(), own.copy(), regions.copy(), out.copy())
-        shape = (*batch_shape, self.n_viewpoints, len(VIEWPOINT_FEATURES))
+                memory = explored[b] if self.round_memory else None
+                out[b] = self.describe(int(flat_index[b]), own[b].astype(np.float64), regions[b], memory)
+        self._last[agent] = (flat_index.copy(), own.copy(), regions.copy(), explored.copy(), out.copy())
+        shape = (*batch_shape, self.n_viewpoints, len(self.features))
         return torch.from_numpy(out).reshape(shape).to(observation.device)
 
     def transform_observation_spec(self, observation_spec):
         for agent in self.agents:
             group = observation_spec[agent]
             group[self.out_name] = Unbounded(
-                shape=(*group.shape, self.n_viewpoints, len(VIEWPOINT_FEATURES)),
+                shape=(*group.shape, self.n_viewpoints, len(self.features)),
                 dtype=torch.float32,
                 device=group.device,
             )

@@ -16,6 +16,11 @@ lookahead, no memory of what this round cleared, no fixed route; the policy stil
 its target point, and SAC and the cloning loss (of the planner's moves) train it. The inputs
 cost about 0.35 ms a state, and replay would describe 8 times the states the env does an epoch, so the env
 computes them (an env transform) and the replay buffer stores them with each transition.
+
+``round_memory=true`` adds the planner's memory: :class:`~pebs.envs.observations.RoundMemory`
+keeps the pixels the player cleared in this round, and each viewpoint also says what it clears
+that the round never cleared (the planner without that memory catches rash in 0.750 of Table
+III's games, with it in all of them).
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from pebs.envs.observations import VIEWPOINT_FEATURES, ViewpointInputs
+from pebs.envs.observations import ROUND_FEATURES, VIEWPOINT_FEATURES, RoundMemory, ViewpointInputs
 from pebs.losses.base import register_algorithm
 from pebs.losses.sac_pebs import SACPEBSLearner
 
@@ -38,6 +43,9 @@ class SACPEBSViewpointsLearner(SACPEBSLearner):
     @dataclass
     class Params(SACPEBSLearner.Params):
         n_viewpoints: int = 8  # viewpoints M the policy reads, best first by pixels of C cleared per move (count)
+        round_memory: bool = (
+            False  # also remember what this round cleared (RoundMemory) and read each view's never-cleared pixels
+        )
 
         def __post_init__(self):
             if self.n_viewpoints < 1:
@@ -56,14 +64,24 @@ class SACPEBSViewpointsLearner(SACPEBSLearner):
         keys, _, size = super().input_keys()
         belief, observation = keys
         keys = [belief, (self.agent, "viewpoints_flat"), observation]
-        return keys, keys, size + self.params.n_viewpoints * len(VIEWPOINT_FEATURES)
+        return keys, keys, size + self.params.n_viewpoints * self.n_viewpoint_features
+
+    @property
+    def n_viewpoint_features(self) -> int:
+        """Columns per viewpoint of ``(agent, "viewpoints")``."""
+        return len(VIEWPOINT_FEATURES) + (len(ROUND_FEATURES) if self.params.round_memory else 0)
 
     def env_transforms(self, agent: str) -> list:
         # the step towards a viewpoint walks one trained decision, wherever the player plays
+        memory = [RoundMemory(agents=(agent,))] if self.params.round_memory else []
         return [
+            *memory,
             ViewpointInputs(
-                n_viewpoints=self.params.n_viewpoints, decision_moves=self.env_info.action_repeat, agents=(agent,)
-            )
+                n_viewpoints=self.params.n_viewpoints,
+                decision_moves=self.env_info.action_repeat,
+                agents=(agent,),
+                round_memory=self.params.round_memory,
+            ),
         ]
 
     def stored_keys(self):

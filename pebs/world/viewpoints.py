@@ -31,6 +31,7 @@ __all__ = [
     "region_gains",
     "moves_to",
     "moves_to_each",
+    "update_explored",
 ]
 
 
@@ -93,6 +94,25 @@ def viewpoint_masks(vertices, beyond_y, free, y_lo, y_hi, halo_px, points):
             for w in range(free.shape[1]):
                 out[k, i, w] = free[i, w] & ~hidden[i, w]
     return out
+
+
+@numba.njit(cache=True)
+def update_explored(explored, region, free):
+    """One update of a round's explored mask ``(R, W)`` (the pixels a player cleared in this round;
+    the planner's, and :class:`~pebs.envs.observations.RoundMemory`'s), in place: add what is not contaminated; when
+    no contaminated pixel is left outside it, start a new round from what is not
+    contaminated now. Returns whether a new round started."""
+    left = 0
+    for i in range(region.shape[0]):
+        for w in range(region.shape[1]):
+            explored[i, w] |= free[i, w] & ~region[i, w]
+            left += popcount(region[i, w] & ~explored[i, w])
+    if left > 0:
+        return False
+    for i in range(region.shape[0]):
+        for w in range(region.shape[1]):
+            explored[i, w] = free[i, w] & ~region[i, w]
+    return True
 
 
 @dataclass

@@ -8,10 +8,11 @@ import pytest
 import torch
 from test_pursuers import first_episodes, play, small_env
 
-from pebs.baselines.planner import PlannerPursuer, _visit, plan_scores, update_explored, viewpoint_masks
+from pebs.baselines.planner import PlannerPursuer, _visit, plan_scores, viewpoint_masks
 from pebs.baselines.scripted import PURSUERS, make_player
 from pebs.envs.pursuit_evasion import growth_steps
 from pebs.world.raster import grow_bits, pack_bits, unpack_bits
+from pebs.world.viewpoints import update_explored
 
 
 def _bank_rasters(bank, index):

@@ -9,9 +9,11 @@ import torch
 
 from pebs.envs import make_env
 from pebs.envs.observations import (
+    ROUND_FEATURES,
     VIEWPOINT_FEATURES,
     LidarRanges,
     RegionPoints,
+    RoundMemory,
     ViewpointInputs,
     lidar_ranges,
     sample_region_points,
@@ -165,11 +167,14 @@ def test_transforms_fill_a_stored_batch_root_and_next():
         )
 
 
-def _viewpoint_rollout(steps, seed=0):
-    """An 8-env batch with :class:`ViewpointInputs` appended, rolled ``steps`` steps with random
-    targets and partial resets; yields each step's tensordict before its actions."""
+def _viewpoint_rollout(steps, seed=0, round_memory=False):
+    """An 8-env batch with :class:`ViewpointInputs` appended (``round_memory``: after a
+    :class:`RoundMemory`), rolled ``steps`` steps with random targets and partial resets;
+    yields each step's tensordict before its actions."""
     env = make_env(batch_size=8, pool_size=4, resolution=64, n_vertices=24, n_reflex=8, seed=seed, max_steps=12)
-    env.append_transform(ViewpointInputs(n_viewpoints=6, decision_moves=6))
+    if round_memory:
+        env.append_transform(RoundMemory())
+    env.append_transform(ViewpointInputs(n_viewpoints=6, decision_moves=6, round_memory=round_memory))
     rng = torch.Generator().manual_seed(seed)
     td = env.reset()
     for _ in range(steps):
@@ -244,3 +249,72 @@ def test_viewpoint_inputs_need_a_viewpoint_a_move_and_a_map():
     td = next(_viewpoint_rollout(1))[1]
     with pytest.raises(ValueError, match="outside an env, pass bank= and env_config="):
         ViewpointInputs().fill(td.select("polygon_index", ("pursuer", "observation"), ("pursuer", "contaminated")))
+
+
+def test_round_memory_is_the_planner_s_update_over_each_episode_s_steps():
+    """(pursuer, "explored") over a rollout with partial resets: empty at each episode's first
+    observation, then what was not contaminated at each step, started again from what is not
+    contaminated now once nothing of C is left outside it (counted here on unpacked masks)."""
+    from torchrl.envs.utils import check_env_specs
+
+    expected = [None] * 8
+    rounds = grown = 0
+    for env, td in _viewpoint_rollout(40, seed=2, round_memory=True):
+        bank = env.base_env.bank
+        for b in range(8):
+            free = unpack_bits(bank.free[int(td["polygon_index"][b])], 64)
+            region = unpack_bits(td["pursuer", "contaminated"][b].numpy().view(np.uint64), 64)
+            if bool(td["is_init"][b]):
+                expected[b] = np.zeros_like(free)
+            expected[b] = expected[b] | (free & ~region)
+            if not (region & ~expected[b]).any():
+                expected[b], rounds = free & ~region, rounds + 1
+            written = unpack_bits(td["pursuer", "explored"][b].numpy().view(np.uint64), 64)
+            np.testing.assert_array_equal(written, expected[b])
+            grown += int(not bool(td["is_init"][b]))
+    assert grown > 200
+    check_env_specs(env)
+
+
+def test_viewpoint_inputs_with_round_memory_order_the_views_as_the_planner_chooses():
+    """round_memory: two more columns, the pixels of C a view clears outside the explored ones
+    (a share of W) and (those + 0.1 x the rest) per move; views that clear a never-cleared pixel
+    first, each group by that value; the first eight columns as without it."""
+    from pebs.world.navigation import PolygonCache
+    from pebs.world.viewpoints import ViewpointCache
+
+    checked = 0
+    for env, td in _viewpoint_rollout(12, seed=3, round_memory=True):
+        bank, config = env.base_env.bank, env.base_env.config
+        views_cache = ViewpointCache(bank, 1.0, float(config.window_halo_px))
+        features = td["pursuer", "viewpoints"].numpy()
+        assert features.shape == (8, 6, len(VIEWPOINT_FEATURES) + len(ROUND_FEATURES))
+        for b in range(8):
+            index = int(td["polygon_index"][b])
+            polygon = PolygonCache.for_bank(bank).get(index)
+            views = views_cache.get(index, polygon)
+            own = td["pursuer", "observation"][b, :2].numpy().astype(np.float64)
+            region = unpack_bits(td["pursuer", "contaminated"][b].numpy().view(np.uint64), 64)
+            explored = unpack_bits(td["pursuer", "explored"][b].numpy().view(np.uint64), 64)
+            free = unpack_bits(bank.free[index], 64).sum()
+            masks = [unpack_bits(m, 64) for m in views.masks]
+            clears = np.array([(region & m).sum() for m in masks]) / free
+            fresh = np.array([(region & ~explored & m).sum() for m in masks]) / free
+            moves = np.maximum(1, np.ceil(polygon.paths.distance_field(own)(views.points) / config.step_length - 1e-9))
+            value = (fresh + 0.1 * (clears - fresh)) / moves
+            kept = features[b][features[b][:, 7] == 1.0]
+            assert len(kept) == min(6, int((clears > 0).sum()))
+            ks = [int(np.argmin(np.hypot(*(views.points - row[2:4]).T))) for row in kept]
+            np.testing.assert_allclose(
+                kept[:, 8:], np.stack([fresh[ks], value[ks]], 1).reshape(-1, 2), rtol=1e-6, atol=1e-7
+            )
+            key = [(-int(fresh[k] > 0), -value[k]) for k in ks]
+            assert all(key[i] <= (key[i + 1][0], key[i + 1][1] + 1e-7) for i in range(len(key) - 1))
+            checked += len(kept)
+    assert checked > 100
+
+
+def test_round_memory_runs_in_an_env_only():
+    td = next(_viewpoint_rollout(1))[1]
+    with pytest.raises(RuntimeError, match="RoundMemory remembers across an episode's steps, so it runs in an env"):
+        RoundMemory()(td)

@@ -155,6 +155,37 @@ def test_the_viewpoint_pursuer_stores_the_viewpoints_it_read_and_plays_with_them
 
 
 @pytest.mark.slow  # a training
+def test_the_anchored_pursuer_with_round_memory_trains_and_plays_with_its_memory(tmp_path, config):
+    """pursuer.algo=sac_pebs_viewpoint_anchors with round_memory: its env remembers the round
+    (RoundMemory before ViewpointInputs), its buffer keeps 10 columns per viewpoint, and the
+    player rebuilt from the checkpoint appends both transforms and plays."""
+    run_dir = tmp_path / "run"
+    trainer = run_training(
+        config(
+            "algo=sac_pebs",
+            "pursuer.algo=sac_pebs_viewpoint_anchors",
+            "+pursuer.params.round_memory=true",
+            "train.expert_share=0.25",
+            "algo.imitation_weight=1",
+            *small("sac_pebs"),
+        ),
+        run_dir,
+    )
+    pursuer = trainer.sides["pursuer"]
+    assert pursuer.name == "sac_pebs_viewpoint_anchors" and pursuer.params.round_memory
+    stored = trainer.buffers["pursuer"].storage[:64]
+    assert stored["pursuer", "viewpoints"].shape == (64, 8, 10)
+    assert bool((stored["pursuer", "viewpoints"][..., 8] > 0).any())  # views of pixels the round never cleared
+    env = small_test_env()
+    player = LearnedPlayer("pursuer", env.base_env.bank, env.base_env.config, checkpoint=str(run_dir))
+    assert [type(t).__name__ for t in player.env_transforms()] == ["RoundMemory", "ViewpointInputs"]
+    evader = make_player("evader", "rash", env.base_env.bank, env.base_env.config)
+    add_player_transforms(env, player, evader)
+    episodes, _ = play_episodes(env, player, evader, 2, seed=0, progress=False)
+    assert len(episodes) == 2
+
+
+@pytest.mark.slow  # a training
 def test_two_sides_train_two_algorithms_each_with_its_own_parameters(tmp_path, config):
     cfg = config(
         "pursuer.algo=sac_cnn", "evader.algo=sac_mlp_lidar", "+evader.params.n_rays=8", "+pursuer.params.feature_dim=16"
