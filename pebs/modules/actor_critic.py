@@ -165,6 +165,22 @@ def _bound(value: torch.Tensor) -> torch.Tensor | float:
     return float(flat[0]) if bool((flat == flat[0]).all()) else value
 
 
+def _policy(agent: str, head: TensorDictModule, spec: Composite, distribution_class) -> ProbabilisticActor:
+    """The head's parameters (its out_keys) -> ``distribution_class`` on the bounds of
+    ``(agent, "action")``, writing the action and its log-probability."""
+    leaf = spec[(agent, "action")]
+    return ProbabilisticActor(
+        head,
+        in_keys=head.out_keys,
+        out_keys=[(agent, "action")],
+        spec=spec,
+        distribution_class=distribution_class,
+        distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
+        return_log_prob=True,
+        log_prob_key=(agent, "action_log_prob"),
+    )
+
+
 def make_actor(
     agent: str,
     in_keys: Sequence[NestedKey],
@@ -214,17 +230,7 @@ def make_actor(
         out_features = components * (1 + 2 * action_dim)
         net = _MixtureHead(mlp(in_features, out_features, hidden, n_layers), components, action_dim, relative_to_self)
         params, distribution_class = [(agent, "logits"), (agent, "loc"), (agent, "scale")], TanhNormalMixture
-    head = TensorDictModule(net, in_keys=list(in_keys), out_keys=params)
-    return ProbabilisticActor(
-        head,
-        in_keys=params,
-        out_keys=[(agent, "action")],
-        spec=spec,
-        distribution_class=distribution_class,
-        distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
-        return_log_prob=True,
-        log_prob_key=(agent, "action_log_prob"),
-    )
+    return _policy(agent, TensorDictModule(net, in_keys=list(in_keys), out_keys=params), spec, distribution_class)
 
 
 def make_anchored_actor(
@@ -274,16 +280,8 @@ def make_anchored_actor(
         valid_column,
     )
     params = [(agent, "logits"), (agent, "loc"), (agent, "scale")]
-    head = TensorDictModule(net, in_keys=[*in_keys, anchor_key], out_keys=params)
-    return ProbabilisticActor(
-        head,
-        in_keys=params,
-        out_keys=[(agent, "action")],
-        spec=spec,
-        distribution_class=TanhNormalMixture,
-        distribution_kwargs={"low": _bound(leaf.space.low), "high": _bound(leaf.space.high)},
-        return_log_prob=True,
-        log_prob_key=(agent, "action_log_prob"),
+    return _policy(
+        agent, TensorDictModule(net, in_keys=[*in_keys, anchor_key], out_keys=params), spec, TanhNormalMixture
     )
 
 
