@@ -126,8 +126,8 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # candidate steps the viewpoint pursuer reads, the best-rate one in 40 % and a lower one in
     # the rest, so one TanhNormal can only average the candidates; the viewpoint pursuer's
     # policy a mixture of 4 TanhNormals (the evader's stays one, as in sac_pebs_viewpoints).
-    # Measured at seed 0: 0.735, above each PEBS seed (0.695 to 0.725), the cloning fit closer
-    # than PEBS's on the last three curriculum stages; one seed so far
+    # Measured over 3 seeds: PEBS's row (0.705 ± 0.024; seed 0 0.735, seed 1 0.675), each seed
+    # fitting the planner closer than PEBS on the last three curriculum stages
     "sac_pebs_viewpoints_mixture": [
         "algo=sac_pebs",
         "pursuer.algo=sac_pebs_viewpoints",
@@ -137,7 +137,9 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # 11's probe pointed to): with the steps as inputs, one TanhNormal or a mixture of 4 still put
     # the policy's mean on one in under 5 % of the last stage's states, where 75 % of the
     # planner's labels lie within 0.01 of one; its policy a mixture of 9, one component centred
-    # on each of the 8 steps (a learned correction of a few hundredths) and one free
+    # on each of the 8 steps (a learned correction of a few hundredths) and one free. Measured
+    # at seed 0: 0.720 (0.919 on the Gibson maps), fitting the planner far closer than any
+    # lever (-log pi -4.65 on the last stage, PEBS -2.71), its target the best-rate step in 96 %
     "sac_pebs_viewpoint_anchors": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoint_anchors"],
     # the anchored pursuer with the planner's memory of its round (lever 13, what lever 12
     # pointed to): it chooses the best-rate step in 96 % of the last stage's states, as a greedy
