@@ -262,9 +262,7 @@ class PlannerPursuer(RLSPursuer):
         path_samples: int = 16  # points of the lion's path tried when a corner blocks the straight step (count)
         stuck_steps: int = 3  # moves without progress before the target is dropped (steps)
         max_polygons: int = 256  # polygons whose viewpoints are kept in memory (count)
-        round_memory: bool = (
-            True  # false: forget what the round cleared (every pixel of C never cleared): a memoryless planner
-        )
+        round_memory: bool = True  # false: the explored mask stays empty (no memory of the round)
 
         def __post_init__(self):
             problems = []

@@ -43,9 +43,7 @@ class SACPEBSViewpointsLearner(SACPEBSLearner):
     @dataclass
     class Params(SACPEBSLearner.Params):
         n_viewpoints: int = 8  # viewpoints M the policy reads, best first by pixels of C cleared per move (count)
-        round_memory: bool = (
-            False  # also remember what this round cleared (RoundMemory) and read each view's never-cleared pixels
-        )
+        round_memory: bool = False  # also remember what the round cleared (RoundMemory, 2 more columns)
 
         def __post_init__(self):
             if self.n_viewpoints < 1:

@@ -46,11 +46,16 @@ def mlp(in_features: int | None, out_features: int, hidden: int, n_layers: int) 
     )
 
 
+def unit_point_preimage(points: torch.Tensor) -> torch.Tensor:
+    """``[.., 2]`` the pre-tanh loc whose squashed action is ``points`` (unit-square ``(x, y)``),
+    kept off the bounds."""
+    return torch.atanh((2.0 * points - 1.0).clamp(-0.999, 0.999))
+
+
 def own_position_offset(observation: torch.Tensor) -> torch.Tensor:
     """``[.., 2]`` the pre-tanh loc whose squashed action is the player's own position (the
     observation's first two entries, in [0, 1]^2), kept off the bounds."""
-    own = (2.0 * observation[..., 0:2] - 1.0).clamp(-0.999, 0.999)
-    return torch.atanh(own)
+    return unit_point_preimage(observation[..., 0:2])
 
 
 class _GaussianHead(nn.Module):
@@ -96,7 +101,7 @@ class _MixtureHead(nn.Module):
         return logits, loc, scale
 
 
-class _AnchoredMixtureHead(nn.Module):
+class _AnchoredMixtureHead(_MixtureHead):
     """MLP on the concatenated inputs but the last -> the parameters of a
     :class:`~pebs.modules.distributions.TanhNormalMixture` whose first M components sit on
     given candidate target points and whose last ``free`` ones are centred on the own position.
@@ -112,26 +117,17 @@ class _AnchoredMixtureHead(nn.Module):
     ANCHOR_RESIDUAL = 0.1  # pre-tanh units per MLP output unit: corrections to a candidate stay near it
 
     def __init__(self, mlp: MLP, n_anchors: int, free: int, action_dim: int, point_columns, valid_column: int):
-        super().__init__()
-        self.mlp = mlp
-        self.n_anchors, self.free, self.action_dim = n_anchors, free, action_dim
+        super().__init__(mlp, n_anchors + free, action_dim)
+        self.n_anchors, self.free = n_anchors, free
         self.point_columns, self.valid_column = list(point_columns), int(valid_column)
-        self.extractor = NormalParamExtractor()
 
     def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         *features, anchors = inputs
-        components = self.n_anchors + self.free
-        out = self.mlp(*features)
-        logits, params = out[..., :components], out[..., components:]
-        loc, scale = self.extractor(params.unflatten(-1, (components, 2 * self.action_dim)))
-        points = (2.0 * anchors[..., self.point_columns] - 1.0).clamp(-0.999, 0.999)
-        own = own_position_offset(features[-1]).unsqueeze(-2).expand(*loc.shape[:-2], self.free, self.action_dim)
+        logits, loc, scale = super().forward(*features)
+        points = unit_point_preimage(anchors[..., self.point_columns])
+        own = own_position_offset(features[-1]).unsqueeze(-2)
         loc = torch.cat(
-            [
-                torch.atanh(points) + self.ANCHOR_RESIDUAL * loc[..., : self.n_anchors, :],
-                own + loc[..., self.n_anchors :, :],
-            ],
-            -2,
+            [points + self.ANCHOR_RESIDUAL * loc[..., : self.n_anchors, :], own + loc[..., self.n_anchors :, :]], -2
         )
         valid = torch.cat(
             [anchors[..., self.valid_column] > 0.5, torch.ones_like(logits[..., self.n_anchors :], dtype=torch.bool)],
