@@ -146,8 +146,8 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # planner would, and the planner without its round memory catches rash in 0.750 of Table
     # III's games (with it in all of them, with or without lookahead); RoundMemory keeps the
     # pixels it cleared this round and each viewpoint also says what of C it clears that the
-    # round never cleared, ordered as the planner chooses. Measured at seed 0: 0.995 (0.989 on
-    # the Gibson maps); one seed so far
+    # round never cleared, ordered as the planner chooses. Measured over 3 seeds: 0.992 ± 0.002
+    # (0.989 on the Gibson maps), 1.000 against its seed 0's learned best response
     "sac_pebs_viewpoint_anchors_memory": [
         "algo=sac_pebs",
         "pursuer.algo=sac_pebs_viewpoint_anchors",
