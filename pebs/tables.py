@@ -140,6 +140,7 @@ METHODS = {  # method -> pebs-train overrides (on top of the scale's preset)
     # on each of the 8 steps (a learned correction of a few hundredths) and one free. Measured
     # at seed 0: 0.720 (0.919 on the Gibson maps), fitting the planner far closer than any
     # lever (-log pi -4.65 on the last stage, PEBS -2.71), its target the best-rate step in 96 %
+    # of the last stage's states (a greedy planner's rule)
     "sac_pebs_viewpoint_anchors": ["algo=sac_pebs", "pursuer.algo=sac_pebs_viewpoint_anchors"],
     # the anchored pursuer with the planner's memory of its round (lever 13, what lever 12
     # pointed to): it chooses the best-rate step in 96 % of the last stage's states, as a greedy
